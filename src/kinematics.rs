@@ -1,0 +1,218 @@
+//! The workspace (everything an evaluation writes) and the two primitives every algorithm is
+//! built on: the residual of the cut-joint constraints and its joint-space Jacobian.
+//!
+//! Conventions (body i the parent, j the child of a joint):
+//! - tree joint: `A_j = A_i C_ij A''(q) C_ji^T`, `r_j = r_i + A_i s'_ij + A_i C_ij d''(q) - A_j s'_ji`;
+//! - the state variation of a body is `dz~ = [dr + r~ dpi ; dpi]` (Eq. 32): the velocity of the
+//!   body point at the global origin and the angular velocity, both global. A variation made at a
+//!   tree joint adds the same `dz~` to every body beyond it, which is what makes the Jacobian
+//!   recursive: its columns are `B_k dq_k` (joint coordinates, Eq. 35), `M dq` (attachment vectors,
+//!   Eq. 36) and `N dxi` (joint-frame virtual rotations, Eq. 37), mapped to the cut equations by the
+//!   Cartesian constraint Jacobian of the cut joint (Eqs. 42-44); variations in both chains of a loop
+//!   (above the junction body) cancel and are never formed.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+use crate::model::{Axis, Design, Equation, Mechanism, Motion, Side};
+use crate::params::{Field, Unknown};
+
+/// Scratch memory for one mechanism: poses, joint geometry, residual, Jacobian.
+#[derive(Clone, Debug)]
+pub struct Workspace {
+    /// A_b: body frame to global, per body.
+    pub body_rot: Vec<Matrix3<f64>>,
+    /// r_b: body origin, global, per body.
+    pub body_pos: Vec<Vector3<f64>>,
+    /// Parent-side joint origin `r_i + A_i s'_ij`, per joint (for a cut joint: P_i).
+    pub origin_parent: Vec<Vector3<f64>>,
+    /// Parent-side joint frame `A_i C_ij`, per joint.
+    pub frame_parent: Vec<Matrix3<f64>>,
+    /// Child-side joint origin `r_j + A_j s'_ji`, per joint (for a cut joint: P_j).
+    pub origin_child: Vec<Vector3<f64>>,
+    /// Child-side joint frame `A_j C_ji`, per joint.
+    pub frame_child: Vec<Matrix3<f64>>,
+    pub residual: DVector<f64>,
+    pub jacobian: DMatrix<f64>,
+}
+
+impl Workspace {
+    pub fn new(model: &Mechanism) -> Workspace {
+        let (nb, nj) = (model.bodies.len(), model.joints.len());
+        Workspace {
+            body_rot: vec![Matrix3::identity(); nb],
+            body_pos: vec![Vector3::zeros(); nb],
+            origin_parent: vec![Vector3::zeros(); nj],
+            frame_parent: vec![Matrix3::identity(); nj],
+            origin_child: vec![Vector3::zeros(); nj],
+            frame_child: vec![Matrix3::identity(); nj],
+            residual: DVector::zeros(model.nrows),
+            jacobian: DMatrix::zeros(model.nrows, 0),
+        }
+    }
+}
+
+/// Poses of every body along the tree, then the geometry of every cut joint.
+pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
+    ws.body_rot[model.ground] = Matrix3::identity();
+    ws.body_pos[model.ground] = Vector3::zeros();
+    for &k in &model.tree {
+        let j = &model.joints[k];
+        let p = &design.joints[k];
+        let (ai, ri) = (ws.body_rot[j.parent], ws.body_pos[j.parent]);
+        let (arel, drel) = j.kind.relative_pose(model.q_of(design, k));
+        let o = ri + ai * p.s_parent;
+        let f = ai * p.frame_parent;
+        let aj = f * arel * p.frame_child.transpose();
+        let q = o + f * drel;
+        ws.body_rot[j.child] = aj;
+        ws.body_pos[j.child] = q - aj * p.s_child;
+        ws.origin_parent[k] = o;
+        ws.frame_parent[k] = f;
+        ws.origin_child[k] = q;
+        ws.frame_child[k] = aj * p.frame_child;
+    }
+    for c in &model.cuts {
+        let k = c.joint;
+        let j = &model.joints[k];
+        let p = &design.joints[k];
+        let (aa, ab) = (ws.body_rot[j.parent], ws.body_rot[j.child]);
+        ws.origin_parent[k] = ws.body_pos[j.parent] + aa * p.s_parent;
+        ws.frame_parent[k] = aa * p.frame_parent;
+        ws.origin_child[k] = ws.body_pos[j.child] + ab * p.s_child;
+        ws.frame_child[k] = ab * p.frame_child;
+    }
+}
+
+fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
+    m.column(a as usize).into_owned()
+}
+
+/// The value of one cut equation from the geometry in the workspace.
+fn equation_value(eq: Equation, ws: &Workspace, k: usize) -> f64 {
+    let d = ws.origin_child[k] - ws.origin_parent[k];
+    match eq {
+        Equation::Point(i) => d[i],
+        Equation::AxisPoint(a) => axis(&ws.frame_parent[k], a).dot(&d),
+        Equation::Dot(a, b) => axis(&ws.frame_parent[k], a).dot(&axis(&ws.frame_child[k], b)),
+    }
+}
+
+/// Forward kinematics and the residual `Phi` of every cut equation, into `ws.residual`.
+pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
+    forward(model, design, ws);
+    for c in &model.cuts {
+        for (e, eq) in c.equations.iter().enumerate() {
+            ws.residual[c.row + e] = equation_value(*eq, ws, c.joint);
+        }
+    }
+}
+
+/// A first-order variation of the geometry of one cut joint: how its two points move and how its
+/// two joint frames rotate (global vectors).
+#[derive(Clone, Copy, Default)]
+struct Variation {
+    d_parent_point: Vector3<f64>,
+    rot_parent_frame: Vector3<f64>,
+    d_child_point: Vector3<f64>,
+    rot_child_frame: Vector3<f64>,
+}
+
+/// The linearised cut equation: the row of the Cartesian constraint Jacobian applied to a
+/// variation.
+fn equation_variation(eq: Equation, ws: &Workspace, k: usize, v: &Variation) -> f64 {
+    let dd = v.d_child_point - v.d_parent_point;
+    match eq {
+        Equation::Point(i) => dd[i],
+        Equation::AxisPoint(a) => {
+            let u = axis(&ws.frame_parent[k], a);
+            let d = ws.origin_child[k] - ws.origin_parent[k];
+            v.rot_parent_frame.cross(&u).dot(&d) + u.dot(&dd)
+        }
+        Equation::Dot(a, b) => {
+            let u = axis(&ws.frame_parent[k], a);
+            let w = axis(&ws.frame_child[k], b);
+            v.rot_parent_frame.cross(&u).dot(&w) + u.dot(&v.rot_child_frame.cross(&w))
+        }
+    }
+}
+
+/// The state variation `dz~ = (v, omega)` that a unit change of a tree joint's unknown gives the
+/// bodies beyond it: a column of B (Eq. 35), M (Eq. 36) or N (Eq. 37).
+fn tree_column(model: &Mechanism, design: &Design, ws: &Workspace, u: &Unknown) -> (Vector3<f64>, Vector3<f64>) {
+    let k = u.joint;
+    let j = &model.joints[k];
+    let l = u.component;
+    let rotation_about = |point: Vector3<f64>, axis: Vector3<f64>| (point.cross(&axis), axis);
+    match u.field {
+        Field::Q => {
+            let mut motions = [Motion::Translation(Vector3::zeros()); 3];
+            j.kind.motions(model.q_of(design, k), &mut motions);
+            match motions[l] {
+                Motion::Rotation(a) => rotation_about(ws.origin_child[k], ws.frame_parent[k] * a),
+                Motion::Translation(a) => (ws.frame_parent[k] * a, Vector3::zeros()),
+            }
+        }
+        Field::SParent => (ws.body_rot[j.parent].column(l).into_owned(), Vector3::zeros()),
+        Field::SChild => (-ws.body_rot[j.child].column(l).into_owned(), Vector3::zeros()),
+        Field::FrameParent => {
+            rotation_about(ws.origin_parent[k], ws.body_rot[j.parent].column(l).into_owned())
+        }
+        Field::FrameChild => {
+            rotation_about(ws.origin_child[k], -ws.body_rot[j.child].column(l).into_owned())
+        }
+    }
+}
+
+/// The joint-space Jacobian of every cut equation with respect to `unknowns`, into
+/// `ws.jacobian` (rows: cut equations in order; columns: unknowns in order). Expects
+/// [`residual`] (or [`forward`]) to have run on the same design.
+pub fn jacobian(model: &Mechanism, design: &Design, ws: &mut Workspace, unknowns: &[Unknown]) {
+    if ws.jacobian.ncols() != unknowns.len() || ws.jacobian.nrows() != model.nrows {
+        ws.jacobian = DMatrix::zeros(model.nrows, unknowns.len());
+    } else {
+        ws.jacobian.fill(0.0);
+    }
+    for (col, u) in unknowns.iter().enumerate() {
+        let joint = &model.joints[u.joint];
+        if joint.cut {
+            // A design parameter of the cut joint itself: Phi_s and Phi_xi of Eqs. 20-21.
+            let c = &model.cuts[model.cut_index(u.joint)];
+            let l = u.component;
+            let (aa, ab) = (ws.body_rot[joint.parent], ws.body_rot[joint.child]);
+            let mut v = Variation::default();
+            match u.field {
+                Field::SParent => v.d_parent_point = aa.column(l).into_owned(),
+                Field::SChild => v.d_child_point = ab.column(l).into_owned(),
+                Field::FrameParent => v.rot_parent_frame = aa.column(l).into_owned(),
+                Field::FrameChild => v.rot_child_frame = ab.column(l).into_owned(),
+                Field::Q => unreachable!("cut joints have no coordinates"),
+            }
+            for (e, eq) in c.equations.iter().enumerate() {
+                ws.jacobian[(c.row + e, col)] = equation_variation(*eq, ws, c.joint, &v);
+            }
+            continue;
+        }
+        if model.effects[u.joint].is_empty() {
+            continue;
+        }
+        let (lin, ang) = tree_column(model, design, ws, u);
+        for &(ci, side) in &model.effects[u.joint] {
+            let c = &model.cuts[ci];
+            let k = c.joint;
+            let mut v = Variation::default();
+            match side {
+                Side::Parent => {
+                    v.d_parent_point = lin + ang.cross(&ws.origin_parent[k]);
+                    v.rot_parent_frame = ang;
+                }
+                Side::Child => {
+                    v.d_child_point = lin + ang.cross(&ws.origin_child[k]);
+                    v.rot_child_frame = ang;
+                }
+            }
+            for (e, eq) in c.equations.iter().enumerate() {
+                ws.jacobian[(c.row + e, col)] = equation_variation(*eq, ws, k, &v);
+            }
+        }
+    }
+}

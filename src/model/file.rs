@@ -1,0 +1,94 @@
+//! The mechanism file (YAML): the schema other tools read and write, and its conversion into a
+//! validated [`Mechanism`](super::Mechanism).
+
+use serde::{Deserialize, Serialize};
+
+/// The file as written. Unknown keys are refused so that a misspelt key is not silently ignored.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MechanismFile {
+    pub name: String,
+    /// The base body; its frame is the global frame.
+    pub ground: String,
+    pub bodies: Vec<String>,
+    pub joints: Vec<JointFile>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JointFile {
+    pub name: String,
+    /// fixed | revolute | prismatic | cylindrical | universal | spherical
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Body i.
+    pub parent: String,
+    /// Body j.
+    pub child: String,
+    /// s'_ij: the joint origin on the parent, in the parent body frame (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub s_parent: Option<Vec<f64>>,
+    /// s'_ji: the joint origin on the child, in the child body frame (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub s_child: Option<Vec<f64>>,
+    /// C_ij: 3x3 rows or 4 Euler parameters (default identity).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_parent: Option<Frame>,
+    /// C_ji: 3x3 rows or 4 Euler parameters (default identity).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_child: Option<Frame>,
+    /// Initial estimates of the joint coordinates, radians / lengths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q: Option<Vec<f64>>,
+    /// Initial estimates with the angles in degrees (lengths as they are).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_deg: Option<Vec<f64>>,
+    /// Cut this joint to open its loop.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cut: bool,
+    /// Names of the coordinates in sensor_msgs/JointState (default: the joint name for one
+    /// coordinate, `<joint>_1`, `<joint>_2`, ... for more).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coordinate_names: Option<Vec<String>>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum Frame {
+    Matrix(Vec<Vec<f64>>),
+    Euler(Vec<f64>),
+}
+
+impl Frame {
+    /// The entries as a flat list: 9 row-major entries or 4 Euler parameters.
+    pub fn values(&self) -> Result<Vec<f64>, String> {
+        match self {
+            Frame::Euler(v) => Ok(v.clone()),
+            Frame::Matrix(rows) => {
+                if rows.len() != 3 || rows.iter().any(|r| r.len() != 3) {
+                    return Err("a frame matrix must have 3 rows of 3 entries".into());
+                }
+                Ok(rows.iter().flatten().copied().collect())
+            }
+        }
+    }
+}
+
+/// Largest mechanism file accepted, in bytes.
+pub const MAX_FILE_BYTES: usize = 64 << 20;
+
+pub fn parse(text: &str) -> Result<MechanismFile, String> {
+    if text.len() > MAX_FILE_BYTES {
+        return Err(format!("file is larger than {MAX_FILE_BYTES} bytes"));
+    }
+    serde_saphyr::from_str(text).map_err(|e| one_line(&e.to_string()))
+}
+
+pub fn to_yaml(file: &MechanismFile) -> Result<String, String> {
+    serde_saphyr::to_string(file).map_err(|e| one_line(&e.to_string()))
+}
+
+/// Error messages end up on one stderr line or one ROS string.
+pub fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}

@@ -1,0 +1,200 @@
+//! Joint kinds: a closed set, each knowing its coordinates, its relative motion and the
+//! equations it imposes when it is cut.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::rotation::{rot_x, rot_y, rot_z};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointKind {
+    Fixed,
+    Revolute,
+    Prismatic,
+    Cylindrical,
+    Universal,
+    Spherical,
+}
+
+/// One motion of a tree joint, in the parent-side joint frame.
+#[derive(Clone, Copy, Debug)]
+pub enum Motion {
+    /// Rotation about this unit axis, through the child-side joint origin.
+    Rotation(Vector3<f64>),
+    /// Translation along this unit axis.
+    Translation(Vector3<f64>),
+}
+
+/// A unit axis of a joint frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Axis {
+    X = 0,
+    Y = 1,
+    Z = 2,
+}
+
+/// One scalar equation of a cut joint between parent body a and child body b, with
+/// `d = P_b - P_a`, `P = r + A s'`, `u` an axis of the parent-side joint frame `A_a C_ab` and `v`
+/// an axis of the child-side joint frame `A_b C_ba`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Equation {
+    /// `d[k]` (the spherical constraint of Eq. 1, one component).
+    Point(usize),
+    /// `u . d`: the child point stays on the line or plane of the parent frame.
+    AxisPoint(Axis),
+    /// `u . v = 0`: two frame axes stay perpendicular.
+    Dot(Axis, Axis),
+}
+
+impl JointKind {
+    pub const ALL: [JointKind; 6] = [
+        JointKind::Fixed,
+        JointKind::Revolute,
+        JointKind::Prismatic,
+        JointKind::Cylindrical,
+        JointKind::Universal,
+        JointKind::Spherical,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            JointKind::Fixed => "fixed",
+            JointKind::Revolute => "revolute",
+            JointKind::Prismatic => "prismatic",
+            JointKind::Cylindrical => "cylindrical",
+            JointKind::Universal => "universal",
+            JointKind::Spherical => "spherical",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<JointKind> {
+        JointKind::ALL.into_iter().find(|k| k.name() == s)
+    }
+
+    /// Number of relative coordinates when the joint is in the tree.
+    pub fn nq(self) -> usize {
+        match self {
+            JointKind::Fixed => 0,
+            JointKind::Revolute | JointKind::Prismatic => 1,
+            JointKind::Cylindrical | JointKind::Universal => 2,
+            JointKind::Spherical => 3,
+        }
+    }
+
+    /// Whether coordinate `k` is an angle (radians) rather than a length.
+    pub fn is_angle(self, k: usize) -> bool {
+        !matches!((self, k), (JointKind::Prismatic, 0) | (JointKind::Cylindrical, 1))
+    }
+
+    /// How much the automatic cut choice prefers cutting this kind (higher: cut first). Cutting
+    /// a joint with many coordinates leaves few cut equations (the paper's reason for cutting
+    /// the spherical joint).
+    pub fn cut_preference(self) -> u8 {
+        match self {
+            JointKind::Spherical => 5,
+            JointKind::Universal => 4,
+            JointKind::Revolute => 3,
+            JointKind::Cylindrical => 2,
+            JointKind::Prismatic => 1,
+            JointKind::Fixed => 0,
+        }
+    }
+
+    /// Relative rotation `A''(q)` and translation `d''(q)` in the parent-side joint frame.
+    pub fn relative_pose(self, q: &[f64]) -> (Matrix3<f64>, Vector3<f64>) {
+        match self {
+            JointKind::Fixed => (Matrix3::identity(), Vector3::zeros()),
+            JointKind::Revolute => (rot_z(q[0]), Vector3::zeros()),
+            JointKind::Prismatic => (Matrix3::identity(), Vector3::new(0.0, 0.0, q[0])),
+            JointKind::Cylindrical => (rot_z(q[0]), Vector3::new(0.0, 0.0, q[1])),
+            JointKind::Universal => (rot_z(q[0]) * rot_y(q[1]), Vector3::zeros()),
+            JointKind::Spherical => (rot_z(q[0]) * rot_y(q[1]) * rot_x(q[2]), Vector3::zeros()),
+        }
+    }
+
+    /// The motion of each coordinate at `q`, in the parent-side joint frame (the columns of
+    /// `H_j` and `dd/dq` of Eqs. 27 and 35).
+    pub fn motions(self, q: &[f64], out: &mut [Motion; 3]) -> usize {
+        let z = Vector3::z();
+        match self {
+            JointKind::Fixed => 0,
+            JointKind::Revolute => {
+                out[0] = Motion::Rotation(z);
+                1
+            }
+            JointKind::Prismatic => {
+                out[0] = Motion::Translation(z);
+                1
+            }
+            JointKind::Cylindrical => {
+                out[0] = Motion::Rotation(z);
+                out[1] = Motion::Translation(z);
+                2
+            }
+            JointKind::Universal => {
+                out[0] = Motion::Rotation(z);
+                out[1] = Motion::Rotation(rot_z(q[0]) * Vector3::y());
+                2
+            }
+            JointKind::Spherical => {
+                let rz = rot_z(q[0]);
+                out[0] = Motion::Rotation(z);
+                out[1] = Motion::Rotation(rz * Vector3::y());
+                out[2] = Motion::Rotation(rz * rot_y(q[1]) * Vector3::x());
+                3
+            }
+        }
+    }
+
+    /// The equations this joint imposes when it is cut.
+    pub fn cut_equations(self) -> &'static [Equation] {
+        use Axis::*;
+        use Equation::*;
+        match self {
+            JointKind::Spherical => &[Point(0), Point(1), Point(2)],
+            JointKind::Universal => &[Point(0), Point(1), Point(2), Dot(Z, Y)],
+            JointKind::Revolute => &[Point(0), Point(1), Point(2), Dot(X, Z), Dot(Y, Z)],
+            JointKind::Cylindrical => &[AxisPoint(X), AxisPoint(Y), Dot(X, Z), Dot(Y, Z)],
+            JointKind::Prismatic => {
+                &[AxisPoint(X), AxisPoint(Y), Dot(X, Z), Dot(Y, Z), Dot(X, Y)]
+            }
+            JointKind::Fixed => &[Point(0), Point(1), Point(2), Dot(X, Z), Dot(Y, Z), Dot(X, Y)],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The motions are the derivatives of the relative pose: checked by finite differences.
+    #[test]
+    fn motions_are_derivatives_of_relative_pose() {
+        let q = [0.4, -0.7, 1.1];
+        let h = 1e-7;
+        for kind in JointKind::ALL {
+            let n = kind.nq();
+            let mut m = [Motion::Translation(Vector3::zeros()); 3];
+            assert_eq!(kind.motions(&q[..n], &mut m), n);
+            let (a0, d0) = kind.relative_pose(&q[..n]);
+            for k in 0..n {
+                let mut qp = q;
+                qp[k] += h;
+                let (a1, d1) = kind.relative_pose(&qp[..n]);
+                let w = crate::rotation::log(&(a1 * a0.transpose())) / h;
+                let dd = (d1 - d0) / h;
+                match m[k] {
+                    Motion::Rotation(axis) => {
+                        assert!((w - axis).norm() < 1e-6, "{kind:?} q{k}");
+                        assert!(dd.norm() < 1e-6);
+                    }
+                    Motion::Translation(axis) => {
+                        assert!(w.norm() < 1e-6);
+                        assert!((dd - axis).norm() < 1e-6, "{kind:?} q{k}");
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! The mechanism model: validated once, immutable afterwards. Topology (bodies, joints, spanning
+//! tree, cut joints and their loops) lives in [`Mechanism`]; the values a design change may move
+//! (joint coordinates, attachment vectors, joint frames) live in a [`Design`], a plain value that
+//! is cloned for every transaction.
+
+mod build;
+pub mod file;
+pub mod joint;
+
+pub use build::{MAX_BODIES, MAX_JOINTS};
+pub use file::{Frame, JointFile, MechanismFile};
+pub use joint::{Axis, Equation, JointKind, Motion};
+
+use nalgebra::{Matrix3, Vector3};
+
+/// Which side of a cut joint a tree joint moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// The cut joint's parent body (i).
+    Parent,
+    /// The cut joint's child body (j).
+    Child,
+}
+
+#[derive(Clone, Debug)]
+pub struct Joint {
+    pub name: String,
+    pub kind: JointKind,
+    pub parent: usize,
+    pub child: usize,
+    /// Cut (marked in the file or chosen automatically): closes a loop with constraint equations.
+    pub cut: bool,
+    /// Cut chosen automatically (not marked in the file).
+    pub auto_cut: bool,
+    /// Offset of this joint's coordinates in [`Design::q`] (tree joints; cut joints have none).
+    pub q_offset: usize,
+    /// Names of the coordinates in sensor_msgs/JointState.
+    pub coordinate_names: Vec<String>,
+}
+
+impl Joint {
+    /// Number of coordinates in the design (0 for cut joints).
+    pub fn nq(&self) -> usize {
+        if self.cut { 0 } else { self.kind.nq() }
+    }
+}
+
+/// A cut joint and its loop (Fig. 3 of the paper).
+#[derive(Clone, Debug)]
+pub struct Cut {
+    pub joint: usize,
+    /// First row of this cut's equations in the residual.
+    pub row: usize,
+    pub equations: &'static [Equation],
+    /// The junction body: the last body common to the chains to the two cut bodies.
+    pub junction: usize,
+    /// Tree joints from the junction to the cut joint's parent body.
+    pub parent_chain: Vec<usize>,
+    /// Tree joints from the junction to the cut joint's child body.
+    pub child_chain: Vec<usize>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Mechanism {
+    pub name: String,
+    pub bodies: Vec<String>,
+    pub ground: usize,
+    pub joints: Vec<Joint>,
+    /// Tree joints in an order in which every joint comes after the joint of its parent body.
+    pub tree: Vec<usize>,
+    /// For each body, the tree joint whose child it is (none for the ground).
+    pub body_joint: Vec<Option<usize>>,
+    pub cuts: Vec<Cut>,
+    /// For each joint, its index in `cuts` if it is cut.
+    pub cut_of_joint: Vec<Option<usize>>,
+    /// For each joint, the cuts whose bodies it moves on one side only, and which side.
+    pub effects: Vec<Vec<(usize, Side)>>,
+    /// Number of joint coordinates.
+    pub nq: usize,
+    /// Number of constraint equations.
+    pub nrows: usize,
+    /// The design as the file gives it (estimates, not yet assembled).
+    pub nominal: Design,
+    /// Things the user should know about the file (projected matrices, automatic cuts).
+    pub warnings: Vec<String>,
+    /// The file it was built from, for writing designs back in the same schema.
+    pub source: MechanismFile,
+}
+
+/// The values a design change may move.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Design {
+    /// Joint coordinates of the tree joints (radians, lengths), at [`Joint::q_offset`].
+    pub q: Vec<f64>,
+    pub joints: Vec<JointParams>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointParams {
+    /// s'_ij in the parent body frame.
+    pub s_parent: Vector3<f64>,
+    /// s'_ji in the child body frame.
+    pub s_child: Vector3<f64>,
+    /// C_ij: parent-side joint frame in the parent body frame.
+    pub frame_parent: Matrix3<f64>,
+    /// C_ji: child-side joint frame in the child body frame.
+    pub frame_child: Matrix3<f64>,
+}
+
+impl Mechanism {
+    pub fn from_yaml(text: &str) -> crate::Result<Mechanism> {
+        let file = file::parse(text).map_err(crate::Error::Parse)?;
+        Mechanism::from_file(file)
+    }
+
+    pub fn from_file(file: MechanismFile) -> crate::Result<Mechanism> {
+        build::build(file).map_err(crate::Error::Model)
+    }
+
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
+    /// Index in `cuts` of a cut joint. Panics if the joint is not cut.
+    pub fn cut_index(&self, joint: usize) -> usize {
+        self.cut_of_joint[joint].expect("joint is cut")
+    }
+
+    pub fn q_of<'a>(&self, design: &'a Design, joint: usize) -> &'a [f64] {
+        let j = &self.joints[joint];
+        &design.q[j.q_offset..j.q_offset + j.nq()]
+    }
+
+    /// The design written back in the file's schema (q in radians, frames as Euler parameters).
+    pub fn to_file(&self, design: &Design) -> MechanismFile {
+        let mut f = self.source.clone();
+        for (jf, (j, p)) in f.joints.iter_mut().zip(self.joints.iter().zip(&design.joints)) {
+            jf.s_parent = Some(p.s_parent.iter().copied().collect());
+            jf.s_child = Some(p.s_child.iter().copied().collect());
+            jf.frame_parent = Some(Frame::Euler(crate::rotation::euler_from_matrix(&p.frame_parent).to_vec()));
+            jf.frame_child = Some(Frame::Euler(crate::rotation::euler_from_matrix(&p.frame_child).to_vec()));
+            jf.q_deg = None;
+            jf.q = (!j.cut).then(|| design.q[j.q_offset..j.q_offset + j.nq()].to_vec());
+            jf.cut = j.cut;
+        }
+        f
+    }
+}

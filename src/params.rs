@@ -1,0 +1,267 @@
+//! Design parameters by name (`U12.s_parent`, `R41.q`), the free unknowns of a solve (the paper's
+//! "methods" q, s, p, or single parameters), design changes, and the updates that move a design
+//! along a step while keeping every joint frame a rotation.
+
+use std::fmt;
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::model::{Design, Mechanism};
+use crate::rotation::{exp, log, rotation_from_values};
+use crate::{Error, Result};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Field {
+    /// Joint coordinates (tree joints).
+    Q,
+    /// s'_ij, the attachment on the parent.
+    SParent,
+    /// s'_ji, the attachment on the child.
+    SChild,
+    /// C_ij, varied as a virtual rotation in the parent body frame (Eq. 7).
+    FrameParent,
+    /// C_ji, varied as a virtual rotation in the child body frame.
+    FrameChild,
+}
+
+impl Field {
+    pub const ALL: [Field; 5] = [Field::Q, Field::SParent, Field::SChild, Field::FrameParent, Field::FrameChild];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Field::Q => "q",
+            Field::SParent => "s_parent",
+            Field::SChild => "s_child",
+            Field::FrameParent => "frame_parent",
+            Field::FrameChild => "frame_child",
+        }
+    }
+}
+
+/// One named design parameter: a field of a joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Param {
+    pub joint: usize,
+    pub field: Field,
+}
+
+impl Param {
+    /// Parses `JOINT.FIELD`.
+    pub fn parse(model: &Mechanism, s: &str) -> Result<Param> {
+        let (joint, field) = s
+            .rsplit_once('.')
+            .ok_or_else(|| Error::Request(format!("'{s}' is not JOINT.FIELD")))?;
+        let j = model
+            .joint_index(joint)
+            .ok_or_else(|| Error::Request(format!("unknown joint '{joint}' in '{s}'")))?;
+        let field = Field::ALL.into_iter().find(|f| f.name() == field).ok_or_else(|| {
+            Error::Request(format!(
+                "unknown field '{field}' in '{s}' (q, s_parent, s_child, frame_parent or frame_child)"
+            ))
+        })?;
+        if field == Field::Q && model.joints[j].nq() == 0 {
+            let why = if model.joints[j].cut { "is cut" } else { "is fixed" };
+            return Err(Error::Request(format!("joint {joint} {why} and has no coordinates")));
+        }
+        Ok(Param { joint: j, field })
+    }
+
+    /// Number of scalar unknowns the parameter contributes.
+    pub fn dim(self, model: &Mechanism) -> usize {
+        match self.field {
+            Field::Q => model.joints[self.joint].nq(),
+            _ => 3,
+        }
+    }
+
+    pub fn display<'a>(self, model: &'a Mechanism) -> ParamName<'a> {
+        ParamName(model, self)
+    }
+}
+
+pub struct ParamName<'a>(&'a Mechanism, Param);
+impl fmt::Display for ParamName<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}.{}", self.0.joints[self.1.joint].name, self.1.field.name())
+    }
+}
+
+/// One scalar unknown of a solve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Unknown {
+    pub joint: usize,
+    pub field: Field,
+    pub component: usize,
+}
+
+/// The groups of the free list.
+pub fn group(model: &Mechanism, name: &str) -> Option<Vec<Param>> {
+    let js = 0..model.joints.len();
+    let p = |joint, field| Param { joint, field };
+    match name {
+        "q" => Some(js.filter(|&j| model.joints[j].nq() > 0).map(|j| p(j, Field::Q)).collect()),
+        "s" => Some(
+            js.clone()
+                .map(|j| p(j, Field::SParent))
+                .chain(js.filter(|&j| model.joints[j].cut).map(|j| p(j, Field::SChild)))
+                .collect(),
+        ),
+        "p" => Some(
+            js.clone()
+                .map(|j| p(j, Field::FrameParent))
+                .chain(js.filter(|&j| model.joints[j].cut).map(|j| p(j, Field::FrameChild)))
+                .collect(),
+        ),
+        _ => None,
+    }
+}
+
+/// The free parameters of a solve from a list of groups (`q`, `s`, `p`) and names, in order and
+/// without repeats. Parameters in `held` (those a request just set) are left out of the groups;
+/// naming one explicitly frees it. An empty list means `q`.
+pub fn free_params(model: &Mechanism, list: &[String], held: &[Param]) -> Result<Vec<Param>> {
+    let default = ["q".to_string()];
+    let list = if list.iter().all(|s| s.trim().is_empty()) { &default[..] } else { list };
+    let mut out: Vec<Param> = Vec::new();
+    for item in list {
+        let item = item.trim();
+        if item.is_empty() {
+            continue;
+        }
+        let params = match group(model, item) {
+            Some(g) => g.into_iter().filter(|p| !held.contains(p)).collect(),
+            None => vec![Param::parse(model, item)?],
+        };
+        for p in params {
+            if !out.contains(&p) {
+                out.push(p);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The scalar unknowns of a list of parameters.
+pub fn unknowns(model: &Mechanism, params: &[Param]) -> Vec<Unknown> {
+    params
+        .iter()
+        .flat_map(|p| (0..p.dim(model)).map(move |component| Unknown { joint: p.joint, field: p.field, component }))
+        .collect()
+}
+
+/// A value for a parameter.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Q(Vec<f64>),
+    Vector(Vector3<f64>),
+    Frame(Matrix3<f64>),
+}
+
+/// A design change: set one parameter.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Change {
+    pub param: Param,
+    pub value: Value,
+}
+
+impl Change {
+    /// Parses a change of `parameter` (`JOINT.FIELD`) to `values`: one per coordinate for q
+    /// (radians, lengths), 3 for vectors, 4 Euler parameters or 9 row-major entries for frames.
+    /// Returns a warning when a near-rotation was projected.
+    pub fn parse(model: &Mechanism, parameter: &str, values: &[f64]) -> Result<(Change, Option<String>)> {
+        let param = Param::parse(model, parameter)?;
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Request(format!("{parameter}: values must be finite")));
+        }
+        let mut warning = None;
+        let value = match param.field {
+            Field::Q => {
+                let n = param.dim(model);
+                if values.len() != n {
+                    return Err(Error::Request(format!("{parameter}: needs {n} values, {} given", values.len())));
+                }
+                Value::Q(values.to_vec())
+            }
+            Field::SParent | Field::SChild => {
+                if values.len() != 3 {
+                    return Err(Error::Request(format!("{parameter}: needs 3 values, {} given", values.len())));
+                }
+                Value::Vector(Vector3::new(values[0], values[1], values[2]))
+            }
+            Field::FrameParent | Field::FrameChild => {
+                let (r, w) = rotation_from_values(values).map_err(|e| Error::Request(format!("{parameter}: {e}")))?;
+                warning = w.map(|w| format!("{parameter}: {w}"));
+                Value::Frame(r)
+            }
+        };
+        Ok((Change { param, value }, warning))
+    }
+}
+
+/// The current value of a parameter.
+pub fn get(model: &Mechanism, design: &Design, p: Param) -> Value {
+    let jp = &design.joints[p.joint];
+    match p.field {
+        Field::Q => Value::Q(model.q_of(design, p.joint).to_vec()),
+        Field::SParent => Value::Vector(jp.s_parent),
+        Field::SChild => Value::Vector(jp.s_child),
+        Field::FrameParent => Value::Frame(jp.frame_parent),
+        Field::FrameChild => Value::Frame(jp.frame_child),
+    }
+}
+
+/// Sets a parameter. The value must be of the parameter's kind (as [`Change::parse`] makes it).
+pub fn set(model: &Mechanism, design: &mut Design, p: Param, value: &Value) {
+    let jp = &mut design.joints[p.joint];
+    match (p.field, value) {
+        (Field::Q, Value::Q(q)) => {
+            let off = model.joints[p.joint].q_offset;
+            design.q[off..off + q.len()].copy_from_slice(q);
+        }
+        (Field::SParent, Value::Vector(v)) => jp.s_parent = *v,
+        (Field::SChild, Value::Vector(v)) => jp.s_child = *v,
+        (Field::FrameParent, Value::Frame(m)) => jp.frame_parent = *m,
+        (Field::FrameChild, Value::Frame(m)) => jp.frame_child = *m,
+        _ => panic!("value of the wrong kind for {:?}", p.field),
+    }
+}
+
+/// The value a fraction `t` of the way from `a` to `b`: linear for coordinates and vectors, along
+/// the geodesic for frames.
+pub fn interpolate(a: &Value, b: &Value, t: f64) -> Value {
+    match (a, b) {
+        (Value::Q(a), Value::Q(b)) => Value::Q(a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect()),
+        (Value::Vector(a), Value::Vector(b)) => Value::Vector(a + (b - a) * t),
+        (Value::Frame(a), Value::Frame(b)) => Value::Frame(exp(&(log(&(b * a.transpose())) * t)) * a),
+        _ => panic!("interpolating values of different kinds"),
+    }
+}
+
+/// Moves the design by `step` (one entry per unknown, in order): coordinates and vectors add,
+/// frames turn by the rotation vector of their three components (`C <- exp(dxi) C`).
+pub fn apply_step(model: &Mechanism, design: &mut Design, unknowns: &[Unknown], step: &[f64]) {
+    let mut i = 0;
+    while i < unknowns.len() {
+        let u = unknowns[i];
+        let jp = &mut design.joints[u.joint];
+        match u.field {
+            Field::Q => design.q[model.joints[u.joint].q_offset + u.component] += step[i],
+            Field::SParent => jp.s_parent[u.component] += step[i],
+            Field::SChild => jp.s_child[u.component] += step[i],
+            Field::FrameParent | Field::FrameChild => {
+                // The three components of one frame are consecutive (see `unknowns`).
+                let mut w = Vector3::zeros();
+                let mut n = 0;
+                while i + n < unknowns.len() && unknowns[i + n].joint == u.joint && unknowns[i + n].field == u.field {
+                    w[unknowns[i + n].component] = step[i + n];
+                    n += 1;
+                }
+                let m = if u.field == Field::FrameParent { &mut jp.frame_parent } else { &mut jp.frame_child };
+                *m = exp(&w) * *m;
+                i += n;
+                continue;
+            }
+        }
+        i += 1;
+    }
+}
