@@ -8,8 +8,11 @@
 //!   tree joint adds the same `dz~` to every body beyond it, which is what makes the Jacobian
 //!   recursive: its columns are `B_k dq_k` (joint coordinates, Eq. 35), `M dq` (attachment vectors,
 //!   Eq. 36) and `N dxi` (joint-frame virtual rotations, Eq. 37), mapped to the cut equations by the
-//!   Cartesian constraint Jacobian of the cut joint (Eqs. 42-44); variations in both chains of a loop
-//!   (above the junction body) cancel and are never formed.
+//!   Cartesian constraint Jacobian of the cut joint (Eqs. 42-44). Variations common to both chains
+//!   of a loop (between the ground and the junction body) cancel in the paper's Eq. 42 because
+//!   `Phi_zi + Phi_zj = 0` there; that holds for the orientation equations everywhere but for the
+//!   point equations only at closure (a common rotation turns `d = P_j - P_i`), so those columns
+//!   are formed for the point equations, and Newton keeps its exact Jacobian away from closure.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -206,6 +209,12 @@ pub fn jacobian(model: &Mechanism, design: &Design, ws: &mut Workspace, unknowns
                     v.rot_parent_frame = ang;
                 }
                 Side::Child => {
+                    v.d_child_point = lin + ang.cross(&ws.origin_child[k]);
+                    v.rot_child_frame = ang;
+                }
+                Side::Both => {
+                    v.d_parent_point = lin + ang.cross(&ws.origin_parent[k]);
+                    v.rot_parent_frame = ang;
                     v.d_child_point = lin + ang.cross(&ws.origin_child[k]);
                     v.rot_child_frame = ang;
                 }

@@ -11,7 +11,9 @@
 pub mod error;
 pub mod kinematics;
 pub mod model;
+pub mod paper;
 pub mod params;
+pub mod report;
 pub mod rotation;
 pub mod solver;
 

@@ -265,3 +265,38 @@ pub fn apply_step(model: &Mechanism, design: &mut Design, unknowns: &[Unknown], 
         i += 1;
     }
 }
+
+/// Most design changes one request may carry.
+pub const MAX_CHANGES: usize = 1024;
+
+/// A validated request: the changes and the free parameters they leave.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Request {
+    pub changes: Vec<Change>,
+    pub free: Vec<Param>,
+    /// Near-rotations projected and the like.
+    pub warnings: Vec<String>,
+}
+
+impl Request {
+    /// Validates `(parameter, values)` pairs and a free list. Setting one parameter twice is an
+    /// error; the changed parameters are held fixed unless the free list names them.
+    pub fn parse(model: &Mechanism, changes: &[(String, Vec<f64>)], free: &[String]) -> Result<Request> {
+        if changes.len() > MAX_CHANGES || free.len() > MAX_CHANGES {
+            return Err(Error::Request(format!("at most {MAX_CHANGES} changes and free entries per request")));
+        }
+        let mut out = Vec::with_capacity(changes.len());
+        let mut warnings = Vec::new();
+        for (name, values) in changes {
+            let (c, w) = Change::parse(model, name, values)?;
+            if out.iter().any(|o: &Change| o.param == c.param) {
+                return Err(Error::Request(format!("{name} is set twice")));
+            }
+            warnings.extend(w);
+            out.push(c);
+        }
+        let held: Vec<Param> = out.iter().map(|c| c.param).collect();
+        let free = free_params(model, free, &held)?;
+        Ok(Request { changes: out, free, warnings })
+    }
+}

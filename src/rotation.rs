@@ -18,8 +18,15 @@ pub fn exp(w: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// Rotation vector of a rotation matrix (inverse of [`exp`], angle in [0, pi]).
+/// Accurate for small angles too (through the quaternion and atan2, not acos of the trace).
 pub fn log(r: &Matrix3<f64>) -> Vector3<f64> {
-    Rotation3::from_matrix_unchecked(*r).scaled_axis()
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    let (w, v) = if q.w < 0.0 { (-q.w, -q.imag()) } else { (q.w, q.imag()) };
+    let s = v.norm();
+    if s < 1e-300 {
+        return v * 2.0;
+    }
+    v * (2.0 * s.atan2(w) / s)
 }
 
 /// Rotation about z, y and x (the joint motions `Rz(q)`, `Ry(q)`, `Rx(q)`).

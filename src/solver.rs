@@ -47,6 +47,9 @@ impl Default for SolveOptions {
     }
 }
 
+/// Largest iteration cap a caller may ask for.
+pub const MAX_ITERATIONS: usize = 100_000;
+
 /// Newton steps one continuation stage may take before it counts as failed.
 const STAGE_ITERATIONS: usize = 8;
 /// The smallest continuation increment tried before giving up.

@@ -239,6 +239,14 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         for &t in &chain_b {
             effects[t].push((c, Side::Child));
         }
+        let equations_have_points = j.kind.cut_equations().iter().any(|e| matches!(e, super::Equation::Point(_)));
+        let mut above = a;
+        while let Some(t) = body_joint[above] {
+            if equations_have_points {
+                effects[t].push((c, Side::Both));
+            }
+            above = joints[t].parent;
+        }
         let equations = j.kind.cut_equations();
         cuts.push(Cut {
             joint: k,

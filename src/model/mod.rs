@@ -20,6 +20,9 @@ pub enum Side {
     Parent,
     /// The cut joint's child body (j).
     Child,
+    /// Both (a tree joint between the ground and the junction body). Only the point equations
+    /// feel it, and only away from closure: a common rigid motion turns `d = P_j - P_i`.
+    Both,
 }
 
 #[derive(Clone, Debug)]
@@ -73,7 +76,7 @@ pub struct Mechanism {
     pub cuts: Vec<Cut>,
     /// For each joint, its index in `cuts` if it is cut.
     pub cut_of_joint: Vec<Option<usize>>,
-    /// For each joint, the cuts whose bodies it moves on one side only, and which side.
+    /// For each tree joint, the cuts whose bodies it moves, and which side.
     pub effects: Vec<Vec<(usize, Side)>>,
     /// Number of joint coordinates.
     pub nq: usize,

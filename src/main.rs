@@ -1,0 +1,158 @@
+//! The `reassembly` command: `solve` (offline, JSON out), `paper` (the paper's tables), `node`
+//! (the ROS 2 node). Errors print once, as one `error: ...` line, with exit status 2.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use reassembly::params::Request;
+use reassembly::{report, solver, Mechanism, SolveOptions, Workspace};
+
+#[derive(Parser)]
+#[command(name = "reassembly", version, about = "Re-assembles closed-loop mechanisms after a design change")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Assemble the mechanism, apply design changes and re-assemble it.
+    Solve(SolveArgs),
+    /// Print the paper's Tables 2 and 3 beside this solver's values.
+    Paper,
+}
+
+#[derive(clap::Args)]
+struct SolveArgs {
+    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// A design change JOINT.FIELD=v1,v2,... (FIELD: q, s_parent, s_child, frame_parent,
+    /// frame_child; q in radians, frames as 4 Euler parameters or 9 row-major entries).
+    #[arg(long = "set", value_name = "JOINT.FIELD=V,..")]
+    set: Vec<String>,
+    /// Free unknowns: comma-separated groups (q, s, p) and parameter names (default q).
+    #[arg(long, default_value = "q")]
+    free: String,
+    /// epsilon_e: residual norm counted as assembled.
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// epsilon_s: largest last step counted as converged.
+    #[arg(long)]
+    step_tolerance: Option<f64>,
+    /// Newton steps allowed in all.
+    #[arg(long)]
+    max_iterations: Option<usize>,
+    /// Only the plain Newton iteration, no continuation.
+    #[arg(long)]
+    no_continuation: bool,
+    /// One JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
+        .format_timestamp(None)
+        .init();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        Command::Solve(args) => solve(args),
+        Command::Paper => reassembly::paper::print().map(|()| 0),
+    };
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn load(config: Option<&std::path::Path>) -> Result<Mechanism, String> {
+    let text = match config {
+        None => reassembly::SPATIAL_FOURBAR_YAML.to_string(),
+        Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+    };
+    let model = Mechanism::from_yaml(&text).map_err(|e| e.to_string())?;
+    for w in &model.warnings {
+        log::warn!("{w}");
+    }
+    Ok(model)
+}
+
+fn parse_set(s: &str) -> Result<(String, Vec<f64>), String> {
+    let (name, values) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected JOINT.FIELD=v1,v2,..."))?;
+    let values = values
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|_| format!("--set {s}: '{v}' is not a number")))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((name.trim().to_string(), values))
+}
+
+fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
+    let mut o = SolveOptions::default();
+    if let Some(t) = args.tolerance {
+        if !(t > 0.0 && t.is_finite()) {
+            return Err(format!("--tolerance must be a positive number, not {t}"));
+        }
+        o.tolerance = t;
+    }
+    if let Some(t) = args.step_tolerance {
+        if !(t > 0.0 && t.is_finite()) {
+            return Err(format!("--step-tolerance must be a positive number, not {t}"));
+        }
+        o.step_tolerance = t;
+    }
+    if let Some(n) = args.max_iterations {
+        if n == 0 || n > reassembly::solver::MAX_ITERATIONS {
+            return Err(format!("--max-iterations must be from 1 to {}", reassembly::solver::MAX_ITERATIONS));
+        }
+        o.max_iterations = n;
+    }
+    o.continuation = !args.no_continuation;
+    Ok(o)
+}
+
+fn solve(args: SolveArgs) -> Result<u8, String> {
+    let opts = options(&args)?;
+    let model = load(args.config.as_deref())?;
+    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    for w in &request.warnings {
+        log::warn!("{w}");
+    }
+    for j in model.joints.iter().filter(|j| j.auto_cut) {
+        log::info!("joint {} was cut automatically", j.name);
+    }
+    let mut ws = Workspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &opts);
+    let result = if initial.report.converged {
+        solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts)
+    } else {
+        let mut r = initial.clone();
+        r.report.message = format!("initial assembly failed: {}", initial.report.message);
+        r
+    };
+    if args.json {
+        let mut out = report::topology_json(&model);
+        out["free"] = request.free.iter().map(|p| p.display(&model).to_string()).collect();
+        out["warnings"] = model.warnings.iter().chain(&request.warnings).cloned().collect();
+        out["initial_assembly"] = report::section_json(&model, &initial.design, &initial.report);
+        out["result"] = report::section_json(&model, &result.design, &result.report);
+        println!("{out}");
+    } else {
+        print!("initial assembly: {}", report::table(&model, &initial.design, &initial.report));
+        print!("result: {}", report::table(&model, &result.design, &result.report));
+    }
+    Ok(if result.report.converged { 0 } else { 1 })
+}

@@ -1,0 +1,101 @@
+//! Results as JSON (the `reassembly solve --json` contract) and as a table for people.
+
+use serde_json::{json, Map, Value};
+
+use crate::model::{Design, Mechanism};
+use crate::rotation::euler_from_matrix;
+use crate::solver::Report;
+
+/// Every joint's values: `{"R41": {"type": .., "q": [rad], "s_parent": [3], "s_child": [3],
+/// "frame_parent": [e0,e1,e2,e3], "frame_child": [e0,e1,e2,e3], "cut": bool}, ..}`.
+pub fn joints_json(model: &Mechanism, design: &Design) -> Value {
+    let mut joints = Map::new();
+    for (k, j) in model.joints.iter().enumerate() {
+        let p = &design.joints[k];
+        joints.insert(
+            j.name.clone(),
+            json!({
+                "type": j.kind.name(),
+                "cut": j.cut,
+                "q": model.q_of(design, k),
+                "s_parent": p.s_parent.as_slice(),
+                "s_child": p.s_child.as_slice(),
+                "frame_parent": euler_from_matrix(&p.frame_parent),
+                "frame_child": euler_from_matrix(&p.frame_child),
+            }),
+        );
+    }
+    Value::Object(joints)
+}
+
+/// One SECTION of the solve output.
+pub fn section_json(model: &Mechanism, design: &Design, report: &Report) -> Value {
+    let cut_residuals: Map<String, Value> = model
+        .cuts
+        .iter()
+        .zip(&report.cut_residuals)
+        .map(|(c, r)| (model.joints[c.joint].name.clone(), json!(r)))
+        .collect();
+    json!({
+        "converged": report.converged,
+        "iterations": report.iterations,
+        "residual_norm": report.residual_norm,
+        "cut_residuals": cut_residuals,
+        "stages": report.stages,
+        "message": report.message,
+        "joints": joints_json(model, design),
+    })
+}
+
+/// The topology: cut joints (and whether they were chosen automatically) and their loops.
+pub fn topology_json(model: &Mechanism) -> Value {
+    let names = |chain: &[usize]| chain.iter().map(|&k| model.joints[k].name.clone()).collect::<Vec<_>>();
+    let loops: Vec<Value> = model
+        .cuts
+        .iter()
+        .map(|c| {
+            json!({
+                "cut": model.joints[c.joint].name,
+                "automatic": model.joints[c.joint].auto_cut,
+                "junction": model.bodies[c.junction],
+                "parent_chain": names(&c.parent_chain),
+                "child_chain": names(&c.child_chain),
+            })
+        })
+        .collect();
+    json!({ "mechanism": model.name, "loops": loops })
+}
+
+/// A table for people: angles in degrees, lengths in the model's unit.
+pub fn table(model: &Mechanism, design: &Design, report: &Report) -> String {
+    let mut out = format!("{}\n", report.message);
+    out.push_str(&format!(
+        "{:<12} {:<12} {:<28} {:<30} {:<30} {}\n",
+        "joint", "type", "q (deg / length)", "s_parent", "s_child", "frame_parent [e0 e1 e2 e3]"
+    ));
+    let v3 = |v: &nalgebra::Vector3<f64>| format!("[{:.4} {:.4} {:.4}]", v.x, v.y, v.z);
+    for (k, j) in model.joints.iter().enumerate() {
+        let p = &design.joints[k];
+        let q: Vec<String> = model
+            .q_of(design, k)
+            .iter()
+            .enumerate()
+            .map(|(i, v)| if j.kind.is_angle(i) { format!("{:.4}", v.to_degrees()) } else { format!("{v:.4}") })
+            .collect();
+        let e = euler_from_matrix(&p.frame_parent);
+        let kind = if j.cut { format!("{} (cut)", j.kind.name()) } else { j.kind.name().to_string() };
+        out.push_str(&format!(
+            "{:<12} {:<12} {:<28} {:<30} {:<30} [{:.4} {:.4} {:.4} {:.4}]\n",
+            j.name,
+            kind,
+            format!("[{}]", q.join(" ")),
+            v3(&p.s_parent),
+            v3(&p.s_child),
+            e[0],
+            e[1],
+            e[2],
+            e[3]
+        ));
+    }
+    out
+}

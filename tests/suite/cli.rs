@@ -1,0 +1,79 @@
+//! The `reassembly solve` contract: JSON shape, exit codes, one error line.
+
+use std::process::Command;
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+#[test]
+fn solve_json_contract_and_values() {
+    let (code, out, _) = run(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for section in ["initial_assembly", "result"] {
+        let s = &v[section];
+        assert_eq!(s["converged"], true);
+        assert!(s["iterations"].as_u64().unwrap() > 0);
+        assert!(s["residual_norm"].as_f64().unwrap() < 1e-10);
+        for j in ["R41", "U12", "R43", "S23"] {
+            let jj = &s["joints"][j];
+            assert_eq!(jj["s_parent"].as_array().unwrap().len(), 3);
+            assert_eq!(jj["s_child"].as_array().unwrap().len(), 3);
+            assert_eq!(jj["frame_parent"].as_array().unwrap().len(), 4);
+            assert_eq!(jj["frame_child"].as_array().unwrap().len(), 4);
+        }
+    }
+    let q1 = v["result"]["joints"]["R41"]["q"][0].as_f64().unwrap();
+    assert!((q1.to_degrees() - 28.9745).abs() < 0.005, "radians in the JSON: {q1}");
+    assert_eq!(v["result"]["joints"]["U12"]["type"], "universal");
+    assert_eq!(v["loops"][0]["cut"], "S23");
+}
+
+#[test]
+fn exit_codes() {
+    let (code, out, _) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
+    assert_eq!(code, 1, "no assembly exists");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["result"]["converged"], false);
+    assert!(v["result"]["residual_norm"].as_f64().unwrap() > 1.0);
+
+    for bad in [
+        &["solve", "--set", "S99.s_parent=0,0,0"][..],
+        &["solve", "--set", "S23.s_parent=0,nan,0"],
+        &["solve", "--set", "S23.s_parent=0,0"],
+        &["solve", "--set", "R43.frame_parent=1,0,0,0,2,0,0,0,1"],
+        &["solve", "--free", "q,zz"],
+        &["solve", "--free", "S23.q"],
+        &["solve", "--tolerance", "-1"],
+        &["solve", "--config", "/nonexistent/file.yaml"],
+        &["solve", "--bogus"],
+    ] {
+        let (code, out, err) = run(bad);
+        assert_eq!(code, 2, "{bad:?}");
+        assert!(out.is_empty(), "{bad:?}: no JSON on stdout");
+        assert!(err.lines().any(|l| l.starts_with("error")), "{bad:?}: {err}");
+        assert!(!err.contains("panicked"), "{bad:?}: {err}");
+    }
+}
+
+#[test]
+fn broken_yaml_file_is_one_error_line() {
+    let dir = std::env::temp_dir().join(format!("reassembly-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("broken.yaml");
+    std::fs::write(&p, "name: x\nbodies: [a, b\n").unwrap();
+    let (code, out, err) = run(&["solve", "--config", p.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(out.is_empty());
+    assert_eq!(err.lines().filter(|l| l.starts_with("error:")).count(), 1, "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn paper_command_prints_both_tables() {
+    let (code, out, _) = run(&["paper"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("Table 2") && out.contains("Table 3"));
+}

@@ -1,0 +1,139 @@
+//! Mechanisms designed for the tests: several loops, every joint kind, every cut kind, and an
+//! overconstrained loop (the Bennett linkage).
+
+use reassembly::model::MechanismFile;
+use reassembly::params::Request;
+use reassembly::solver::{assemble, solve, SolveOptions};
+use reassembly::{kinematics, Mechanism, Workspace};
+
+use super::common::{bennett, close_at, independent_violation, joint, two_loop};
+
+fn perturbed(mut f: MechanismFile, by: f64) -> MechanismFile {
+    for j in &mut f.joints {
+        if let Some(q) = &mut j.q {
+            for (k, v) in q.iter_mut().enumerate() {
+                *v += by * if k % 2 == 0 { 1.0 } else { -1.0 };
+            }
+        }
+    }
+    f
+}
+
+fn change(m: &Mechanism, d: &reassembly::Design, sets: &[(&str, Vec<f64>)], free: &[&str]) -> reassembly::Outcome {
+    let sets: Vec<(String, Vec<f64>)> = sets.iter().map(|(n, v)| (n.to_string(), v.clone())).collect();
+    let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
+    let r = Request::parse(m, &sets, &free).unwrap();
+    let mut ws = Workspace::new(m);
+    solve(m, &mut ws, d, &r.changes, &r.free, &SolveOptions::default())
+}
+
+#[test]
+fn two_loops_with_prismatic_and_cylindrical_joints_universal_and_revolute_cuts() {
+    let f = two_loop();
+    let exact = Mechanism::from_file(f.clone()).unwrap();
+    assert!(independent_violation(&exact, &exact.nominal) < 1e-12, "the fixture closes at its q");
+    let m = Mechanism::from_file(perturbed(f, 0.05)).unwrap();
+    assert_eq!(m.cuts.len(), 2);
+    assert!(independent_violation(&m, &m.nominal) > 1e-3, "the estimates do not close");
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    assert!(a.report.converged, "{}", a.report.message);
+    assert!(independent_violation(&m, &a.design) < 1e-9);
+
+    for free in [&["q"][..], &["q", "s"], &["q", "s", "p"], &["s"]] {
+        let o = change(&m, &a.design, &[("Sc.s_parent", vec![0.85, 0.05, 0.4]), ("Pe.s_parent", vec![0.3, 0.45, -0.2])], free);
+        assert!(o.report.converged, "free {free:?}: {}", o.report.message);
+        assert!(independent_violation(&m, &o.design) < 1e-9, "free {free:?}");
+        assert_eq!(o.design.joints[2].s_parent, nalgebra::Vector3::new(0.85, 0.05, 0.4));
+    }
+    // A large rotation of a cut joint's frame.
+    let o = change(&m, &a.design, &[("Ud.frame_parent", vec![0.9, 0.3, -0.3, 0.1])], &["q"]);
+    if o.report.converged {
+        assert!(independent_violation(&m, &o.design) < 1e-9);
+    }
+}
+
+#[test]
+fn every_cut_kind_closes_after_a_design_change() {
+    let mut j = vec![
+        joint("S1", "spherical", "ground", "a1"),
+        joint("U1", "universal", "a1", "a2"),
+        joint("R1", "revolute", "a2", "a3"),
+        joint("Cyl", "cylindrical", "a3", "ground"),
+        joint("S2", "spherical", "ground", "b1"),
+        joint("P2", "prismatic", "b1", "b2"),
+        joint("S3", "spherical", "b2", "b3"),
+        joint("Pri", "prismatic", "b3", "a2"),
+        joint("S4", "spherical", "ground", "c1"),
+        joint("C4", "cylindrical", "c1", "c2"),
+        joint("S5", "spherical", "c2", "c3"),
+        joint("Fix", "fixed", "c3", "ground"),
+    ];
+    let mut seed = 0.1_f64;
+    for jf in &mut j {
+        seed = (seed * 3.7 + 0.31).fract();
+        jf.s_parent = Some(vec![seed, 1.0 - seed, 0.5 * seed]);
+        jf.frame_parent = Some(super::common::euler(&reassembly::rotation::exp(&nalgebra::Vector3::new(seed, -seed, 0.3))));
+    }
+    let f = MechanismFile {
+        name: "cuts".into(),
+        ground: "ground".into(),
+        bodies: ["ground", "a1", "a2", "a3", "b1", "b2", "b3", "c1", "c2", "c3"].map(String::from).to_vec(),
+        joints: j,
+    };
+    let q: Vec<f64> = (0..Mechanism::from_file(f.clone()).unwrap().nq).map(|i| 0.2 + 0.07 * i as f64).collect();
+    let f = close_at(f, &q);
+    let m = Mechanism::from_file(perturbed(f, 0.02)).unwrap();
+    let kinds: Vec<_> = m.cuts.iter().map(|c| m.joints[c.joint].kind.name()).collect();
+    assert_eq!(kinds, ["cylindrical", "prismatic", "fixed"]);
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    assert!(a.report.converged, "{}", a.report.message);
+    assert!(independent_violation(&m, &a.design) < 1e-9);
+    let o = change(&m, &a.design, &[("S3.s_parent", vec![0.1, 0.2, 0.3]), ("S5.s_parent", vec![0.3, 0.2, 0.1])], &["q"]);
+    assert!(o.report.converged, "{}", o.report.message);
+    assert!(independent_violation(&m, &o.design) < 1e-9);
+}
+
+fn rank(m: &Mechanism, d: &reassembly::Design) -> usize {
+    let mut ws = Workspace::new(m);
+    let us = reassembly::params::unknowns(m, &reassembly::params::group(m, "q").unwrap());
+    kinematics::residual(m, d, &mut ws);
+    kinematics::jacobian(m, d, &mut ws, &us);
+    let sv = ws.jacobian.clone().svd(false, false).singular_values;
+    sv.iter().filter(|s| **s > 1e-8 * sv.max()).count()
+}
+
+#[test]
+fn bennett_linkage_is_overconstrained_and_mobile() {
+    let m = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
+    assert_eq!(m.nrows, 5);
+    assert_eq!(m.nq, 3);
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    assert!(a.report.converged, "{}", a.report.message);
+    assert!(independent_violation(&m, &a.design) < 1e-9);
+    // 5 equations of rank 2: one degree of freedom with three redundant equations.
+    assert_eq!(rank(&m, &a.design), 2);
+    // It moves: drive R1 through a range and re-assemble R2, R3 each time.
+    let mut d = a.design.clone();
+    for step in 1..=6 {
+        let q1 = a.design.q[0] + 0.1 * step as f64;
+        let o = change(&m, &d, &[("R1.q", vec![q1])], &["R2.q", "R3.q"]);
+        assert!(o.report.converged, "q1 = {q1}: {}", o.report.message);
+        assert!(independent_violation(&m, &o.design) < 1e-9);
+        assert!((o.design.q[0] - q1).abs() < 1e-15);
+        d = o.design;
+    }
+}
+
+#[test]
+fn a_generic_four_revolute_loop_does_not_move() {
+    // Break Bennett's condition: the same driving must fail.
+    let mut f = bennett([0.6, 2.0, -0.5]);
+    f.joints[2].s_parent = Some(vec![1.2, 0.0, 0.0]);
+    let m = Mechanism::from_file(f).unwrap();
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    assert!(!a.report.converged, "a generic 4R loop with these estimates cannot close");
+}

@@ -1,0 +1,7 @@
+pub mod common;
+mod cli;
+mod jacobian;
+mod mechanisms;
+mod paper;
+mod properties;
+mod topology;

@@ -1,0 +1,169 @@
+//! The paper's worked example: Table 2 values, Table 3 convergence, the impossible design.
+
+use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE3_MATRIX};
+use reassembly::solver::{assemble, SolveOptions};
+use reassembly::{Design, Workspace};
+
+use super::common::{fourbar, independent_violation};
+
+/// The paper stops at residuals of 1e-5 to 1e-4 (Table 2, 3): its tolerances.
+fn paper_tolerance() -> SolveOptions {
+    SolveOptions { tolerance: 1e-4, step_tolerance: 1e-4, ..Default::default() }
+}
+
+fn assembled(opts: &SolveOptions) -> (reassembly::Mechanism, Workspace, Design) {
+    let m = fourbar();
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, opts);
+    assert!(a.report.converged, "{}", a.report.message);
+    (m, ws, a.design)
+}
+
+#[test]
+fn initial_assembly_matches_table2_column3() {
+    let (m, _, d) = assembled(&SolveOptions::default());
+    let (q, _, _) = paper::variables(&m, &d);
+    let expected = paper::INITIAL_ASSEMBLY.q_deg;
+    for i in [0, 1, 3] {
+        assert!((q[i] - expected[i]).abs() < 0.005, "q{}: {} vs paper {}", i + 1, q[i], expected[i]);
+    }
+    // q3 does not enter the constraint: it stays at its estimate.
+    assert!((q[2] - 227.6).abs() < 1e-9);
+    assert!(independent_violation(&m, &d) < 1e-9);
+}
+
+#[test]
+fn table2_column4_q_only() {
+    let (m, mut ws, d) = assembled(&SolveOptions::default());
+    let o = paper::run(&m, &mut ws, &d, (TABLE2_CHANGE.0, &TABLE2_CHANGE.1), &TABLE2[0], &SolveOptions::default());
+    assert!(o.report.converged, "{}", o.report.message);
+    assert!(o.report.residual_norm <= 1e-10);
+    let (q, s, _) = paper::variables(&m, &o.design);
+    for i in [0, 1, 3] {
+        assert!((q[i] - TABLE2[0].q_deg[i]).abs() < 0.005, "q{}: {} vs paper {}", i + 1, q[i], TABLE2[0].q_deg[i]);
+    }
+    assert!((q[2] - 227.6).abs() < 1e-9, "q3 is idle and must not move");
+    assert_eq!(s[3], [0.0, -10.0, 0.0]);
+    assert!(independent_violation(&m, &o.design) < 1e-9);
+}
+
+#[test]
+fn table2_column5_s_only_to_four_decimals_in_two_iterations() {
+    for opts in [SolveOptions::default(), paper_tolerance()] {
+        let (m, mut ws, d) = assembled(&opts);
+        let o = paper::run(&m, &mut ws, &d, (TABLE2_CHANGE.0, &TABLE2_CHANGE.1), &TABLE2[1], &opts);
+        assert!(o.report.converged, "{}", o.report.message);
+        assert_eq!(o.report.iterations, 2);
+        let (q, s, _) = paper::variables(&m, &o.design);
+        let (q0, _, _) = paper::variables(&m, &d);
+        assert_eq!(q, q0, "q is not free");
+        for (got, want) in s.iter().zip(TABLE2[1].s.unwrap()) {
+            for k in 0..3 {
+                assert!((got[k] - want[k]).abs() <= 0.5e-4 + 1e-9, "{got:?} vs paper {want:?}");
+            }
+        }
+        assert!(independent_violation(&m, &o.design) < 1e-9);
+    }
+}
+
+#[test]
+fn table2_iteration_counts_at_the_papers_tolerance() {
+    let opts = paper_tolerance();
+    let (m, mut ws, d) = assembled(&opts);
+    for c in &TABLE2 {
+        let o = paper::run(&m, &mut ws, &d, (TABLE2_CHANGE.0, &TABLE2_CHANGE.1), c, &opts);
+        assert!(o.report.converged);
+        assert!(o.report.iterations <= c.iterations, "free {}: {} iterations, paper {}", c.title, o.report.iterations, c.iterations);
+    }
+}
+
+#[test]
+fn table2_column6_q_and_s_assembles_near_the_papers_values() {
+    // The paper's column 6 is itself an assembly (checked below); the minimum-norm path here
+    // ends about half a degree from it.
+    let (m, mut ws, d) = assembled(&SolveOptions::default());
+    let o = paper::run(&m, &mut ws, &d, (TABLE2_CHANGE.0, &TABLE2_CHANGE.1), &TABLE2[2], &SolveOptions::default());
+    assert!(o.report.converged);
+    assert!(o.report.iterations <= 5);
+    let (q, _, _) = paper::variables(&m, &o.design);
+    for i in [0, 1, 3] {
+        assert!((q[i] - TABLE2[2].q_deg[i]).abs() < 1.0);
+    }
+    assert!(independent_violation(&m, &o.design) < 1e-9);
+}
+
+#[test]
+fn table3_converges_within_the_papers_iterations_for_both_readings_of_p3() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, d) = assembled(&opts);
+    for values in [&TABLE3_MATRIX[..], &TABLE3_EULER[..]] {
+        for c in &TABLE3 {
+            let o = paper::run(&m, &mut ws, &d, ("R43.frame_parent", values), c, &opts);
+            assert!(o.report.converged, "{values:?} free {}: {}", c.title, o.report.message);
+            assert!(
+                o.report.iterations <= c.iterations,
+                "{values:?} free {}: {} iterations, paper {}",
+                c.title,
+                o.report.iterations,
+                c.iterations
+            );
+            assert!(independent_violation(&m, &o.design) < 1e-9);
+            let (ch, _) = reassembly::Change::parse(&m, "R43.frame_parent", values).unwrap();
+            assert_eq!(reassembly::params::get(&m, &o.design, ch.param), ch.value, "the set frame is held");
+        }
+    }
+}
+
+#[test]
+fn table3_plain_newton_does_not_reach_the_q_only_case() {
+    let opts = SolveOptions { continuation: false, ..Default::default() };
+    let (m, mut ws, d) = assembled(&opts);
+    let o = paper::run(&m, &mut ws, &d, ("R43.frame_parent", &TABLE3_MATRIX), &TABLE3[0], &opts);
+    assert!(!o.report.converged || o.report.iterations > TABLE3[0].iterations);
+}
+
+/// The paper prints the new C43 twice, as a matrix and as Euler parameters, and they differ.
+/// Its own solutions satisfy the constraints (to the four printed digits) only with the Euler
+/// parameters.
+#[test]
+fn table3_papers_columns_close_only_with_its_euler_parameters() {
+    let (m, mut ws, d) = assembled(&SolveOptions::default());
+    for c in &TABLE3 {
+        let mut with = |values: &[f64]| {
+            let mut pd = paper::design_of(&m, &d, c);
+            let (ch, _) = reassembly::Change::parse(&m, "R43.frame_parent", values).unwrap();
+            reassembly::params::set(&m, &mut pd, ch.param, &ch.value);
+            paper::residual_norm(&m, &mut ws, &pd)
+        };
+        assert!(with(&TABLE3_EULER) < 2e-3, "free {}", c.title);
+        assert!(with(&TABLE3_MATRIX) > 1.0, "free {}", c.title);
+    }
+}
+
+/// Link 2 shortened to 6 with q only: no assembly. The solver says so, with the smallest
+/// residual, which must be no larger than what a brute-force search over q finds.
+#[test]
+fn impossible_design_is_reported_with_the_smallest_residual() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, d) = assembled(&opts);
+    let o = paper::run(&m, &mut ws, &d, ("S23.s_parent", &[0.0, -6.0, 0.0]), &TABLE2[0], &opts);
+    assert!(!o.report.converged);
+    assert!(o.report.message.contains("S23"), "{}", o.report.message);
+    assert!(o.report.iterations <= opts.max_iterations);
+    // Brute force over q1, q2, q4 (q3 is idle) on a 5-degree grid.
+    let mut best = f64::INFINITY;
+    let mut probe = o.design.clone();
+    let step = 5f64.to_radians();
+    for i in 0..72 {
+        for j in 0..72 {
+            for k in 0..72 {
+                probe.q[0] = i as f64 * step;
+                probe.q[1] = j as f64 * step;
+                probe.q[3] = k as f64 * step;
+                best = best.min(paper::residual_norm(&m, &mut ws, &probe));
+            }
+        }
+    }
+    assert!(best > 1.0, "the grid finds no assembly either ({best})");
+    assert!(o.report.residual_norm <= best + 1e-6, "solver {} vs grid {best}", o.report.residual_norm);
+}

@@ -1,0 +1,97 @@
+//! Property tests: random mechanisms and random design changes never panic, and every
+//! "converged" result closes every cut joint under the independent evaluation.
+
+use nalgebra::Vector3;
+use proptest::prelude::*;
+use reassembly::model::{JointKind, MechanismFile};
+use reassembly::params::Request;
+use reassembly::solver::{solve, SolveOptions};
+use reassembly::{Mechanism, Workspace};
+
+use super::common::{close_at, euler, independent_violation, joint};
+
+#[derive(Debug, Clone)]
+struct Spec {
+    /// For each loop: the kinds along its chain and the cut kind; chains start on the ground or
+    /// on an earlier body.
+    loops: Vec<(Vec<usize>, usize, usize)>,
+    numbers: Vec<f64>,
+}
+
+fn spec() -> impl Strategy<Value = Spec> {
+    let lp = (prop::collection::vec(0usize..6, 1..5), 0usize..6, 0usize..100);
+    (prop::collection::vec(lp, 1..4), prop::collection::vec(-1.0f64..1.0, 200)).prop_map(|(loops, numbers)| Spec { loops, numbers })
+}
+
+fn build(s: &Spec) -> MechanismFile {
+    let mut n = s.numbers.iter().cycle().copied();
+    let mut next = move || n.next().unwrap();
+    let mut bodies = vec!["ground".to_string()];
+    let mut joints = Vec::new();
+    for (l, (chain, cut, start)) in s.loops.iter().enumerate() {
+        let root = bodies[start % bodies.len()].clone();
+        let mut prev = root.clone();
+        for (k, kind) in chain.iter().enumerate() {
+            let b = format!("l{l}b{k}");
+            bodies.push(b.clone());
+            let mut j = joint(&format!("L{l}J{k}"), JointKind::ALL[*kind].name(), &prev, &b);
+            j.s_parent = Some(vec![next(), next(), next()]);
+            j.frame_parent = Some(euler(&reassembly::rotation::exp(&(Vector3::new(next(), next(), next()) * 2.0))));
+            joints.push(j);
+            prev = b;
+        }
+        let mut c = joint(&format!("L{l}cut"), JointKind::ALL[*cut].name(), &prev, &root);
+        c.s_parent = Some(vec![next(), next(), next()]);
+        c.frame_parent = Some(euler(&reassembly::rotation::exp(&(Vector3::new(next(), next(), next()) * 2.0))));
+        c.cut = true;
+        joints.push(c);
+    }
+    let f = MechanismFile { name: "random".into(), ground: "ground".into(), bodies, joints };
+    let nq = Mechanism::from_file(f.clone()).unwrap().nq;
+    let q: Vec<f64> = (0..nq).map(|i| s.numbers[(i * 7) % s.numbers.len()] * 2.0).collect();
+    close_at(f, &q)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_mechanisms_and_changes(s in spec(), which in 0usize..1000, dx in -0.3f64..0.3, free in 0usize..4) {
+        let m = Mechanism::from_file(build(&s)).unwrap();
+        prop_assert!(independent_violation(&m, &m.nominal) < 1e-9, "built closed");
+        let j = which % m.joints.len();
+        let mut v: Vec<f64> = m.nominal.joints[j].s_parent.iter().copied().collect();
+        v[which % 3] += dx;
+        let name = format!("{}.s_parent", m.joints[j].name);
+        let free: &[&str] = [&["q"][..], &["s"], &["q", "s"], &["q", "s", "p"]][free];
+        let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
+        let r = Request::parse(&m, &[(name, v)], &free).unwrap();
+        let mut ws = Workspace::new(&m);
+        let o = solve(&m, &mut ws, &m.nominal, &r.changes, &r.free, &SolveOptions::default());
+        prop_assert!(o.report.iterations <= SolveOptions::default().max_iterations);
+        if o.report.converged {
+            let v = independent_violation(&m, &o.design);
+            prop_assert!(v < 1e-9, "converged but the independent check finds {v:e}");
+        } else {
+            prop_assert!(o.report.residual_norm.is_finite() || o.report.residual_norm.is_nan());
+        }
+    }
+
+    #[test]
+    fn random_bytes_as_yaml_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+        let text = String::from_utf8_lossy(&bytes);
+        let _ = Mechanism::from_yaml(&text);
+    }
+
+    #[test]
+    fn mutated_fourbar_yaml_never_panics(pos in 0usize..2000, ch in prop::sample::select(vec!["[", "]", "-", ":", "nan", "1e400", "{", "\n", " ", "x", "0"])) {
+        let base = reassembly::SPATIAL_FOURBAR_YAML;
+        let p = pos % base.len();
+        let p = (0..=p).rev().find(|i| base.is_char_boundary(*i)).unwrap();
+        let text = format!("{}{}{}", &base[..p], ch, &base[p..]);
+        if let Ok(m) = Mechanism::from_yaml(&text) {
+            let mut ws = Workspace::new(&m);
+            let _ = reassembly::solver::assemble(&m, &mut ws, &SolveOptions::default());
+        }
+    }
+}

@@ -1,0 +1,134 @@
+//! Graph building and the validation of mechanism files.
+
+use reassembly::model::MechanismFile;
+use reassembly::{Error, Mechanism};
+
+use super::common::joint;
+
+fn file(joints: Vec<reassembly::model::JointFile>, bodies: &[&str]) -> MechanismFile {
+    MechanismFile {
+        name: "t".into(),
+        ground: "ground".into(),
+        bodies: bodies.iter().map(|s| s.to_string()).collect(),
+        joints,
+    }
+}
+
+fn model_error(f: MechanismFile) -> String {
+    match Mechanism::from_file(f) {
+        Err(Error::Model(m)) => m,
+        other => panic!("expected a model error, got {other:?}"),
+    }
+}
+
+#[test]
+fn fourbar_topology() {
+    let m = super::common::fourbar();
+    assert_eq!(m.cuts.len(), 1);
+    let c = &m.cuts[0];
+    assert_eq!(m.joints[c.joint].name, "S23");
+    assert_eq!(m.bodies[c.junction], "ground");
+    let names = |v: &[usize]| v.iter().map(|&k| m.joints[k].name.as_str()).collect::<Vec<_>>();
+    assert_eq!(names(&c.parent_chain), ["R41", "U12"]);
+    assert_eq!(names(&c.child_chain), ["R43"]);
+    assert_eq!(m.nq, 4);
+    assert_eq!(m.nrows, 3);
+}
+
+#[test]
+fn unmarked_loop_gets_a_cut_preferring_spherical_then_universal_then_revolute() {
+    let bodies = ["ground", "a", "b", "c"];
+    let base = || {
+        vec![
+            joint("R1", "revolute", "ground", "a"),
+            joint("U", "universal", "a", "b"),
+            joint("R2", "revolute", "ground", "c"),
+        ]
+    };
+    let mut j = base();
+    j.push(joint("S", "spherical", "b", "c"));
+    let m = Mechanism::from_file(file(j, &bodies)).unwrap();
+    assert_eq!(m.joints[m.cuts[0].joint].name, "S");
+    assert!(m.joints[m.cuts[0].joint].auto_cut);
+    assert!(m.warnings.iter().any(|w| w.contains("S cut automatically")));
+
+    // Tree joints point away from the ground, so of U (a->b) and R3 (c->b) one is cut.
+    let mut j = base();
+    j.push(joint("R3", "revolute", "c", "b"));
+    let m = Mechanism::from_file(file(j, &bodies)).unwrap();
+    assert_eq!(m.joints[m.cuts[0].joint].name, "U", "universal before revolute");
+    let mut j = vec![joint("Ua", "universal", "ground", "a"), joint("Ub", "universal", "ground", "b")];
+    j.push(joint("Rab", "revolute", "a", "b"));
+    let m = Mechanism::from_file(file(j, &["ground", "a", "b"])).unwrap();
+    assert_eq!(m.joints[m.cuts[0].joint].name, "Ub", "universal before revolute");
+
+    // Two loops sharing a body, nothing marked: both get cut.
+    let mut j = base();
+    j.push(joint("S", "spherical", "b", "c"));
+    j.push(joint("S2", "spherical", "ground", "b"));
+    let m = Mechanism::from_file(file(j, &bodies)).unwrap();
+    let mut cut: Vec<_> = m.cuts.iter().map(|c| m.joints[c.joint].name.as_str()).collect();
+    cut.sort();
+    assert_eq!(cut, ["S", "S2"]);
+}
+
+#[test]
+fn validation_errors() {
+    let ok = || vec![joint("R1", "revolute", "ground", "a")];
+    let cases: Vec<(MechanismFile, &str)> = vec![
+        (file(ok(), &["ground", "a", "a"]), "duplicate body"),
+        (file(vec![joint("R1", "revolute", "ground", "a"), joint("R1", "revolute", "a", "b")], &["ground", "a", "b"]), "duplicate joint"),
+        (file(vec![joint("R1", "revolute", "ground", "zz")], &["ground", "a"]), "unknown body"),
+        (file(vec![joint("R1", "hinge", "ground", "a")], &["ground", "a"]), "unknown type"),
+        (file(ok(), &["ground", "a", "lonely"]), "not connected"),
+        (file(vec![joint("R1", "revolute", "a", "ground")], &["ground", "a"]), "not connected"),
+        (file(vec![joint("R1", "revolute", "ground", "ground")], &["ground"]), "same body"),
+        (file(vec![], &[]), "ground"),
+    ];
+    for (f, want) in cases {
+        let e = model_error(f);
+        assert!(e.contains(want), "'{e}' should mention '{want}'");
+    }
+    let mut bad = ok();
+    bad[0].s_parent = Some(vec![1.0, 2.0]);
+    assert!(model_error(file(bad, &["ground", "a"])).contains("3 values"));
+    let mut bad = ok();
+    bad[0].s_parent = Some(vec![1.0, f64::NAN, 0.0]);
+    assert!(model_error(file(bad, &["ground", "a"])).contains("non-finite"));
+    let mut bad = ok();
+    bad[0].q = Some(vec![0.0, 1.0]);
+    assert!(model_error(file(bad, &["ground", "a"])).contains("1 coordinates"));
+    let mut bad = ok();
+    bad[0].frame_parent = Some(reassembly::model::Frame::Matrix(vec![vec![1.0, 0.0, 0.0], vec![0.0, 2.0, 0.0], vec![0.0, 0.0, 1.0]]));
+    assert!(model_error(file(bad, &["ground", "a"])).contains("nearest rotation"));
+    let mut bad = ok();
+    bad[0].frame_parent = Some(reassembly::model::Frame::Euler(vec![0.5, 0.0, 0.0, 0.0]));
+    assert!(model_error(file(bad, &["ground", "a"])).contains("unit norm"));
+}
+
+#[test]
+fn yaml_errors_are_one_line_and_unknown_keys_are_refused() {
+    for text in ["bodies: [", "name: x\n", "{}", "- 1\n- 2", "name: x\nground: g\nbodies: [g]\njoints: []\nextra: 1\n"] {
+        match Mechanism::from_yaml(text) {
+            Err(Error::Parse(m)) => assert!(!m.contains('\n'), "{m}"),
+            other => panic!("{text:?}: {other:?}"),
+        }
+    }
+    let typo = reassembly::SPATIAL_FOURBAR_YAML.replace("s_parent: [2, 0, 0]", "s_parnet: [2, 0, 0]");
+    assert!(matches!(Mechanism::from_yaml(&typo), Err(Error::Parse(m)) if m.contains("s_parnet")));
+}
+
+#[test]
+fn file_round_trip_keeps_the_design() {
+    let m = super::common::fourbar();
+    let yaml = reassembly::model::file::to_yaml(&m.to_file(&m.nominal)).unwrap();
+    let m2 = Mechanism::from_yaml(&yaml).unwrap();
+    assert_eq!(m2.nominal.q.len(), m.nominal.q.len());
+    for (a, b) in m.nominal.q.iter().zip(&m2.nominal.q) {
+        assert!((a - b).abs() < 1e-14);
+    }
+    for (a, b) in m.nominal.joints.iter().zip(&m2.nominal.joints) {
+        assert!((a.frame_parent - b.frame_parent).norm() < 1e-14);
+        assert!((a.s_parent - b.s_parent).norm() == 0.0);
+    }
+}
