@@ -14,6 +14,7 @@ pub mod model;
 pub mod paper;
 pub mod params;
 pub mod report;
+pub mod ros;
 pub mod rotation;
 pub mod solver;
 

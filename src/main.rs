@@ -21,6 +21,15 @@ enum Command {
     Solve(SolveArgs),
     /// Print the paper's Tables 2 and 3 beside this solver's values.
     Paper,
+    /// Run the ROS 2 node (ROS arguments after --ros-args).
+    Node(NodeArgs),
+}
+
+#[derive(clap::Args)]
+struct NodeArgs {
+    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -53,10 +62,17 @@ struct SolveArgs {
 }
 
 fn main() -> ExitCode {
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
+    let default_level = if std::env::args().nth(1).as_deref() == Some("node") { "warn,reassembly=info" } else { "warn" };
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(default_level))
         .format_timestamp(None)
         .init();
-    let cli = match Cli::try_parse() {
+    // ROS arguments follow --ros-args (up to a lone --), as for every ROS 2 executable.
+    let mut args: Vec<String> = std::env::args().collect();
+    let ros_args = match args.iter().position(|a| a == "--ros-args") {
+        Some(i) => args.split_off(i),
+        None => Vec::new(),
+    };
+    let cli = match Cli::try_parse_from(&args) {
         Ok(c) => c,
         Err(e) => {
             let code = if e.use_stderr() { 2 } else { 0 };
@@ -67,6 +83,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Solve(args) => solve(args),
         Command::Paper => reassembly::paper::print().map(|()| 0),
+        Command::Node(a) => node(a, &ros_args),
     };
     match result {
         Ok(code) => ExitCode::from(code),
@@ -155,4 +172,11 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         print!("result: {}", report::table(&model, &result.design, &result.report));
     }
     Ok(if result.report.converged { 0 } else { 1 })
+}
+
+fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
+    let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
+    let model = load(args.config.as_deref())?;
+    reassembly::ros::node::run(model, ros)?;
+    Ok(0)
 }

@@ -1,0 +1,21 @@
+# The outcome of a request on ~/design_change. Fields as in the response of srv/Reassemble.
+# Outcomes (status).
+uint8 STATUS_CONVERGED=0
+uint8 STATUS_NOT_CONVERGED=1
+uint8 STATUS_INVALID_REQUEST=2
+uint8 STATUS_TIMED_OUT=3
+
+# True when the mechanism assembled (and, unless dry_run, the design was applied).
+bool success
+# One of the STATUS_ constants.
+uint8 status
+# What happened, for people (the reason of a refusal, the residual reached, ...).
+string message
+# Newton steps taken, continuation stages included.
+uint32 iterations
+# Norm of the cut-joint residual reached (model length unit).
+float64 residual_norm
+# Joint coordinates of the configuration reached (for a refused request: of the held design).
+sensor_msgs/JointState joint_state
+# Every joint of the design reached (for a refused request: the held design).
+JointDesign[] design

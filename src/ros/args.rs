@@ -1,0 +1,227 @@
+//! The ROS 2 command line (`--ros-args -r __ns:=/x -r __node:=n -p name:=value --params-file F`)
+//! and name resolution (`~/x`, relative, absolute, remapped). ros2-client parses none of it.
+
+use std::path::PathBuf;
+
+use super::core::ParamValue;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct RosArgs {
+    /// Absolute namespace without a trailing slash ("/" for the root).
+    pub namespace: String,
+    pub node_name: String,
+    /// Name remappings `from:=to` (besides __ns and __node).
+    pub remaps: Vec<(String, String)>,
+    /// `-p` parameters and those of the params files, in order (later ones win).
+    pub params: Vec<(String, ParamValue)>,
+    pub params_files: Vec<PathBuf>,
+    pub log_level: Option<String>,
+}
+
+impl RosArgs {
+    pub fn new(node_name: &str) -> RosArgs {
+        RosArgs {
+            namespace: "/".into(),
+            node_name: node_name.into(),
+            remaps: Vec::new(),
+            params: Vec::new(),
+            params_files: Vec::new(),
+            log_level: None,
+        }
+    }
+
+    /// Parses the arguments after `--ros-args` (up to a `--`).
+    pub fn parse(default_node: &str, args: &[String]) -> Result<RosArgs, String> {
+        let mut r = RosArgs::new(default_node);
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            let mut value = |what: &str| it.next().cloned().ok_or_else(|| format!("--ros-args: {a} needs {what}"));
+            match a.as_str() {
+                "--" => break,
+                "--ros-args" => {}
+                "-r" | "--remap" => {
+                    let rule = value("FROM:=TO")?;
+                    let (from, to) = rule.split_once(":=").ok_or_else(|| format!("--ros-args: remap '{rule}' is not FROM:=TO"))?;
+                    match from {
+                        "__ns" => r.namespace = normalise_namespace(to)?,
+                        "__node" | "__name" => {
+                            check_token(to).map_err(|e| format!("--ros-args: node name '{to}': {e}"))?;
+                            r.node_name = to.into();
+                        }
+                        _ => r.remaps.push((from.into(), to.into())),
+                    }
+                }
+                "-p" | "--param" => {
+                    let p = value("NAME:=VALUE")?;
+                    let (name, v) = p.split_once(":=").ok_or_else(|| format!("--ros-args: parameter '{p}' is not NAME:=VALUE"))?;
+                    r.params.push((name.into(), scalar(v)));
+                }
+                "--params-file" => r.params_files.push(PathBuf::from(value("a file")?)),
+                "--log-level" => r.log_level = Some(value("a level")?),
+                "-e" | "--enclave" => {
+                    value("an enclave")?;
+                }
+                "--disable-rosout-logs" | "--enable-rosout-logs" | "--disable-stdout-logs" | "--enable-stdout-logs"
+                | "--disable-external-lib-logs" => {}
+                other => return Err(format!("--ros-args: unknown argument '{other}'")),
+            }
+        }
+        Ok(r)
+    }
+
+    /// Reads the params files into `params`, before the `-p` ones (which win).
+    pub fn load_params_files(&mut self) -> Result<(), String> {
+        let mut from_files = Vec::new();
+        for f in &self.params_files {
+            let text = std::fs::read_to_string(f).map_err(|e| format!("params file {}: {e}", f.display()))?;
+            from_files.extend(params_from_yaml(&text, &self.fully_qualified_node()).map_err(|e| format!("params file {}: {e}", f.display()))?);
+        }
+        from_files.append(&mut self.params);
+        self.params = from_files;
+        Ok(())
+    }
+
+    pub fn fully_qualified_node(&self) -> String {
+        join(&self.namespace, &self.node_name)
+    }
+
+    /// The fully qualified name of a topic or service name as the node would use it.
+    pub fn resolve(&self, name: &str) -> String {
+        let expand = |n: &str| -> String {
+            if let Some(rest) = n.strip_prefix("~/") {
+                join(&self.fully_qualified_node(), rest)
+            } else if n.starts_with('/') {
+                n.to_string()
+            } else {
+                join(&self.namespace, n)
+            }
+        };
+        let full = expand(name);
+        for (from, to) in &self.remaps {
+            if expand(from) == full {
+                return expand(to);
+            }
+        }
+        full
+    }
+}
+
+fn join(ns: &str, name: &str) -> String {
+    if ns == "/" { format!("/{name}") } else { format!("{ns}/{name}") }
+}
+
+fn check_token(t: &str) -> Result<(), String> {
+    let ok = !t.is_empty()
+        && t.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        && !t.starts_with(|c: char| c.is_ascii_digit())
+        && !t.contains("__");
+    if ok { Ok(()) } else { Err("letters, digits and single underscores only, not starting with a digit".into()) }
+}
+
+fn normalise_namespace(ns: &str) -> Result<String, String> {
+    let trimmed = ns.trim_end_matches('/');
+    let abs = if trimmed.starts_with('/') { trimmed.to_string() } else { format!("/{trimmed}") };
+    if abs == "/" {
+        return Ok(abs);
+    }
+    for tok in abs[1..].split('/') {
+        check_token(tok).map_err(|e| format!("--ros-args: namespace '{ns}': {e}"))?;
+    }
+    Ok(abs)
+}
+
+/// A command-line value as ROS types it: bool, integer, double, else string.
+pub fn scalar(v: &str) -> ParamValue {
+    let t = v.trim();
+    match t {
+        "true" | "True" | "TRUE" => return ParamValue::Bool(true),
+        "false" | "False" | "FALSE" => return ParamValue::Bool(false),
+        _ => {}
+    }
+    if let Ok(i) = t.parse::<i64>() {
+        return ParamValue::Integer(i);
+    }
+    if let Ok(f) = t.parse::<f64>() {
+        return ParamValue::Double(f);
+    }
+    let unquoted = t.strip_prefix('"').and_then(|s| s.strip_suffix('"')).or_else(|| t.strip_prefix('\'').and_then(|s| s.strip_suffix('\'')));
+    ParamValue::String(unquoted.unwrap_or(t).to_string())
+}
+
+/// The parameters a ROS 2 params file gives the node `fq_node` (`/**`, `/ns/node` or `node`
+/// sections, `ros__parameters` below, nested keys joined with dots).
+pub fn params_from_yaml(text: &str, fq_node: &str) -> Result<Vec<(String, ParamValue)>, String> {
+    let doc: serde_json::Value = serde_saphyr::from_str(text).map_err(|e| crate::model::file::one_line(&e.to_string()))?;
+    let serde_json::Value::Object(top) = doc else { return Err("expected a map of node names".into()) };
+    let base = fq_node.rsplit('/').next().unwrap_or(fq_node);
+    let mut out = Vec::new();
+    for (selector, section) in &top {
+        let s = selector.as_str();
+        let matches = s == "/**" || s == "**" || s == fq_node || s == base || s == format!("/**/{base}") || s.trim_start_matches('/') == fq_node.trim_start_matches('/');
+        if !matches {
+            continue;
+        }
+        let params = section.get("ros__parameters").ok_or_else(|| format!("section '{s}' has no ros__parameters"))?;
+        flatten("", params, &mut out)?;
+    }
+    Ok(out)
+}
+
+fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValue)>) -> Result<(), String> {
+    use serde_json::Value as J;
+    match v {
+        J::Object(m) => {
+            for (k, v) in m {
+                let name = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(&name, v, out)?;
+            }
+        }
+        J::Bool(b) => out.push((prefix.into(), ParamValue::Bool(*b))),
+        J::Number(n) => out.push((
+            prefix.into(),
+            match n.as_i64() {
+                Some(i) => ParamValue::Integer(i),
+                None => ParamValue::Double(n.as_f64().unwrap_or(f64::NAN)),
+            },
+        )),
+        J::String(s) => out.push((prefix.into(), ParamValue::String(s.clone()))),
+        J::Null | J::Array(_) => out.push((prefix.into(), ParamValue::Other)),
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(v: &[&str]) -> Vec<String> {
+        v.iter().map(|x| x.to_string()).collect()
+    }
+
+    #[test]
+    fn namespace_node_and_names() {
+        let r = RosArgs::parse("reassembly", &s(&["-r", "__ns:=/robot", "-r", "__node:=asm", "-r", "joint_states:=/js"])).unwrap();
+        assert_eq!(r.fully_qualified_node(), "/robot/asm");
+        assert_eq!(r.resolve("~/reassemble"), "/robot/asm/reassemble");
+        assert_eq!(r.resolve("joint_states"), "/js");
+        assert_eq!(r.resolve("/tf"), "/tf");
+        let root = RosArgs::parse("reassembly", &[]).unwrap();
+        assert_eq!(root.resolve("~/design"), "/reassembly/design");
+        assert_eq!(root.resolve("joint_states"), "/joint_states");
+        assert!(RosArgs::parse("n", &s(&["-r", "__node:=a b"])).is_err());
+        assert!(RosArgs::parse("n", &s(&["--bogus"])).is_err());
+        assert!(RosArgs::parse("n", &s(&["-p"])).is_err());
+    }
+
+    #[test]
+    fn parameters_and_params_files() {
+        let r = RosArgs::parse("n", &s(&["-p", "publish_rate:=5", "-p", "solver.tolerance:=1e-8", "-p", "frame_prefix:=r1/"])).unwrap();
+        assert_eq!(r.params[0], ("publish_rate".into(), ParamValue::Integer(5)));
+        assert_eq!(r.params[1], ("solver.tolerance".into(), ParamValue::Double(1e-8)));
+        assert_eq!(r.params[2], ("frame_prefix".into(), ParamValue::String("r1/".into())));
+        let yaml = "/**:\n  ros__parameters:\n    publish_rate: 2.5\n    solver:\n      max_iterations: 7\nother:\n  ros__parameters:\n    publish_rate: 99.0\n";
+        let p = params_from_yaml(yaml, "/reassembly").unwrap();
+        assert_eq!(p, vec![("publish_rate".into(), ParamValue::Double(2.5)), ("solver.max_iterations".into(), ParamValue::Integer(7))]);
+        assert!(params_from_yaml("[1, 2", "/n").is_err());
+    }
+}

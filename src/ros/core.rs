@@ -1,0 +1,364 @@
+//! The node's behaviour without DDS: a request in, a response and what to publish out. The node
+//! (`node.rs`) only moves messages between this and the ROS graph, so every behaviour is tested
+//! offline by driving this type.
+
+use std::time::Duration;
+
+use crate::kinematics::{forward, Workspace};
+use crate::model::{Design, Mechanism};
+use crate::params::Request;
+use crate::rotation::euler_from_matrix;
+use crate::solver::{self, SolveOptions, MAX_ITERATIONS};
+
+use super::msg::{
+    status, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
+    ReassembleRequest, ReassembleResponse, TfMessage, Time, Transform, TransformStamped, TriggerResponse, Vector3,
+};
+
+/// A parameter value as ROS carries it (the subset the node's parameters use).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ParamValue {
+    Bool(bool),
+    Integer(i64),
+    Double(f64),
+    String(String),
+    /// Any other type (arrays, bytes, not set): refused by every parameter of the node.
+    Other,
+}
+
+impl ParamValue {
+    fn as_f64(&self) -> Option<f64> {
+        match self {
+            ParamValue::Double(v) => Some(*v),
+            ParamValue::Integer(v) => Some(*v as f64),
+            _ => None,
+        }
+    }
+}
+
+/// The node's parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// `solver.tolerance`: residual norm counted as assembled.
+    pub tolerance: f64,
+    /// `solver.max_iterations`.
+    pub max_iterations: u32,
+    /// `solver.timeout`: wall-clock limit of one solve, seconds.
+    pub timeout: f64,
+    /// `publish_rate`: joint_states and /tf per second (0: only after changes).
+    pub publish_rate: f64,
+    /// `frame_prefix`: put before every frame id in /tf and headers.
+    pub frame_prefix: String,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        let o = SolveOptions::default();
+        Settings {
+            tolerance: o.tolerance,
+            max_iterations: o.max_iterations as u32,
+            timeout: 1.0,
+            publish_rate: 10.0,
+            frame_prefix: String::new(),
+        }
+    }
+}
+
+/// Highest `publish_rate` accepted, Hz.
+pub const MAX_PUBLISH_RATE: f64 = 1000.0;
+/// Longest `solver.timeout` accepted, seconds.
+pub const MAX_TIMEOUT: f64 = 3600.0;
+
+impl Settings {
+    pub const NAMES: [&'static str; 5] =
+        ["solver.tolerance", "solver.max_iterations", "solver.timeout", "publish_rate", "frame_prefix"];
+
+    /// The parameters and their values, for declaring them.
+    pub fn values(&self) -> Vec<(&'static str, ParamValue)> {
+        vec![
+            ("solver.tolerance", ParamValue::Double(self.tolerance)),
+            ("solver.max_iterations", ParamValue::Integer(self.max_iterations as i64)),
+            ("solver.timeout", ParamValue::Double(self.timeout)),
+            ("publish_rate", ParamValue::Double(self.publish_rate)),
+            ("frame_prefix", ParamValue::String(self.frame_prefix.clone())),
+        ]
+    }
+
+    /// Sets one parameter, or says why not (and changes nothing).
+    pub fn set(&mut self, name: &str, value: &ParamValue) -> Result<(), String> {
+        let number = |lo: f64, hi: f64, open_lo: bool| -> Result<f64, String> {
+            let v = value.as_f64().ok_or_else(|| format!("{name} must be a number"))?;
+            let ok = v.is_finite() && (if open_lo { v > lo } else { v >= lo }) && v <= hi;
+            if !ok {
+                let lo_s = if open_lo { format!("> {lo}") } else { format!(">= {lo}") };
+                return Err(format!("{name} must be {lo_s} and <= {hi}, not {v}"));
+            }
+            Ok(v)
+        };
+        match name {
+            "solver.tolerance" => self.tolerance = number(0.0, 1.0, true)?,
+            "solver.max_iterations" => {
+                let ParamValue::Integer(n) = value else { return Err(format!("{name} must be an integer")) };
+                if *n < 1 || *n > MAX_ITERATIONS as i64 {
+                    return Err(format!("{name} must be from 1 to {MAX_ITERATIONS}, not {n}"));
+                }
+                self.max_iterations = *n as u32;
+            }
+            "solver.timeout" => self.timeout = number(0.0, MAX_TIMEOUT, true)?,
+            "publish_rate" => self.publish_rate = number(0.0, MAX_PUBLISH_RATE, false)?,
+            "frame_prefix" => {
+                let ParamValue::String(s) = value else { return Err(format!("{name} must be a string")) };
+                if s.chars().any(|c| c.is_whitespace() || c.is_control()) {
+                    return Err(format!("{name} must not contain white space"));
+                }
+                self.frame_prefix = s.clone();
+            }
+            _ => return Err(format!("unknown parameter '{name}'")),
+        }
+        Ok(())
+    }
+
+    /// Would `set` accept this? (For the parameter server's validator.)
+    pub fn validate(&self, name: &str, value: &ParamValue) -> Result<(), String> {
+        self.clone().set(name, value)
+    }
+}
+
+/// What the node publishes after a request.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Outputs {
+    pub joint_state: Option<JointState>,
+    pub design: Option<MechanismDesign>,
+    pub tf: Option<TfMessage>,
+}
+
+/// The mechanism the node holds and the design it has accepted.
+pub struct NodeCore {
+    model: Mechanism,
+    /// The file's design as assembled at start-up: what `reset` returns to.
+    assembled: Design,
+    design: Design,
+    residual_norm: f64,
+    accepted_at: Time,
+    pub settings: Settings,
+    ws: Workspace,
+}
+
+impl NodeCore {
+    /// Assembles the file's design; refuses a mechanism that does not assemble.
+    pub fn new(model: Mechanism, settings: Settings, stamp: Time) -> Result<NodeCore, String> {
+        let mut ws = Workspace::new(&model);
+        let opts = options(&settings, None, None, None);
+        let a = solver::assemble(&model, &mut ws, &opts);
+        if !a.report.converged {
+            return Err(format!("the mechanism does not assemble: {}", a.report.message));
+        }
+        Ok(NodeCore {
+            assembled: a.design.clone(),
+            design: a.design,
+            residual_norm: a.report.residual_norm,
+            accepted_at: stamp,
+            settings,
+            model,
+            ws,
+        })
+    }
+
+    pub fn model(&self) -> &Mechanism {
+        &self.model
+    }
+
+    pub fn design(&self) -> &Design {
+        &self.design
+    }
+
+    /// The Reassemble service (and the ~/design_change topic): solve on a copy; apply only a
+    /// converged, non-dry-run result, all at once.
+    pub fn reassemble(&mut self, req: &ReassembleRequest, stamp: Time) -> (ReassembleResponse, Outputs) {
+        let parsed = match self.validate(req) {
+            Ok(p) => p,
+            Err(e) => {
+                let resp = ReassembleResponse {
+                    success: false,
+                    status: status::INVALID_REQUEST,
+                    message: format!("invalid request: {e}"),
+                    iterations: 0,
+                    residual_norm: self.residual_norm,
+                    joint_state: self.joint_state_of(&self.design, stamp),
+                    design: self.joint_designs(&self.design),
+                };
+                return (resp, Outputs::default());
+            }
+        };
+        let (request, opts) = parsed;
+        let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
+        let r = &o.report;
+        let (success, code) = match (r.converged, r.timed_out) {
+            (true, _) => (true, status::CONVERGED),
+            (false, true) => (false, status::TIMED_OUT),
+            (false, false) => (false, status::NOT_CONVERGED),
+        };
+        let mut message = r.message.clone();
+        let mut outputs = Outputs::default();
+        if success && req.dry_run {
+            message.push_str("; dry run: not applied");
+        } else if success {
+            self.design = o.design.clone();
+            self.residual_norm = r.residual_norm;
+            self.accepted_at = stamp;
+            outputs = self.outputs(stamp);
+        } else {
+            message.push_str("; the held design is unchanged");
+        }
+        let resp = ReassembleResponse {
+            success,
+            status: code,
+            message,
+            iterations: r.iterations.min(u32::MAX as usize) as u32,
+            residual_norm: r.residual_norm,
+            joint_state: self.joint_state_of(&o.design, stamp),
+            design: self.joint_designs(&o.design),
+        };
+        (resp, outputs)
+    }
+
+    fn validate(&self, req: &ReassembleRequest) -> Result<(Request, SolveOptions), String> {
+        let changes: Vec<(String, Vec<f64>)> =
+            req.changes.iter().map(|DesignChange { parameter, value }| (parameter.clone(), value.clone())).collect();
+        let request = Request::parse(&self.model, &changes, &req.free).map_err(|e| e.to_string())?;
+        let tolerance = match req.tolerance {
+            t if t == 0.0 => None,
+            t if t.is_finite() && t > 0.0 && t <= 1.0 => Some(t),
+            t => return Err(format!("tolerance must be 0 (node default) or in (0, 1], not {t}")),
+        };
+        let max_iterations = match req.max_iterations {
+            0 => None,
+            n if n as usize <= MAX_ITERATIONS => Some(n as usize),
+            n => return Err(format!("max_iterations must be at most {MAX_ITERATIONS}, not {n}")),
+        };
+        let timeout = match req.timeout {
+            t if t == 0.0 => None,
+            t if t.is_finite() && t > 0.0 => Some(t),
+            t => return Err(format!("timeout must be 0 (node default) or positive, not {t}")),
+        };
+        Ok((request, options(&self.settings, tolerance, max_iterations, timeout)))
+    }
+
+    /// The GetDesign service.
+    pub fn get_design(&mut self, stamp: Time) -> GetDesignResponse {
+        GetDesignResponse { design: self.design_msg(), joint_state: self.joint_state_of(&self.design, stamp) }
+    }
+
+    /// The ~/reset service (std_srvs/Trigger): back to the file's design as assembled at start.
+    pub fn reset(&mut self, stamp: Time) -> (TriggerResponse, Outputs) {
+        self.design = self.assembled.clone();
+        let mut ws = Workspace::new(&self.model);
+        crate::kinematics::residual(&self.model, &self.design, &mut ws);
+        self.residual_norm = ws.residual.norm();
+        self.accepted_at = stamp;
+        (
+            TriggerResponse { success: true, message: "design reset to the mechanism file's".into() },
+            self.outputs(stamp),
+        )
+    }
+
+    /// Everything to publish for the held design.
+    pub fn outputs(&mut self, stamp: Time) -> Outputs {
+        Outputs {
+            joint_state: Some(self.joint_state_of(&self.design, stamp)),
+            design: Some(self.design_msg()),
+            tf: Some(self.tf(stamp)),
+        }
+    }
+
+    /// joint_states for the held design (the periodic publication).
+    pub fn joint_state(&self, stamp: Time) -> JointState {
+        self.joint_state_of(&self.design, stamp)
+    }
+
+    fn frame(&self, body: usize) -> String {
+        format!("{}{}", self.settings.frame_prefix, self.model.bodies[body])
+    }
+
+    /// Every tree joint coordinate: the joint name for one coordinate, `<joint>_1`, ... for more
+    /// (or the file's coordinate_names).
+    pub fn joint_state_of(&self, design: &Design, stamp: Time) -> JointState {
+        let mut js = JointState {
+            header: Header { stamp, frame_id: self.frame(self.model.ground) },
+            ..Default::default()
+        };
+        for (k, j) in self.model.joints.iter().enumerate() {
+            if j.cut {
+                continue;
+            }
+            js.name.extend(j.coordinate_names.iter().cloned());
+            js.position.extend_from_slice(self.model.q_of(design, k));
+        }
+        js
+    }
+
+    pub fn joint_designs(&self, design: &Design) -> Vec<JointDesign> {
+        let quat = |m: &nalgebra::Matrix3<f64>| {
+            let e = euler_from_matrix(m);
+            Quaternion { x: e[1], y: e[2], z: e[3], w: e[0] }
+        };
+        let v3 = |v: &nalgebra::Vector3<f64>| Vector3 { x: v.x, y: v.y, z: v.z };
+        self.model
+            .joints
+            .iter()
+            .zip(&design.joints)
+            .enumerate()
+            .map(|(k, (j, p))| JointDesign {
+                name: j.name.clone(),
+                kind: j.kind.name().into(),
+                q: self.model.q_of(design, k).to_vec(),
+                s_parent: v3(&p.s_parent),
+                s_child: v3(&p.s_child),
+                frame_parent: quat(&p.frame_parent),
+                frame_child: quat(&p.frame_child),
+                cut: j.cut,
+            })
+            .collect()
+    }
+
+    /// The held design, stamped when it was accepted.
+    pub fn design_msg(&self) -> MechanismDesign {
+        MechanismDesign {
+            header: Header { stamp: self.accepted_at, frame_id: self.frame(self.model.ground) },
+            joints: self.joint_designs(&self.design),
+            residual_norm: self.residual_norm,
+            mechanism: self.model.name.clone(),
+        }
+    }
+
+    /// Every body's pose in the ground body's frame.
+    pub fn tf(&mut self, stamp: Time) -> TfMessage {
+        forward(&self.model, &self.design, &mut self.ws);
+        let parent = self.frame(self.model.ground);
+        let transforms = (0..self.model.bodies.len())
+            .filter(|&b| b != self.model.ground)
+            .map(|b| {
+                let (r, a) = (self.ws.body_pos[b], self.ws.body_rot[b]);
+                let e = euler_from_matrix(&a);
+                TransformStamped {
+                    header: Header { stamp, frame_id: parent.clone() },
+                    child_frame_id: self.frame(b),
+                    transform: Transform {
+                        translation: Vector3 { x: r.x, y: r.y, z: r.z },
+                        rotation: Quaternion { x: e[1], y: e[2], z: e[3], w: e[0] },
+                    },
+                }
+            })
+            .collect();
+        TfMessage { transforms }
+    }
+}
+
+fn options(s: &Settings, tolerance: Option<f64>, max_iterations: Option<usize>, timeout: Option<f64>) -> SolveOptions {
+    SolveOptions {
+        tolerance: tolerance.unwrap_or(s.tolerance),
+        max_iterations: max_iterations.unwrap_or(s.max_iterations as usize),
+        timeout: Some(Duration::from_secs_f64(timeout.map_or(s.timeout, |t| t.min(s.timeout)))),
+        ..SolveOptions::default()
+    }
+}

@@ -1,0 +1,9 @@
+//! The ROS 2 side: message mirrors, the pure request handler, command-line arguments, and the
+//! node (the only module that uses ros2-client).
+
+pub mod args;
+pub mod core;
+pub mod msg;
+pub mod node;
+
+pub use self::core::{NodeCore, Outputs, ParamValue, Settings};

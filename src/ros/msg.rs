@@ -1,0 +1,164 @@
+//! Rust mirrors of the ROS 2 messages the node speaks: its own interface package (msg/, named
+//! `reassembly_interfaces`) and the standard ones it uses. Field for field and in order, as CDR
+//! needs; a test parses msg/*.msg and msg/srv/*.srv and compares them with these types.
+//! No DDS here: the core and its tests use these types without a ROS graph.
+
+use serde::{Deserialize, Serialize};
+
+/// builtin_interfaces/Time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Time {
+    pub sec: i32,
+    pub nanosec: u32,
+}
+
+impl Time {
+    pub fn from_nanos(n: i64) -> Time {
+        Time { sec: n.div_euclid(1_000_000_000) as i32, nanosec: n.rem_euclid(1_000_000_000) as u32 }
+    }
+}
+
+/// std_msgs/Header.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub stamp: Time,
+    pub frame_id: String,
+}
+
+/// geometry_msgs/Vector3.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+/// geometry_msgs/Quaternion (x, y, z, w: ROS order; Euler parameters are [w, x, y, z]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
+    }
+}
+
+/// geometry_msgs/Transform.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    pub translation: Vector3,
+    pub rotation: Quaternion,
+}
+
+/// geometry_msgs/TransformStamped.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    pub header: Header,
+    pub child_frame_id: String,
+    pub transform: Transform,
+}
+
+/// tf2_msgs/TFMessage.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TfMessage {
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// sensor_msgs/JointState.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointState {
+    pub header: Header,
+    pub name: Vec<String>,
+    pub position: Vec<f64>,
+    pub velocity: Vec<f64>,
+    pub effort: Vec<f64>,
+}
+
+/// reassembly_interfaces/DesignChange.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DesignChange {
+    pub parameter: String,
+    pub value: Vec<f64>,
+}
+
+/// reassembly_interfaces/JointDesign.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointDesign {
+    pub name: String,
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub q: Vec<f64>,
+    pub s_parent: Vector3,
+    pub s_child: Vector3,
+    pub frame_parent: Quaternion,
+    pub frame_child: Quaternion,
+    pub cut: bool,
+}
+
+/// reassembly_interfaces/MechanismDesign.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MechanismDesign {
+    pub header: Header,
+    pub joints: Vec<JointDesign>,
+    pub residual_norm: f64,
+    pub mechanism: String,
+}
+
+/// reassembly_interfaces/srv/Reassemble request, and reassembly_interfaces/DesignRequest
+/// (the same fields).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReassembleRequest {
+    pub changes: Vec<DesignChange>,
+    pub free: Vec<String>,
+    pub tolerance: f64,
+    pub max_iterations: u32,
+    pub dry_run: bool,
+    pub timeout: f64,
+}
+
+/// The `status` constants of the Reassemble response.
+pub mod status {
+    pub const CONVERGED: u8 = 0;
+    pub const NOT_CONVERGED: u8 = 1;
+    pub const INVALID_REQUEST: u8 = 2;
+    pub const TIMED_OUT: u8 = 3;
+}
+
+/// reassembly_interfaces/srv/Reassemble response, and reassembly_interfaces/ReassembleResult
+/// (the same fields).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReassembleResponse {
+    pub success: bool,
+    pub status: u8,
+    pub message: String,
+    pub iterations: u32,
+    pub residual_norm: f64,
+    pub joint_state: JointState,
+    pub design: Vec<JointDesign>,
+}
+
+/// A request with no fields (GetDesign, std_srvs/Trigger): the C generators add this member,
+/// so it is on the wire.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Empty {
+    pub structure_needs_at_least_one_member: u8,
+}
+
+/// reassembly_interfaces/srv/GetDesign response.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GetDesignResponse {
+    pub design: MechanismDesign,
+    pub joint_state: JointState,
+}
+
+/// std_srvs/srv/Trigger response.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TriggerResponse {
+    pub success: bool,
+    pub message: String,
+}

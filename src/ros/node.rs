@@ -1,0 +1,262 @@
+//! The ROS 2 node: the only code that touches DDS. It moves messages between the graph and
+//! [`NodeCore`]; every decision is the core's.
+//!
+//! ros2-client 0.12 pitfalls handled here: names are resolved to absolute ones before they reach
+//! ros2-client (its relative names in the root namespace become `rt//x`); every QoS is explicit
+//! (its default is best effort, depth 1); the parameter validator and set action, which run in
+//! the Spinner, only check and copy values (the solver runs on the main loop, never in the
+//! Spinner); ROS_DOMAIN_ID is read here (Context::new() ignores it).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use futures::{FutureExt, StreamExt};
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{
+    Context, ContextOptions, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
+    QosProfile, ServiceMapping, ServiceTypeName,
+};
+
+use super::args::RosArgs;
+use super::core::{NodeCore, Outputs, ParamValue, Settings};
+use super::msg::*;
+use crate::Mechanism;
+
+impl Message for JointState {}
+impl Message for TfMessage {}
+impl Message for MechanismDesign {}
+impl Message for ReassembleRequest {}
+impl Message for ReassembleResponse {}
+impl Message for Empty {}
+impl Message for GetDesignResponse {}
+impl Message for TriggerResponse {}
+
+fn from_ros(v: &ParameterValue) -> ParamValue {
+    match v {
+        ParameterValue::Boolean(b) => ParamValue::Bool(*b),
+        ParameterValue::Integer(i) => ParamValue::Integer(*i),
+        ParameterValue::Double(d) => ParamValue::Double(*d),
+        ParameterValue::String(s) => ParamValue::String(s.clone()),
+        _ => ParamValue::Other,
+    }
+}
+
+fn to_ros(v: &ParamValue) -> ParameterValue {
+    match v {
+        ParamValue::Bool(b) => ParameterValue::Boolean(*b),
+        ParamValue::Integer(i) => ParameterValue::Integer(*i),
+        ParamValue::Double(d) => ParameterValue::Double(*d),
+        ParamValue::String(s) => ParameterValue::String(s.clone()),
+        ParamValue::Other => ParameterValue::NotSet,
+    }
+}
+
+/// A fully qualified name as ros2-client wants it: an absolute namespace and a base name.
+fn name(full: &str) -> Result<Name, String> {
+    let (ns, base) = full.rsplit_once('/').ok_or_else(|| format!("'{full}' is not absolute"))?;
+    let ns = if ns.is_empty() { "/" } else { ns };
+    Name::new(ns, base).map_err(|e| format!("name '{full}': {e:?}"))
+}
+
+fn reliable(depth: usize, durability: Durability) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(durability)
+        .history(History::KeepLast { depth })
+}
+
+fn domain_id() -> Result<u16, String> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(s) if s.trim().is_empty() => Ok(0),
+        Ok(s) => match s.trim().parse::<u16>() {
+            Ok(d) if d <= 232 => Ok(d),
+            _ => Err(format!("ROS_DOMAIN_ID '{s}' is not a domain id (0 to 232)")),
+        },
+    }
+}
+
+fn now(node: &Node) -> Time {
+    Time::from_nanos(node.time_now().to_nanos())
+}
+
+/// Starts the node and serves until SIGINT or SIGTERM.
+pub fn run(model: Mechanism, mut ros: RosArgs) -> Result<(), String> {
+    ros.load_params_files()?;
+    let mut settings = Settings::default();
+    for (n, v) in &ros.params {
+        if Settings::NAMES.contains(&n.as_str()) {
+            settings.set(n, v).map_err(|e| format!("parameter {e}"))?;
+        } else {
+            log::warn!("parameter '{n}' is not one of this node's ({}); ignored", Settings::NAMES.join(", "));
+        }
+    }
+    let domain = domain_id()?;
+    let context = Context::with_options(ContextOptions::new().domain_id(domain)).map_err(|e| format!("DDS: {e:?}"))?;
+
+    let wall = Time::from_nanos(
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
+    );
+    let mut core = NodeCore::new(model, settings.clone(), wall)?;
+    let shared = Arc::new(Mutex::new(settings.clone()));
+
+    let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
+    for (n, v) in settings.values() {
+        options = options.declare_parameter(n, to_ros(&v));
+    }
+    let (check, apply) = (shared.clone(), shared.clone());
+    options = options
+        .parameter_validator(Box::new(move |n, v| check.lock().map_err(|_| "poisoned".to_string())?.validate(n, &from_ros(v))))
+        .parameter_set_action(Box::new(move |n, v| apply.lock().map_err(|_| "poisoned".to_string())?.set(n, &from_ros(v))));
+    let node_name = NodeName::new(&ros.namespace, &ros.node_name).map_err(|e| format!("node name: {e:?}"))?;
+    let mut node = context.new_node(node_name, options).map_err(|e| format!("node: {e:?}"))?;
+
+    let service_qos = reliable(10, Durability::Volatile);
+    let service = |n: &str, pkg: &str, ty: &str| {
+        let full = ros.resolve(n);
+        log::info!("service {full} ({pkg}/{ty})");
+        Ok::<_, String>((name(&full)?, ServiceTypeName::new(pkg, ty)))
+    };
+    let (n, t) = service("~/reassemble", "reassembly_interfaces", "Reassemble")?;
+    let reassemble = node
+        .create_server::<ReassembleRequest, ReassembleResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
+        .map_err(|e| format!("service: {e:?}"))?;
+    let (n, t) = service("~/get_design", "reassembly_interfaces", "GetDesign")?;
+    let get_design = node
+        .create_server::<Empty, GetDesignResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
+        .map_err(|e| format!("service: {e:?}"))?;
+    let (n, t) = service("~/reset", "std_srvs", "Trigger")?;
+    let reset = node
+        .create_server::<Empty, TriggerResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
+        .map_err(|e| format!("service: {e:?}"))?;
+
+    let topic = |node: &mut Node, n: &str, pkg: &str, ty: &str, qos: &QosProfile| {
+        let full = ros.resolve(n);
+        log::info!("topic {full} ({pkg}/{ty})");
+        node.create_topic(&name(&full)?, MessageTypeName::new(pkg, ty), qos).map_err(|e| format!("topic {full}: {e:?}"))
+    };
+    let volatile = reliable(10, Durability::Volatile);
+    let latched = reliable(1, Durability::TransientLocal);
+    let t = topic(&mut node, "joint_states", "sensor_msgs", "JointState", &volatile)?;
+    let joint_states = node.create_publisher::<JointState>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
+    let t = topic(&mut node, "~/design", "reassembly_interfaces", "MechanismDesign", &latched)?;
+    let design = node.create_publisher::<MechanismDesign>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?;
+    let tf_qos = reliable(100, Durability::Volatile);
+    let t = topic(&mut node, "/tf", "tf2_msgs", "TFMessage", &tf_qos)?;
+    let tf = node.create_publisher::<TfMessage>(&t, Some(tf_qos)).map_err(|e| format!("{e:?}"))?;
+    let t = topic(&mut node, "~/result", "reassembly_interfaces", "ReassembleResult", &volatile)?;
+    let result = node.create_publisher::<ReassembleResponse>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
+    let t = topic(&mut node, "~/design_change", "reassembly_interfaces", "DesignRequest", &volatile)?;
+    let changes = node.create_subscription::<ReassembleRequest>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).map_err(|e| format!("signal handler: {e}"))?;
+    }
+    let logger = node.logging_handle();
+    let spinner = node.spinner().map_err(|e| format!("spinner: {e:?}"))?;
+    let spin = smol::spawn(spinner.spin());
+
+    let publish = |out: &Outputs| {
+        if let Some(m) = &out.design {
+            if let Err(e) = design.publish(m.clone()) {
+                log::warn!("publishing the design: {e:?}");
+            }
+        }
+        if let Some(m) = &out.joint_state {
+            let _ = joint_states.publish(m.clone());
+        }
+        if let Some(m) = &out.tf {
+            let _ = tf.publish(m.clone());
+        }
+    };
+
+    ros2_client::rosout!(
+        logger,
+        ros2_client::log::LogLevel::Info,
+        "reassembly: {} assembled ({} joints, {} loops), serving on {}",
+        core.model().name,
+        core.model().joints.len(),
+        core.model().cuts.len(),
+        ros.fully_qualified_node()
+    );
+    log::info!("node {} up on domain {domain}", ros.fully_qualified_node());
+    publish(&core.outputs(now(&node)));
+
+    smol::block_on(async {
+        let mut reassemble_requests = reassemble.receive_request_stream();
+        let mut get_requests = get_design.receive_request_stream();
+        let mut reset_requests = reset.receive_request_stream();
+        let mut change_messages = Box::pin(changes.async_stream());
+        let mut last_periodic = Instant::now();
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            core.settings = shared.lock().map(|s| s.clone()).unwrap_or_else(|_| core.settings.clone());
+            let mut tick = FutureExt::fuse(smol::Timer::after(Duration::from_millis(20)));
+            futures::select! {
+                r = reassemble_requests.select_next_some() => match r {
+                    Ok((id, req)) => {
+                        let (resp, out) = core.reassemble(&req, now(&node));
+                        if resp.status == status::INVALID_REQUEST {
+                            log::warn!("{}", resp.message);
+                        }
+                        publish(&out);
+                        if let Err(e) = reassemble.async_send_response(id, resp).await {
+                            log::warn!("reassemble: sending the response: {e:?}");
+                        }
+                    }
+                    Err(e) => log::warn!("reassemble: bad request: {e:?}"),
+                },
+                r = get_requests.select_next_some() => match r {
+                    Ok((id, _)) => {
+                        let resp = core.get_design(now(&node));
+                        if let Err(e) = get_design.async_send_response(id, resp).await {
+                            log::warn!("get_design: sending the response: {e:?}");
+                        }
+                    }
+                    Err(e) => log::warn!("get_design: bad request: {e:?}"),
+                },
+                r = reset_requests.select_next_some() => match r {
+                    Ok((id, _)) => {
+                        let (resp, out) = core.reset(now(&node));
+                        publish(&out);
+                        if let Err(e) = reset.async_send_response(id, resp).await {
+                            log::warn!("reset: sending the response: {e:?}");
+                        }
+                    }
+                    Err(e) => log::warn!("reset: bad request: {e:?}"),
+                },
+                m = change_messages.select_next_some() => match m {
+                    Ok((req, _info)) => {
+                        let (resp, out) = core.reassemble(&req, now(&node));
+                        if resp.status == status::INVALID_REQUEST {
+                            log::warn!("{}", resp.message);
+                        }
+                        publish(&out);
+                        let _ = result.publish(resp);
+                    }
+                    Err(e) => log::warn!("design_change: bad message: {e:?}"),
+                },
+                _ = tick => {}
+            }
+            let rate = core.settings.publish_rate;
+            if rate > 0.0 && last_periodic.elapsed().as_secs_f64() >= 1.0 / rate {
+                last_periodic = Instant::now();
+                let stamp = now(&node);
+                let _ = joint_states.publish(core.joint_state(stamp));
+                let _ = tf.publish(core.tf(stamp));
+            }
+        }
+    });
+    log::info!("shutting down");
+    if !spin.is_finished() {
+        node.stop_spinner();
+    }
+    smol::block_on(async {
+        let _ = futures::future::select(spin, smol::Timer::after(Duration::from_secs(1))).await;
+    });
+    Ok(())
+}

@@ -1,0 +1,322 @@
+"""The reassembly node against a real ROS 2 client: rclpy (Jazzy, Fast DDS) over DDS.
+
+Starts the node binary, talks to it as a ROS 2 user would, and ends with one line
+'N passed, N failed'. Exit status 0 only if every check passed and no node process is left.
+
+    python test_node.py --binary PATH --domain ID
+"""
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import traceback
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from reassembly_interfaces.msg import DesignChange, DesignRequest, MechanismDesign, ReassembleResult
+from reassembly_interfaces.srv import GetDesign, Reassemble
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
+
+# Table 2, column 4 of the paper (q only, s'23 -> [0, -10, 0]), degrees.
+TABLE2_COL4 = {"R41": 28.9745, "U12_1": 142.6831, "R43": 175.4225}
+
+RESULTS = []
+
+
+def check(name):
+    def wrap(fn):
+        def run(*a, **k):
+            t0 = time.time()
+            try:
+                fn(*a, **k)
+                RESULTS.append((name, None))
+                print(f"ok     {name} ({time.time() - t0:.1f} s)", flush=True)
+            except Exception as e:  # noqa: BLE001 - a failed check is reported, not raised
+                RESULTS.append((name, e))
+                print(f"FAILED {name}: {e!r}", flush=True)
+                traceback.print_exc()
+        return run
+    return wrap
+
+
+def reliable(depth, latched=False):
+    return QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+    )
+
+
+class Harness:
+    def __init__(self, node):
+        self.node = node
+
+    def spin_until(self, cond, timeout):
+        end = time.time() + timeout
+        while time.time() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+            if cond():
+                return True
+        return False
+
+    def call(self, client, request, timeout=5.0, retries=1):
+        """A service call; retried (for the first call after discovery, whose reply may be lost
+        before the reply reader has matched)."""
+        for attempt in range(retries):
+            future = client.call_async(request)
+            if self.spin_until(future.done, timeout):
+                return future.result()
+            client.remove_pending_request(future)
+        raise TimeoutError(f"no response from {client.srv_name} after {retries} tries")
+
+    def wait_service(self, client, timeout=20.0):
+        end = time.time() + timeout
+        while time.time() < end:
+            if client.wait_for_service(timeout_sec=0.2):
+                return
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+        raise TimeoutError(f"service {client.srv_name} not discovered")
+
+    def latest(self, topic, msg_type, qos, timeout, cond=lambda m: True):
+        box = []
+        sub = self.node.create_subscription(msg_type, topic, lambda m: box.append(m) if cond(m) else None, qos)
+        try:
+            if not self.spin_until(lambda: box, timeout):
+                raise TimeoutError(f"nothing on {topic} in {timeout} s")
+            return box[-1]
+        finally:
+            self.node.destroy_subscription(sub)
+
+
+def start_node(binary, domain, extra=()):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), RUST_LOG="warn,reassembly=info")
+    return subprocess.Popen([binary, "node", "--ros-args", *extra], env=env, stdin=subprocess.DEVNULL)
+
+
+def stop_node(proc):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            raise AssertionError("the node did not stop on SIGINT within 10 s")
+    return proc.returncode
+
+
+def change(parameter, value):
+    return DesignChange(parameter=parameter, value=[float(v) for v in value])
+
+
+def joint_dict(js):
+    return dict(zip(js.name, js.position))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--binary", required=True)
+    ap.add_argument("--domain", type=int, required=True)
+    args = ap.parse_args()
+    os.environ["ROS_DOMAIN_ID"] = str(args.domain)
+    procs = []
+    proc = start_node(args.binary, args.domain, ["-p", "publish_rate:=5.0"])
+    procs.append(proc)
+    rclpy.init()
+    node = rclpy.create_node("reassembly_test_client")
+    h = Harness(node)
+    reassemble = node.create_client(Reassemble, "/reassembly/reassemble")
+    get_design = node.create_client(GetDesign, "/reassembly/get_design")
+    reset = node.create_client(Trigger, "/reassembly/reset")
+    state = {}
+
+    @check("services are discovered and answer")
+    def discovered():
+        for c in (reassemble, get_design, reset):
+            h.wait_service(c)
+        # First calls after discovery: idempotent ones, retried.
+        r = h.call(get_design, GetDesign.Request(), retries=5)
+        assert r.design.mechanism == "spatial_fourbar", r.design.mechanism
+        dry = h.call(reassemble, Reassemble.Request(dry_run=True), retries=5)
+        assert dry.success, dry.message
+        state["initial"] = r
+
+    @check("paper's change over DDS matches Table 2 column 4")
+    def paper_change():
+        req = Reassemble.Request(changes=[change("S23.s_parent", [0, -10, 0])], free=["q"])
+        r = h.call(reassemble, req)
+        assert r.success and r.status == Reassemble.Response.STATUS_CONVERGED, r.message
+        assert r.residual_norm < 1e-9, r.residual_norm
+        q = joint_dict(r.joint_state)
+        for name, deg in TABLE2_COL4.items():
+            assert abs(math.degrees(q[name]) - deg) < 0.005, (name, math.degrees(q[name]), deg)
+        assert abs(math.degrees(q["U12_2"]) - 227.6) < 1e-6
+        s23 = [j for j in r.design if j.name == "S23"][0]
+        assert (s23.s_parent.x, s23.s_parent.y, s23.s_parent.z) == (0.0, -10.0, 0.0)
+        state["after"] = q
+
+    @check("joint_states carries the new configuration")
+    def joint_states():
+        want = state["after"]
+        js = h.latest("/joint_states", JointState, reliable(10), 5.0,
+                      cond=lambda m: abs(joint_dict(m).get("R41", 0.0) - want["R41"]) < 1e-12)
+        got = joint_dict(js)
+        assert set(got) == {"R41", "U12_1", "U12_2", "R43"}, got
+        for k, v in want.items():
+            assert abs(got[k] - v) < 1e-12, (k, got[k], v)
+        assert js.header.stamp.sec > 0
+
+    @check("a late subscriber gets the latched design")
+    def latched():
+        d = h.latest("/reassembly/design", MechanismDesign, reliable(1, latched=True), 5.0)
+        s23 = [j for j in d.joints if j.name == "S23"][0]
+        assert s23.s_parent.y == -10.0, s23.s_parent
+        assert d.residual_norm < 1e-9
+        assert [j.name for j in d.joints] == ["R41", "U12", "R43", "S23"]
+
+    @check("NaN and unknown-joint requests are refused, the node keeps serving")
+    def refused():
+        for req in (
+            Reassemble.Request(changes=[change("S23.s_parent", [0, float("nan"), 0])]),
+            Reassemble.Request(changes=[change("S99.s_parent", [0, -9, 0])]),
+            Reassemble.Request(changes=[change("S23.s_parent", [0, -9])]),
+            Reassemble.Request(free=["q", "bogus"]),
+        ):
+            r = h.call(reassemble, req)
+            assert not r.success and r.status == Reassemble.Response.STATUS_INVALID_REQUEST, r.message
+            assert "invalid request" in r.message
+        r = h.call(reassemble, Reassemble.Request(changes=[change("S23.s_parent", [0, -6, 0])]))
+        assert not r.success and r.status == Reassemble.Response.STATUS_NOT_CONVERGED, r.message
+        g = h.call(get_design, GetDesign.Request())
+        s23 = [j for j in g.design.joints if j.name == "S23"][0]
+        assert s23.s_parent.y == -10.0, "held design unchanged"
+        assert joint_dict(g.joint_state) == state["after"]
+
+    @check("parameters through rclpy's parameter client")
+    def parameters():
+        pc = AsyncParameterClient(node, "/reassembly")
+        assert pc.wait_for_services(timeout_sec=10.0), "parameter services"
+        f = pc.list_parameters()
+        assert h.spin_until(f.done, 5.0)
+        names = set(f.result().result.names)
+        assert {"solver.tolerance", "solver.max_iterations", "publish_rate", "frame_prefix"} <= names, names
+        f = pc.get_parameters(["publish_rate"])
+        assert h.spin_until(f.done, 5.0)
+        assert f.result().values[0].double_value == 5.0, f.result().values
+        f = pc.set_parameters([Parameter("publish_rate", Parameter.Type.DOUBLE, 2.0)])
+        assert h.spin_until(f.done, 5.0)
+        assert f.result().results[0].successful, f.result().results[0].reason
+        f = pc.get_parameters(["publish_rate"])
+        assert h.spin_until(f.done, 5.0)
+        assert f.result().values[0].double_value == 2.0
+        f = pc.set_parameters([Parameter("publish_rate", Parameter.Type.DOUBLE, -1.0)])
+        assert h.spin_until(f.done, 5.0)
+        res = f.result().results[0]
+        assert not res.successful and "publish_rate" in res.reason, res
+        f = pc.set_parameters([Parameter("solver.max_iterations", Parameter.Type.INTEGER, 0)])
+        assert h.spin_until(f.done, 5.0)
+        assert not f.result().results[0].successful
+
+    @check("/tf carries every body's pose in the ground frame")
+    def tf():
+        m = h.latest("/tf", TFMessage, reliable(100), 5.0)
+        frames = {t.child_frame_id: t for t in m.transforms}
+        assert set(frames) == {"crank", "coupler", "rocker"}, frames.keys()
+        assert all(t.header.frame_id == "ground" for t in m.transforms)
+        rocker = frames["rocker"].transform.translation
+        assert abs(rocker.x + 4) < 1e-12 and abs(rocker.y + 8.5) < 1e-12, rocker
+
+    @check("~/design_change topic answers on ~/result")
+    def topic_request():
+        box = []
+        sub = node.create_subscription(ReassembleResult, "/reassembly/result", box.append, reliable(10))
+        pub = node.create_publisher(DesignRequest, "/reassembly/design_change", reliable(10))
+        assert h.spin_until(lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0, 10.0)
+        time.sleep(0.5)
+        msg = DesignRequest(changes=[change("S23.s_parent", [0, -11, 0])], free=["q"])
+        pub.publish(msg)
+        assert h.spin_until(lambda: box, 10.0), "no result"
+        assert box[0].success, box[0].message
+        g = h.call(get_design, GetDesign.Request())
+        s23 = [j for j in g.design.joints if j.name == "S23"][0]
+        assert s23.s_parent.y == -11.0
+        node.destroy_subscription(sub)
+        node.destroy_publisher(pub)
+
+    @check("reset returns to the file's design")
+    def reset_design():
+        r = h.call(reset, Trigger.Request(), retries=3)
+        assert r.success, r.message
+        g = h.call(get_design, GetDesign.Request())
+        s23 = [j for j in g.design.joints if j.name == "S23"][0]
+        assert s23.s_parent.y == -12.2
+        assert joint_dict(g.joint_state) == joint_dict(state["initial"].joint_state)
+
+    @check("remapped namespace and node name on another domain")
+    def remapped():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        other = start_node(args.binary, domain, ["-r", "__ns:=/lab", "-r", "__node:=asm", "-p", "frame_prefix:=lab/"])
+        procs.append(other)
+        os.environ["ROS_DOMAIN_ID"] = str(domain)
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        n2 = rclpy.create_node("remap_client", context=ctx)
+        try:
+            h2 = Harness(n2)
+            ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+            ex.add_node(n2)
+            h2.spin_until = lambda cond, timeout: _spin_ex(ex, cond, timeout)
+            c = n2.create_client(GetDesign, "/lab/asm/get_design")
+            h2.wait_service(c)
+            r = h2.call(c, GetDesign.Request(), retries=5)
+            assert r.design.header.frame_id == "lab/ground", r.design.header.frame_id
+            js = h2.latest("/lab/joint_states", JointState, reliable(10), 5.0)
+            assert "R41" in js.name
+            assert stop_node(other) == 0
+        finally:
+            n2.destroy_node()
+            rclpy.shutdown(context=ctx)
+
+    @check("SIGINT stops the node cleanly")
+    def shutdown():
+        assert stop_node(proc) == 0, proc.returncode
+
+    try:
+        for t in (discovered, paper_change, joint_states, latched, refused, parameters, tf,
+                  topic_request, reset_design, remapped, shutdown):
+            t()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        node.destroy_node()
+        rclpy.shutdown()
+    failed = sum(1 for _, e in RESULTS if e is not None)
+    passed = len(RESULTS) - failed
+    print(f"{passed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+def _spin_ex(ex, cond, timeout):
+    end = time.time() + timeout
+    while time.time() < end:
+        ex.spin_once(timeout_sec=0.05)
+        if cond():
+            return True
+    return False
+
+
+if __name__ == "__main__":
+    sys.exit(main())
