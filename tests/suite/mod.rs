@@ -1,5 +1,7 @@
 pub mod common;
 mod cli;
+mod interfaces;
+mod node_core;
 mod jacobian;
 mod mechanisms;
 mod paper;

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Every test of the project: the Rust suite (no DDS graph needed), then the ROS 2 suite, which
+# runs the node against rclpy (Jazzy, Fast DDS) from PyPI wheels over real DDS.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo test --locked
+bash tests/ros/run.sh

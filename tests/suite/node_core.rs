@@ -1,0 +1,211 @@
+//! The node's behaviour without DDS: NodeCore driven directly, as the node adapter does.
+
+use reassembly::ros::msg::{status, DesignChange, ReassembleRequest, Time};
+use reassembly::ros::{NodeCore, ParamValue, Settings};
+use reassembly::Mechanism;
+
+const T0: Time = Time { sec: 100, nanosec: 5 };
+const T1: Time = Time { sec: 101, nanosec: 0 };
+
+fn core() -> NodeCore {
+    NodeCore::new(super::common::fourbar(), Settings::default(), T0).unwrap()
+}
+
+fn req(changes: &[(&str, &[f64])], free: &[&str]) -> ReassembleRequest {
+    ReassembleRequest {
+        changes: changes.iter().map(|(p, v)| DesignChange { parameter: p.to_string(), value: v.to_vec() }).collect(),
+        free: free.iter().map(|s| s.to_string()).collect(),
+        ..Default::default()
+    }
+}
+
+fn deg(js: &reassembly::ros::msg::JointState, name: &str) -> f64 {
+    js.position[js.name.iter().position(|n| n == name).unwrap()].to_degrees()
+}
+
+#[test]
+fn paper_change_is_applied_and_published() {
+    let mut c = core();
+    let (resp, out) = c.reassemble(&req(&[("S23.s_parent", &[0.0, -10.0, 0.0])], &["q"]), T1);
+    assert!(resp.success, "{}", resp.message);
+    assert_eq!(resp.status, status::CONVERGED);
+    assert_eq!(resp.joint_state.name, ["R41", "U12_1", "U12_2", "R43"]);
+    for (n, want) in [("R41", 28.9745), ("U12_1", 142.6831), ("R43", 175.4225)] {
+        assert!((deg(&resp.joint_state, n) - want).abs() < 0.005, "{n}");
+    }
+    let js = out.joint_state.expect("joint_states after an accepted change");
+    assert_eq!(js.header.stamp, T1);
+    assert_eq!(js, resp.joint_state);
+    let d = out.design.expect("the design after an accepted change");
+    assert_eq!(d.header.stamp, T1);
+    assert_eq!(d.joints[3].s_parent.y, -10.0);
+    assert!(d.residual_norm < 1e-10);
+    assert!(out.tf.is_some());
+    let g = c.get_design(T1);
+    assert_eq!(g.design, d);
+    assert!(super::common::independent_violation(c.model(), c.design()) < 1e-9);
+}
+
+#[test]
+fn dry_run_answers_without_changing_anything() {
+    let mut c = core();
+    let before = c.design().clone();
+    let mut r = req(&[("S23.s_parent", &[0.0, -10.0, 0.0])], &[]);
+    r.dry_run = true;
+    let (resp, out) = c.reassemble(&r, T1);
+    assert!(resp.success);
+    assert!(resp.message.contains("dry run"));
+    assert!((deg(&resp.joint_state, "R41") - 28.9745).abs() < 0.005, "the answer is the solved one");
+    assert_eq!(out, Default::default());
+    assert_eq!(c.design(), &before);
+    assert_eq!(c.get_design(T1).design.header.stamp, T0);
+}
+
+#[test]
+fn bad_requests_are_refused_and_change_nothing() {
+    let mut c = core();
+    let before = c.design().clone();
+    let held = c.get_design(T0);
+    let nan = f64::NAN;
+    let mut cases = vec![
+        req(&[("S23.s_parent", &[0.0, nan, 0.0])], &[]),
+        req(&[("S23.s_parent", &[0.0, f64::INFINITY, 0.0])], &[]),
+        req(&[("S99.s_parent", &[0.0, -10.0, 0.0])], &[]),
+        req(&[("S23.bogus", &[0.0, -10.0, 0.0])], &[]),
+        req(&[("S23.s_parent", &[0.0, -10.0])], &[]),
+        req(&[("S23.q", &[0.0])], &[]),
+        req(&[("R43.frame_parent", &[2.0, 0.0, 0.0, 0.0])], &[]),
+        req(&[("R43.frame_parent", &[0.0, 0.0, 0.0, 0.0])], &[]),
+        req(&[("R43.frame_parent", &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0])], &[]),
+        req(&[("S23.s_parent", &[0.0, -10.0, 0.0]), ("S23.s_parent", &[0.0, -9.0, 0.0])], &[]),
+        req(&[], &["q", "zz"]),
+        req(&[], &["R41.frame"]),
+    ];
+    for (t, m) in [(nan, 0), (-1.0, 0), (0.0, u32::MAX)] {
+        let mut r = req(&[], &[]);
+        r.tolerance = t;
+        r.max_iterations = m;
+        cases.push(r);
+    }
+    let mut r = req(&[], &[]);
+    r.timeout = -1.0;
+    cases.push(r);
+    for r in &cases {
+        let (resp, out) = c.reassemble(r, T1);
+        assert!(!resp.success, "{r:?}");
+        assert_eq!(resp.status, status::INVALID_REQUEST, "{r:?}: {}", resp.message);
+        assert!(resp.message.starts_with("invalid request: "), "{}", resp.message);
+        assert!(!resp.message.contains('\n'));
+        assert_eq!(out, Default::default());
+        assert_eq!(c.design(), &before, "bit-identical after {r:?}");
+    }
+    assert_eq!(c.get_design(T0), held);
+}
+
+#[test]
+fn impossible_design_and_timeout_leave_the_design_unchanged() {
+    let mut c = core();
+    let before = c.design().clone();
+    let (resp, out) = c.reassemble(&req(&[("S23.s_parent", &[0.0, -6.0, 0.0])], &["q"]), T1);
+    assert!(!resp.success);
+    assert_eq!(resp.status, status::NOT_CONVERGED);
+    assert!(resp.residual_norm > 1.0);
+    assert!(resp.message.contains("unchanged"));
+    assert_eq!(out, Default::default());
+    assert_eq!(c.design(), &before);
+
+    let mut r = req(&[("R43.frame_parent", &[0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])], &["q"]);
+    r.timeout = 1e-9;
+    let (resp, _) = c.reassemble(&r, T1);
+    assert_eq!(resp.status, status::TIMED_OUT, "{}", resp.message);
+    assert_eq!(c.design(), &before);
+
+    let mut r = req(&[("R43.frame_parent", &[0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])], &["q"]);
+    r.max_iterations = 2;
+    let (resp, _) = c.reassemble(&r, T1);
+    assert_eq!(resp.status, status::NOT_CONVERGED);
+    assert!(resp.iterations <= 2);
+    assert_eq!(c.design(), &before);
+}
+
+#[test]
+fn reset_returns_to_the_assembled_file_design() {
+    let mut c = core();
+    let initial = c.design().clone();
+    c.reassemble(&req(&[("S23.s_parent", &[0.0, -10.0, 0.0])], &["q", "s"]), T1);
+    assert_ne!(c.design(), &initial);
+    let (resp, out) = c.reset(T1);
+    assert!(resp.success);
+    assert_eq!(c.design(), &initial);
+    assert!(out.design.is_some() && out.joint_state.is_some() && out.tf.is_some());
+}
+
+#[test]
+fn tf_is_every_body_in_the_ground_frame_with_the_prefix() {
+    let mut c = core();
+    c.settings.set("frame_prefix", &ParamValue::String("robot/".into())).unwrap();
+    let tf = c.tf(T1);
+    let frames: Vec<_> = tf.transforms.iter().map(|t| t.child_frame_id.as_str()).collect();
+    assert_eq!(frames, ["robot/crank", "robot/coupler", "robot/rocker"]);
+    assert!(tf.transforms.iter().all(|t| t.header.frame_id == "robot/ground" && t.header.stamp == T1));
+    // The rocker's origin is the R43 joint origin, s'43 = [-4, -8.5, 0] on the ground.
+    let r = tf.transforms[2].transform.translation;
+    assert_eq!((r.x, r.y, r.z), (-4.0, -8.5, 0.0));
+    // Its rotation is C43 Rz(q4): the rotation of the quaternion maps the joint axis z to C43 z.
+    let q = tf.transforms[2].transform.rotation;
+    let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z));
+    let axis = rot * nalgebra::Vector3::z();
+    assert!((axis - nalgebra::Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12, "{axis}");
+}
+
+#[test]
+fn joint_state_names_can_be_set_in_the_file() {
+    let yaml = reassembly::SPATIAL_FOURBAR_YAML.replace("q_deg: [180, 227.6]}", "q_deg: [180, 227.6], coordinate_names: [u_a, u_b]}");
+    let c = NodeCore::new(Mechanism::from_yaml(&yaml).unwrap(), Settings::default(), T0).unwrap();
+    assert_eq!(c.joint_state(T0).name, ["R41", "u_a", "u_b", "R43"]);
+}
+
+#[test]
+fn a_mechanism_that_does_not_assemble_is_refused_at_start() {
+    let yaml = reassembly::SPATIAL_FOURBAR_YAML.replace("s_parent: [0, -12.2, 0]", "s_parent: [0, -2, 0]");
+    let m = Mechanism::from_yaml(&yaml).unwrap();
+    let e = NodeCore::new(m, Settings::default(), T0).err().expect("refused");
+    assert!(e.contains("does not assemble"), "{e}");
+}
+
+#[test]
+fn parameters_are_validated() {
+    let mut s = Settings::default();
+    let ok = [
+        ("solver.tolerance", ParamValue::Double(1e-8)),
+        ("solver.max_iterations", ParamValue::Integer(50)),
+        ("solver.timeout", ParamValue::Double(0.5)),
+        ("publish_rate", ParamValue::Double(0.0)),
+        ("publish_rate", ParamValue::Integer(20)),
+        ("frame_prefix", ParamValue::String("a/".into())),
+    ];
+    for (n, v) in &ok {
+        s.set(n, v).unwrap_or_else(|e| panic!("{n}: {e}"));
+    }
+    assert_eq!(s.publish_rate, 20.0);
+    let bad = [
+        ("solver.tolerance", ParamValue::Double(-1.0)),
+        ("solver.tolerance", ParamValue::Double(f64::NAN)),
+        ("solver.tolerance", ParamValue::String("x".into())),
+        ("solver.max_iterations", ParamValue::Integer(0)),
+        ("solver.max_iterations", ParamValue::Double(5.0)),
+        ("solver.timeout", ParamValue::Double(0.0)),
+        ("publish_rate", ParamValue::Double(-2.0)),
+        ("publish_rate", ParamValue::Double(1e9)),
+        ("frame_prefix", ParamValue::Integer(3)),
+        ("frame_prefix", ParamValue::String("a b".into())),
+        ("nope", ParamValue::Integer(1)),
+    ];
+    let before = s.clone();
+    for (n, v) in &bad {
+        let e = s.validate(n, v).expect_err(n);
+        assert!(e.contains(n), "the reason names the parameter: {e}");
+        assert!(s.set(n, v).is_err());
+        assert_eq!(s, before);
+    }
+}
