@@ -17,6 +17,7 @@ pub mod report;
 pub mod ros;
 pub mod rotation;
 pub mod solver;
+pub mod state;
 
 pub use error::{Error, Result};
 pub use kinematics::Workspace;

@@ -30,6 +30,9 @@ struct NodeArgs {
     /// Mechanism file (YAML); default: the paper's spatial four-bar.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
+    /// Resume from this design file and write every accepted design to it (atomically).
+    #[arg(long)]
+    state_file: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -59,6 +62,10 @@ struct SolveArgs {
     /// One JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Start from the design in this file if it exists (instead of assembling the mechanism
+    /// file's estimates), and write the result to it when it converged (the node's format).
+    #[arg(long)]
+    state_file: Option<std::path::PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -152,7 +159,15 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         log::info!("joint {} was cut automatically", j.name);
     }
     let mut ws = Workspace::new(&model);
-    let initial = solver::assemble(&model, &mut ws, &opts);
+    let resumed = match &args.state_file {
+        Some(p) => reassembly::state::load(&model, p).map_err(|e| e.to_string())?,
+        None => None,
+    };
+    let initial = match &resumed {
+        // The stored design, checked (0 iterations when it closes its loops).
+        Some(d) => solver::solve(&model, &mut ws, d, &[], &[], &opts),
+        None => solver::assemble(&model, &mut ws, &opts),
+    };
     let result = if initial.report.converged {
         solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts)
     } else {
@@ -160,6 +175,9 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         r.report.message = format!("initial assembly failed: {}", initial.report.message);
         r
     };
+    if let (Some(p), true) = (&args.state_file, result.report.converged) {
+        reassembly::state::save(&model, &result.design, p).map_err(|e| e.to_string())?;
+    }
     if args.json {
         let mut out = report::topology_json(&model);
         out["free"] = request.free.iter().map(|p| p.display(&model).to_string()).collect();
@@ -177,6 +195,6 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
 fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
     let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
     let model = load(args.config.as_deref())?;
-    reassembly::ros::node::run(model, ros)?;
+    reassembly::ros::node::run(model, ros, args.state_file)?;
     Ok(0)
 }

@@ -264,7 +264,8 @@ impl Solver<'_> {
         let last = t >= 1.0;
         let tol = if last { self.opts.tolerance } else { self.opts.tolerance.max(1e-6) };
         let mut norm = self.homotopy_residual(x, t);
-        let mut last_step = f64::INFINITY;
+        // No step taken yet: a start that already satisfies the tolerance is converged.
+        let mut last_step = 0.0;
         let mut taken = 0;
         loop {
             if !norm.is_finite() {

@@ -4,6 +4,8 @@ uint8 STATUS_CONVERGED=0
 uint8 STATUS_NOT_CONVERGED=1
 uint8 STATUS_INVALID_REQUEST=2
 uint8 STATUS_TIMED_OUT=3
+# The solve converged but the state file could not be written: nothing was applied.
+uint8 STATUS_STORAGE_ERROR=4
 
 # True when the mechanism assembled (and, unless dry_run, the design was applied).
 bool success

@@ -2,6 +2,7 @@
 //! (`node.rs`) only moves messages between this and the ROS graph, so every behaviour is tested
 //! offline by driving this type.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 use crate::kinematics::{forward, Workspace};
@@ -63,6 +64,9 @@ impl Default for Settings {
         }
     }
 }
+
+/// A resumed design must close its loops to this residual norm.
+pub const RESUME_TOLERANCE: f64 = 1e-6;
 
 /// Highest `publish_rate` accepted, Hz.
 pub const MAX_PUBLISH_RATE: f64 = 1000.0;
@@ -142,26 +146,58 @@ pub struct NodeCore {
     accepted_at: Time,
     pub settings: Settings,
     ws: Workspace,
+    /// Where every accepted design is written (atomically) before it is applied.
+    state_file: Option<PathBuf>,
 }
 
 impl NodeCore {
     /// Assembles the file's design; refuses a mechanism that does not assemble.
     pub fn new(model: Mechanism, settings: Settings, stamp: Time) -> Result<NodeCore, String> {
+        NodeCore::open(model, settings, stamp, None)
+    }
+
+    /// As [`NodeCore::new`], with a state file: resumes from it if it exists (refusing one that
+    /// is corrupt, of another mechanism, or whose loops do not close), else writes the start-up
+    /// design to it.
+    pub fn open(model: Mechanism, settings: Settings, stamp: Time, state_file: Option<PathBuf>) -> Result<NodeCore, String> {
         let mut ws = Workspace::new(&model);
         let opts = options(&settings, None, None, None);
         let a = solver::assemble(&model, &mut ws, &opts);
         if !a.report.converged {
             return Err(format!("the mechanism does not assemble: {}", a.report.message));
         }
-        Ok(NodeCore {
-            assembled: a.design.clone(),
-            design: a.design,
-            residual_norm: a.report.residual_norm,
-            accepted_at: stamp,
-            settings,
-            model,
-            ws,
-        })
+        let resumed = match &state_file {
+            Some(p) => crate::state::load(&model, p).map_err(|e| e.to_string())?,
+            None => None,
+        };
+        let design = match resumed {
+            Some(d) => {
+                crate::kinematics::residual(&model, &d, &mut ws);
+                let r = ws.residual.norm();
+                if !(r <= RESUME_TOLERANCE) {
+                    return Err(format!("state file: its design does not close the loops (||Phi|| = {r:.3e})"));
+                }
+                log::info!("resumed the design from the state file");
+                d
+            }
+            None => {
+                if let Some(p) = &state_file {
+                    crate::state::save(&model, &a.design, p).map_err(|e| e.to_string())?;
+                }
+                a.design.clone()
+            }
+        };
+        crate::kinematics::residual(&model, &design, &mut ws);
+        let residual_norm = ws.residual.norm();
+        Ok(NodeCore { assembled: a.design, design, residual_norm, accepted_at: stamp, settings, model, ws, state_file })
+    }
+
+    /// Persists a design about to be accepted (nothing to do without a state file).
+    fn persist(&self, design: &Design) -> Result<(), String> {
+        match &self.state_file {
+            Some(p) => crate::state::save(&self.model, design, p).map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
     }
 
     pub fn model(&self) -> &Mechanism {
@@ -193,14 +229,23 @@ impl NodeCore {
         let (request, opts) = parsed;
         let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
         let r = &o.report;
-        let (success, code) = match (r.converged, r.timed_out) {
+        let (mut success, mut code) = match (r.converged, r.timed_out) {
             (true, _) => (true, status::CONVERGED),
             (false, true) => (false, status::TIMED_OUT),
             (false, false) => (false, status::NOT_CONVERGED),
         };
         let mut message = r.message.clone();
         let mut outputs = Outputs::default();
-        if success && req.dry_run {
+        if success && !req.dry_run {
+            if let Err(e) = self.persist(&o.design) {
+                success = false;
+                code = status::STORAGE_ERROR;
+                message = format!("{message}; not applied: {e}");
+            }
+        }
+        if code == status::STORAGE_ERROR {
+            // Refused above: the held design stays.
+        } else if success && req.dry_run {
             message.push_str("; dry run: not applied");
         } else if success {
             self.design = o.design.clone();
@@ -251,6 +296,9 @@ impl NodeCore {
 
     /// The ~/reset service (std_srvs/Trigger): back to the file's design as assembled at start.
     pub fn reset(&mut self, stamp: Time) -> (TriggerResponse, Outputs) {
+        if let Err(e) = self.persist(&self.assembled) {
+            return (TriggerResponse { success: false, message: format!("not reset: {e}") }, Outputs::default());
+        }
         self.design = self.assembled.clone();
         let mut ws = Workspace::new(&self.model);
         crate::kinematics::residual(&self.model, &self.design, &mut ws);

@@ -127,6 +127,7 @@ pub mod status {
     pub const NOT_CONVERGED: u8 = 1;
     pub const INVALID_REQUEST: u8 = 2;
     pub const TIMED_OUT: u8 = 3;
+    pub const STORAGE_ERROR: u8 = 4;
 }
 
 /// reassembly_interfaces/srv/Reassemble response, and reassembly_interfaces/ReassembleResult

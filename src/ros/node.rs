@@ -77,16 +77,24 @@ fn domain_id() -> Result<u16, String> {
     }
 }
 
+/// The parameter naming the state file (read-only once the node runs).
+pub const STATE_FILE: &str = "state_file";
+
 fn now(node: &Node) -> Time {
     Time::from_nanos(node.time_now().to_nanos())
 }
 
 /// Starts the node and serves until SIGINT or SIGTERM.
-pub fn run(model: Mechanism, mut ros: RosArgs) -> Result<(), String> {
+pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<(), String> {
     ros.load_params_files()?;
     let mut settings = Settings::default();
     for (n, v) in &ros.params {
-        if Settings::NAMES.contains(&n.as_str()) {
+        if n == STATE_FILE {
+            match v {
+                ParamValue::String(p) if !p.is_empty() => state_file = Some(p.into()),
+                _ => return Err(format!("parameter {STATE_FILE} must be a file path")),
+            }
+        } else if Settings::NAMES.contains(&n.as_str()) {
             settings.set(n, v).map_err(|e| format!("parameter {e}"))?;
         } else {
             log::warn!("parameter '{n}' is not one of this node's ({}); ignored", Settings::NAMES.join(", "));
@@ -98,17 +106,30 @@ pub fn run(model: Mechanism, mut ros: RosArgs) -> Result<(), String> {
     let wall = Time::from_nanos(
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
     );
-    let mut core = NodeCore::new(model, settings.clone(), wall)?;
+    let mut core = NodeCore::open(model, settings.clone(), wall, state_file.clone())?;
     let shared = Arc::new(Mutex::new(settings.clone()));
 
     let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
     for (n, v) in settings.values() {
         options = options.declare_parameter(n, to_ros(&v));
     }
+    let state_name = state_file.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+    options = options.declare_parameter(STATE_FILE, ParameterValue::String(state_name));
     let (check, apply) = (shared.clone(), shared.clone());
+    let read_only = || Err(format!("{STATE_FILE} is read-only: set it at start-up (--state-file or -p {STATE_FILE}:=PATH)"));
     options = options
-        .parameter_validator(Box::new(move |n, v| check.lock().map_err(|_| "poisoned".to_string())?.validate(n, &from_ros(v))))
-        .parameter_set_action(Box::new(move |n, v| apply.lock().map_err(|_| "poisoned".to_string())?.set(n, &from_ros(v))));
+        .parameter_validator(Box::new(move |n, v| {
+            if n == STATE_FILE {
+                return read_only();
+            }
+            check.lock().map_err(|_| "poisoned".to_string())?.validate(n, &from_ros(v))
+        }))
+        .parameter_set_action(Box::new(move |n, v| {
+            if n == STATE_FILE {
+                return read_only();
+            }
+            apply.lock().map_err(|_| "poisoned".to_string())?.set(n, &from_ros(v))
+        }));
     let node_name = NodeName::new(&ros.namespace, &ros.node_name).map_err(|e| format!("node name: {e:?}"))?;
     let mut node = context.new_node(node_name, options).map_err(|e| format!("node: {e:?}"))?;
 
@@ -200,7 +221,7 @@ pub fn run(model: Mechanism, mut ros: RosArgs) -> Result<(), String> {
                 r = reassemble_requests.select_next_some() => match r {
                     Ok((id, req)) => {
                         let (resp, out) = core.reassemble(&req, now(&node));
-                        if resp.status == status::INVALID_REQUEST {
+                        if resp.status == status::INVALID_REQUEST || resp.status == status::STORAGE_ERROR {
                             log::warn!("{}", resp.message);
                         }
                         publish(&out);

@@ -231,6 +231,7 @@ fn status_constants_match_the_srv_file() {
         ("STATUS_NOT_CONVERGED", status::NOT_CONVERGED),
         ("STATUS_INVALID_REQUEST", status::INVALID_REQUEST),
         ("STATUS_TIMED_OUT", status::TIMED_OUT),
+        ("STATUS_STORAGE_ERROR", status::STORAGE_ERROR),
     ] {
         assert!(text.contains(&format!("uint8 {name}={value}")), "{name}");
     }

@@ -6,4 +6,5 @@ mod jacobian;
 mod mechanisms;
 mod paper;
 mod properties;
+mod state;
 mod topology;
