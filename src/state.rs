@@ -156,6 +156,21 @@ pub fn load(model: &Mechanism, path: &Path) -> Result<Option<Design>> {
     }
 }
 
+/// Removes temporary files that an interrupted [`save`] left beside `path` (they are never a
+/// valid state: the rename had not happened).
+pub fn remove_stale_temporaries(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else { return };
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let prefix = format!(".{}.tmp", name.to_string_lossy());
+    if let Ok(entries) = fs::read_dir(dir) {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 /// Writes the design atomically: temporary file, fsync, rename, fsync of the folder.
 pub fn save(model: &Mechanism, design: &Design, path: &Path) -> Result<()> {
     let io = |what: &str, e: std::io::Error| Error::Io(format!("state file {}: {what}: {e}", path.display()));

@@ -167,7 +167,10 @@ impl NodeCore {
             return Err(format!("the mechanism does not assemble: {}", a.report.message));
         }
         let resumed = match &state_file {
-            Some(p) => crate::state::load(&model, p).map_err(|e| e.to_string())?,
+            Some(p) => {
+                crate::state::remove_stale_temporaries(p);
+                crate::state::load(&model, p).map_err(|e| e.to_string())?
+            }
             None => None,
         };
         let design = match resumed {

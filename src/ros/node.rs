@@ -114,19 +114,24 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         options = options.declare_parameter(n, to_ros(&v));
     }
     let state_name = state_file.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
-    options = options.declare_parameter(STATE_FILE, ParameterValue::String(state_name));
+    options = options.declare_parameter(STATE_FILE, ParameterValue::String(state_name.clone()));
     let (check, apply) = (shared.clone(), shared.clone());
-    let read_only = || Err(format!("{STATE_FILE} is read-only: set it at start-up (--state-file or -p {STATE_FILE}:=PATH)"));
+    // The state file is fixed at start-up: only its own value (the declaration) is accepted.
+    let read_only = move |v: &ParameterValue| match v {
+        ParameterValue::String(s) if *s == state_name => Ok(()),
+        _ => Err(format!("{STATE_FILE} is read-only: set it at start-up (--state-file or -p {STATE_FILE}:=PATH)")),
+    };
+    let read_only2 = read_only.clone();
     options = options
         .parameter_validator(Box::new(move |n, v| {
             if n == STATE_FILE {
-                return read_only();
+                return read_only(v);
             }
             check.lock().map_err(|_| "poisoned".to_string())?.validate(n, &from_ros(v))
         }))
         .parameter_set_action(Box::new(move |n, v| {
             if n == STATE_FILE {
-                return read_only();
+                return read_only2(v);
             }
             apply.lock().map_err(|_| "poisoned".to_string())?.set(n, &from_ros(v))
         }));
@@ -273,9 +278,8 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         }
     });
     log::info!("shutting down");
-    if !spin.is_finished() {
-        node.stop_spinner();
-    }
+    // Dropping the node stops its Spinner (and leaves the graph); give it a moment to finish.
+    drop(node);
     smol::block_on(async {
         let _ = futures::future::select(spin, smol::Timer::after(Duration::from_secs(1))).await;
     });

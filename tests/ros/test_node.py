@@ -9,17 +9,15 @@ Starts the node binary, talks to it as a ROS 2 user would, and ends with one lin
 import argparse
 import math
 import os
-import signal
-import subprocess
 import sys
 import time
-import traceback
 
 import rclpy
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
+import rclpy.executors
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+
+from harness import RESULTS, Harness, change, check, joint_dict, reliable, spin_executor, start_node, stop_node, summary
 
 from reassembly_interfaces.msg import DesignChange, DesignRequest, MechanismDesign, ReassembleResult
 from reassembly_interfaces.srv import GetDesign, Reassemble
@@ -29,100 +27,6 @@ from tf2_msgs.msg import TFMessage
 
 # Table 2, column 4 of the paper (q only, s'23 -> [0, -10, 0]), degrees.
 TABLE2_COL4 = {"R41": 28.9745, "U12_1": 142.6831, "R43": 175.4225}
-
-RESULTS = []
-
-
-def check(name):
-    def wrap(fn):
-        def run(*a, **k):
-            t0 = time.time()
-            try:
-                fn(*a, **k)
-                RESULTS.append((name, None))
-                print(f"ok     {name} ({time.time() - t0:.1f} s)", flush=True)
-            except Exception as e:  # noqa: BLE001 - a failed check is reported, not raised
-                RESULTS.append((name, e))
-                print(f"FAILED {name}: {e!r}", flush=True)
-                traceback.print_exc()
-        return run
-    return wrap
-
-
-def reliable(depth, latched=False):
-    return QoSProfile(
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-    )
-
-
-class Harness:
-    def __init__(self, node):
-        self.node = node
-
-    def spin_until(self, cond, timeout):
-        end = time.time() + timeout
-        while time.time() < end:
-            rclpy.spin_once(self.node, timeout_sec=0.05)
-            if cond():
-                return True
-        return False
-
-    def call(self, client, request, timeout=5.0, retries=1):
-        """A service call; retried (for the first call after discovery, whose reply may be lost
-        before the reply reader has matched)."""
-        for attempt in range(retries):
-            future = client.call_async(request)
-            if self.spin_until(future.done, timeout):
-                return future.result()
-            client.remove_pending_request(future)
-        raise TimeoutError(f"no response from {client.srv_name} after {retries} tries")
-
-    def wait_service(self, client, timeout=20.0):
-        end = time.time() + timeout
-        while time.time() < end:
-            if client.wait_for_service(timeout_sec=0.2):
-                return
-            rclpy.spin_once(self.node, timeout_sec=0.01)
-        raise TimeoutError(f"service {client.srv_name} not discovered")
-
-    def latest(self, topic, msg_type, qos, timeout, cond=lambda m: True):
-        box = []
-        sub = self.node.create_subscription(msg_type, topic, lambda m: box.append(m) if cond(m) else None, qos)
-        try:
-            if not self.spin_until(lambda: box, timeout):
-                raise TimeoutError(f"nothing on {topic} in {timeout} s")
-            return box[-1]
-        finally:
-            self.node.destroy_subscription(sub)
-
-
-def start_node(binary, domain, extra=()):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), RUST_LOG="warn,reassembly=info")
-    return subprocess.Popen([binary, "node", "--ros-args", *extra], env=env, stdin=subprocess.DEVNULL)
-
-
-def stop_node(proc):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            raise AssertionError("the node did not stop on SIGINT within 10 s")
-    return proc.returncode
-
-
-def change(parameter, value):
-    return DesignChange(parameter=parameter, value=[float(v) for v in value])
-
-
-def joint_dict(js):
-    return dict(zip(js.name, js.position))
-
 
 def main():
     ap = argparse.ArgumentParser()
@@ -276,7 +180,7 @@ def main():
             h2 = Harness(n2)
             ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
             ex.add_node(n2)
-            h2.spin_until = lambda cond, timeout: _spin_ex(ex, cond, timeout)
+            h2.spin_until = lambda cond, timeout: spin_executor(ex, cond, timeout)
             c = n2.create_client(GetDesign, "/lab/asm/get_design")
             h2.wait_service(c)
             r = h2.call(c, GetDesign.Request(), retries=5)
@@ -303,19 +207,7 @@ def main():
                 p.wait()
         node.destroy_node()
         rclpy.shutdown()
-    failed = sum(1 for _, e in RESULTS if e is not None)
-    passed = len(RESULTS) - failed
-    print(f"{passed} passed, {failed} failed")
-    return 1 if failed else 0
-
-
-def _spin_ex(ex, cond, timeout):
-    end = time.time() + timeout
-    while time.time() < end:
-        ex.spin_once(timeout_sec=0.05)
-        if cond():
-            return True
-    return False
+    return summary()
 
 
 if __name__ == "__main__":

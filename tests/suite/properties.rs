@@ -95,3 +95,61 @@ proptest! {
         }
     }
 }
+
+fn hostile_value() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -20.0f64..20.0,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => Just(1e300),
+        1 => Just(0.0),
+    ]
+}
+
+fn hostile_change() -> impl Strategy<Value = reassembly::ros::msg::DesignChange> {
+    let joint = prop::sample::select(vec!["R41", "U12", "R43", "S23", "S99", "", "R41.x", "ü"]);
+    let field = prop::sample::select(vec!["q", "s_parent", "s_child", "frame_parent", "frame_child", "bogus", ""]);
+    (joint, field, prop::collection::vec(hostile_value(), 0..11)).prop_map(|(j, f, value)| reassembly::ros::msg::DesignChange {
+        parameter: format!("{j}.{f}"),
+        value,
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// Random and hostile requests to the node core: never a panic; a refused or failed
+    /// request leaves the held design bit-identical; an accepted one closes every cut joint.
+    #[test]
+    fn node_core_survives_hostile_requests(
+        changes in prop::collection::vec(hostile_change(), 0..4),
+        free in prop::collection::vec(prop::sample::select(vec!["q", "s", "p", "R41.q", "S23.s_child", "zz", ""]), 0..3),
+        tolerance in prop_oneof![Just(0.0), Just(-1.0), Just(f64::NAN), 1e-12f64..1e-3],
+        max_iterations in prop_oneof![Just(0u32), 1u32..200, Just(u32::MAX)],
+        dry_run in any::<bool>(),
+    ) {
+        use reassembly::ros::{NodeCore, Settings};
+        use reassembly::ros::msg::{ReassembleRequest, Time};
+        let mut core = NodeCore::new(super::common::fourbar(), Settings::default(), Time::default()).unwrap();
+        let before = core.design().clone();
+        let req = ReassembleRequest {
+            changes,
+            free: free.iter().map(|s| s.to_string()).collect(),
+            tolerance,
+            max_iterations,
+            dry_run,
+            timeout: 0.0,
+        };
+        let (resp, out) = core.reassemble(&req, Time::default());
+        if resp.success && !dry_run {
+            let v = independent_violation(core.model(), core.design());
+            prop_assert!(v < 1e-9, "accepted but the independent check finds {v:e}");
+            prop_assert!(out.design.is_some());
+        } else {
+            prop_assert_eq!(core.design(), &before);
+            prop_assert!(out.design.is_none() && out.joint_state.is_none());
+        }
+        prop_assert!(!resp.message.is_empty() && !resp.message.contains('\n'));
+    }
+}
