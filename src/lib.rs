@@ -8,6 +8,7 @@
 //! - [`params`]: named parameters, free unknowns, design changes;
 //! - [`solver`]: Newton with the Moore-Penrose step, continuation for large changes.
 
+pub mod analysis;
 pub mod error;
 pub mod kinematics;
 pub mod model;

@@ -23,6 +23,30 @@ enum Command {
     Paper,
     /// Run the ROS 2 node (ROS arguments after --ros-args).
     Node(NodeArgs),
+    /// Drive one joint through a range and solve the passive joints at each step (CSV out).
+    Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// The driven joint (one coordinate).
+    #[arg(long)]
+    drive: String,
+    /// First value (radians or length).
+    #[arg(long, allow_hyphen_values = true)]
+    from: f64,
+    /// Last value (radians or length).
+    #[arg(long, allow_hyphen_values = true)]
+    to: f64,
+    /// Number of steps (values: steps + 1).
+    #[arg(long, default_value_t = 10)]
+    steps: usize,
+    /// Free unknowns besides the driven one (default q).
+    #[arg(long, default_value = "q")]
+    free: String,
 }
 
 #[derive(clap::Args)]
@@ -62,6 +86,9 @@ struct SolveArgs {
     /// One JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Sensitivities to report at the result: comma-separated parameters (JOINT.FIELD).
+    #[arg(long)]
+    sensitivity: Option<String>,
     /// Start from the design in this file if it exists (instead of assembling the mechanism
     /// file's estimates), and write the result to it when it converged (the node's format).
     #[arg(long)]
@@ -91,6 +118,7 @@ fn main() -> ExitCode {
         Command::Solve(args) => solve(args),
         Command::Paper => reassembly::paper::print().map(|()| 0),
         Command::Node(a) => node(a, &ros_args),
+        Command::Sweep(a) => sweep(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),
@@ -178,12 +206,33 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     if let (Some(p), true) = (&args.state_file, result.report.converged) {
         reassembly::state::save(&model, &result.design, p).map_err(|e| e.to_string())?;
     }
+    let sensitivities = match &args.sensitivity {
+        None => Vec::new(),
+        Some(list) => list
+            .split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(|n| reassembly::Param::parse(&model, n.trim()).map(|p| (n.trim().to_string(), p)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())?,
+    };
     if args.json {
         let mut out = report::topology_json(&model);
         out["free"] = request.free.iter().map(|p| p.display(&model).to_string()).collect();
         out["warnings"] = model.warnings.iter().chain(&request.warnings).cloned().collect();
         out["initial_assembly"] = report::section_json(&model, &initial.design, &initial.report);
         out["result"] = report::section_json(&model, &result.design, &result.report);
+        for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
+            out[section]["mobility"] = report::mobility_json(&model, &mut ws, design, opts.rank_tolerance);
+        }
+        if !sensitivities.is_empty() {
+            let mut map = serde_json::Map::new();
+            for (name, p) in &sensitivities {
+                let (rows, m) = reassembly::analysis::sensitivity(&model, &mut ws, &result.design, &request.free, *p, opts.rank_tolerance);
+                let matrix: Vec<Vec<f64>> = (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();
+                map.insert(name.clone(), serde_json::json!({"unknowns": rows, "matrix": matrix}));
+            }
+            out["result"]["sensitivity"] = serde_json::Value::Object(map);
+        }
         println!("{out}");
     } else {
         print!("initial assembly: {}", report::table(&model, &initial.design, &initial.report));
@@ -197,4 +246,38 @@ fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
     let model = load(args.config.as_deref())?;
     reassembly::ros::node::run(model, ros, args.state_file)?;
     Ok(0)
+}
+
+fn sweep(args: SweepArgs) -> Result<u8, String> {
+    let model = load(args.config.as_deref())?;
+    let j = model.joint_index(&args.drive).ok_or_else(|| format!("--drive: unknown joint '{}'", args.drive))?;
+    if model.joints[j].nq() != 1 {
+        return Err(format!("--drive: joint {} has {} coordinates; drive a joint with one", args.drive, model.joints[j].nq()));
+    }
+    if !(args.from.is_finite() && args.to.is_finite()) || args.steps == 0 || args.steps > 1_000_000 {
+        return Err("--from and --to must be finite and --steps from 1 to 1000000".into());
+    }
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &opts);
+    if !initial.report.converged {
+        return Err(format!("initial assembly failed: {}", initial.report.message));
+    }
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let names: Vec<&str> = model.joints.iter().filter(|j| !j.cut).flat_map(|j| j.coordinate_names.iter().map(String::as_str)).collect();
+    println!("step,{},converged,iterations,residual_norm,{}", args.drive, names.join(","));
+    let mut design = initial.design;
+    let mut all = true;
+    for i in 0..=args.steps {
+        let v = args.from + (args.to - args.from) * i as f64 / args.steps as f64;
+        let req = Request::parse(&model, &[(format!("{}.q", args.drive), vec![v])], &free).map_err(|e| e.to_string())?;
+        let o = solver::solve(&model, &mut ws, &design, &req.changes, &req.free, &opts);
+        all &= o.report.converged;
+        let q: Vec<String> = o.design.q.iter().map(|x| format!("{x:.17e}")).collect();
+        println!("{i},{v:.17e},{},{},{:.3e},{}", o.report.converged, o.report.iterations, o.report.residual_norm, q.join(","));
+        if o.report.converged {
+            design = o.design;
+        }
+    }
+    Ok(if all { 0 } else { 1 })
 }

@@ -99,3 +99,19 @@ pub fn table(model: &Mechanism, design: &Design, report: &Report) -> String {
     }
     out
 }
+
+/// The mobility with respect to all joint coordinates.
+pub fn mobility_json(model: &Mechanism, ws: &mut crate::Workspace, design: &Design, rank_tolerance: f64) -> Value {
+    let q = crate::params::group(model, "q").unwrap_or_default();
+    let m = crate::analysis::mobility(model, ws, design, &q, rank_tolerance);
+    json!({
+        "rank": m.rank,
+        "equations": m.equations,
+        "coordinates": m.unknowns,
+        "dof": m.dof,
+        "redundant": m.redundant,
+        "idle": m.idle,
+        "dof_without_idle": m.dof_without_idle,
+        "smallest_singular_value": m.smallest_singular_value,
+    })
+}

@@ -1,4 +1,5 @@
 pub mod common;
+mod analysis;
 mod cli;
 mod interfaces;
 mod node_core;

@@ -1,0 +1,118 @@
+//! Mobility, sensitivity (against finite differences of full re-solves) and driving.
+
+use reassembly::analysis::{mobility, sensitivity};
+use reassembly::params::{group, Request};
+use reassembly::solver::{assemble, solve, SolveOptions};
+use reassembly::{Mechanism, Param, Workspace};
+
+use super::common::{bennett, fourbar, independent_violation, two_loop};
+
+#[test]
+fn fourbar_mobility_is_one_idle_coordinate_so_it_is_a_structure() {
+    let m = fourbar();
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    let mo = mobility(&m, &mut ws, &a.design, &group(&m, "q").unwrap(), 1e-9);
+    assert_eq!((mo.rank, mo.dof, mo.redundant), (3, 1, 0));
+    assert_eq!(mo.idle, ["U12.q[1]"]);
+    assert_eq!(mo.dof_without_idle, 0, "without the idle spin of the coupler, nothing moves");
+    assert!(mo.smallest_singular_value > 0.1);
+}
+
+#[test]
+fn bennett_mobility_is_one_with_three_redundant_equations() {
+    let m = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    assert!(a.report.converged);
+    let mo = mobility(&m, &mut ws, &a.design, &group(&m, "q").unwrap(), 1e-9);
+    assert_eq!((mo.rank, mo.dof, mo.redundant, mo.dof_without_idle), (2, 1, 3, 1));
+    assert!(mo.idle.is_empty());
+    assert_eq!(mo.smallest_singular_value, 0.0, "rank deficient");
+}
+
+/// dq/db against central differences of complete re-solves (each a Newton solve from the
+/// assembled configuration with the parameter moved by +-h).
+fn check_sensitivity(m: &Mechanism, free: &[&str], of: &str) {
+    let mut ws = Workspace::new(m);
+    let opts = SolveOptions { tolerance: 1e-13, step_tolerance: 1e-12, ..Default::default() };
+    let a = assemble(m, &mut ws, &opts);
+    assert!(a.report.converged);
+    let free_s: Vec<String> = free.iter().map(|s| s.to_string()).collect();
+    let p = Param::parse(m, of).unwrap();
+    let fp = reassembly::params::free_params(m, &free_s, &[p]).unwrap();
+    let (_, s) = sensitivity(m, &mut ws, &a.design, &fp, p, 1e-9);
+    let us = reassembly::params::unknowns(m, &fp);
+    let h = 1e-6;
+    for c in 0..s.ncols() {
+        let mut sides = Vec::new();
+        for sign in [1.0, -1.0] {
+            let mut d = a.design.clone();
+            let ub = reassembly::params::unknowns(m, &[p]);
+            let mut step = vec![0.0; ub.len()];
+            step[c] = sign * h;
+            reassembly::params::apply_step(m, &mut d, &ub, &step);
+            let change = reassembly::Change { param: p, value: reassembly::params::get(m, &d, p) };
+            let o = solve(m, &mut ws, &a.design, &[change], &fp, &opts);
+            assert!(o.report.converged);
+            let x: Vec<f64> = us.iter().map(|u| match u.field {
+                reassembly::params::Field::Q => o.design.q[m.joints[u.joint].q_offset + u.component],
+                reassembly::params::Field::SParent => o.design.joints[u.joint].s_parent[u.component],
+                reassembly::params::Field::SChild => o.design.joints[u.joint].s_child[u.component],
+                _ => panic!("frames as free unknowns are not compared here"),
+            }).collect();
+            sides.push(x);
+        }
+        for r in 0..s.nrows() {
+            let fd = (sides[0][r] - sides[1][r]) / (2.0 * h);
+            assert!((fd - s[(r, c)]).abs() <= 1e-5 * (1.0 + fd.abs()), "{of}[{c}] row {r}: analytic {} vs re-solves {fd}", s[(r, c)]);
+        }
+    }
+}
+
+#[test]
+fn sensitivity_matches_finite_differences_of_re_solves() {
+    let m = fourbar();
+    check_sensitivity(&m, &["q"], "U12.s_parent");
+    check_sensitivity(&m, &["q"], "R43.frame_parent");
+    check_sensitivity(&m, &["q"], "S23.s_child");
+    check_sensitivity(&m, &["q", "s"], "S23.s_parent");
+    let t = Mechanism::from_file(two_loop()).unwrap();
+    check_sensitivity(&t, &["q"], "Sc.s_parent");
+    check_sensitivity(&t, &["q"], "Ud.frame_child");
+}
+
+#[test]
+fn driving_the_bennett_linkage_solves_the_passive_joints() {
+    let m = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
+    let dir = std::env::temp_dir().join(format!("reassembly-sweep-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bennett.yaml");
+    std::fs::write(&path, reassembly::model::file::to_yaml(&m.source).unwrap()).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_reassembly"))
+        .args(["sweep", "--config", path.to_str().unwrap(), "--drive", "R1", "--from", "0.2", "--to", "1.2", "--steps", "10"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "step,R1,converged,iterations,residual_norm,R1,R2,R3");
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    assert_eq!(rows.len(), 11);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r[2], "true", "row {i}");
+        let q: Vec<f64> = r[5..].iter().map(|v| v.parse().unwrap()).collect();
+        assert!((q[0] - (0.2 + 0.1 * i as f64)).abs() < 1e-12);
+        let mut d = m.nominal.clone();
+        d.q.copy_from_slice(&q);
+        assert!(independent_violation(&m, &d) < 1e-9, "row {i}");
+    }
+    // The four-bar is a structure: its crank cannot be driven.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_reassembly"))
+        .args(["sweep", "--drive", "R41", "--from", "0", "--to", "0.2", "--steps", "2"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = Request::parse(&m, &[], &[]);
+}
