@@ -9,10 +9,12 @@
 //!   recursive: its columns are `B_k dq_k` (joint coordinates, Eq. 35), `M dq` (attachment vectors,
 //!   Eq. 36) and `N dxi` (joint-frame virtual rotations, Eq. 37), mapped to the cut equations by the
 //!   Cartesian constraint Jacobian of the cut joint (Eqs. 42-44). Variations common to both chains
-//!   of a loop (between the ground and the junction body) cancel in the paper's Eq. 42 because
-//!   `Phi_zi + Phi_zj = 0` there; that holds for the orientation equations everywhere but for the
-//!   point equations only at closure (a common rotation turns `d = P_j - P_i`), so those columns
-//!   are formed for the point equations, and Newton keeps its exact Jacobian away from closure.
+//!   of a loop (between the ground and the junction body) cancel (Eq. 42, `Phi_zi + Phi_zj = 0`).
+//!   For the orientation equations that holds everywhere; for the point equations it holds
+//!   everywhere only because they are resolved in the junction body's frame (`A_p^T d`; in the
+//!   global frame a common rotation would turn `d` away from closure). So the Jacobian is exact
+//!   and a loop's rows depend on its own chains only: loops sharing no unknowns are independent
+//!   blocks.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -90,11 +92,13 @@ fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
     m.column(a as usize).into_owned()
 }
 
-/// The value of one cut equation from the geometry in the workspace.
-fn equation_value(eq: Equation, ws: &Workspace, k: usize) -> f64 {
+/// The value of one cut equation from the geometry in the workspace. Point equations are
+/// resolved in the frame of the loop's junction body (rotation `junction`), which a motion common
+/// to both chains does not change.
+fn equation_value(eq: Equation, ws: &Workspace, k: usize, junction: &Matrix3<f64>) -> f64 {
     let d = ws.origin_child[k] - ws.origin_parent[k];
     match eq {
-        Equation::Point(i) => d[i],
+        Equation::Point(i) => junction.column(i).dot(&d),
         Equation::AxisPoint(a) => axis(&ws.frame_parent[k], a).dot(&d),
         Equation::Dot(a, b) => axis(&ws.frame_parent[k], a).dot(&axis(&ws.frame_child[k], b)),
     }
@@ -104,8 +108,9 @@ fn equation_value(eq: Equation, ws: &Workspace, k: usize) -> f64 {
 pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     forward(model, design, ws);
     for c in &model.cuts {
+        let junction = ws.body_rot[c.junction];
         for (e, eq) in c.equations.iter().enumerate() {
-            ws.residual[c.row + e] = equation_value(*eq, ws, c.joint);
+            ws.residual[c.row + e] = equation_value(*eq, ws, c.joint, &junction);
         }
     }
 }
@@ -122,10 +127,10 @@ struct Variation {
 
 /// The linearised cut equation: the row of the Cartesian constraint Jacobian applied to a
 /// variation.
-fn equation_variation(eq: Equation, ws: &Workspace, k: usize, v: &Variation) -> f64 {
+fn equation_variation(eq: Equation, ws: &Workspace, k: usize, junction: &Matrix3<f64>, v: &Variation) -> f64 {
     let dd = v.d_child_point - v.d_parent_point;
     match eq {
-        Equation::Point(i) => dd[i],
+        Equation::Point(i) => junction.column(i).dot(&dd),
         Equation::AxisPoint(a) => {
             let u = axis(&ws.frame_parent[k], a);
             let d = ws.origin_child[k] - ws.origin_parent[k];
@@ -170,16 +175,34 @@ fn tree_column(model: &Mechanism, design: &Design, ws: &Workspace, u: &Unknown) 
 /// `ws.jacobian` (rows: cut equations in order; columns: unknowns in order). Expects
 /// [`residual`] (or [`forward`]) to have run on the same design.
 pub fn jacobian(model: &Mechanism, design: &Design, ws: &mut Workspace, unknowns: &[Unknown]) {
-    if ws.jacobian.ncols() != unknowns.len() || ws.jacobian.nrows() != model.nrows {
-        ws.jacobian = DMatrix::zeros(model.nrows, unknowns.len());
+    let mut j = std::mem::replace(&mut ws.jacobian, DMatrix::zeros(0, 0));
+    if j.ncols() != unknowns.len() || j.nrows() != model.nrows {
+        j = DMatrix::zeros(model.nrows, unknowns.len());
     } else {
-        ws.jacobian.fill(0.0);
+        j.fill(0.0);
     }
+    jacobian_into(model, design, ws, unknowns, &|c| Some(model.cuts[c].row), &mut j);
+    ws.jacobian = j;
+}
+
+/// The Jacobian of some cuts' equations with respect to `unknowns`, into `out` (zeroed by the
+/// caller): `first_row(cut)` gives the row of a cut's first equation in `out`, or `None` for a
+/// cut left out. Lets a solver assemble one block of a block-diagonal Jacobian alone.
+pub fn jacobian_into(
+    model: &Mechanism,
+    design: &Design,
+    ws: &Workspace,
+    unknowns: &[Unknown],
+    first_row: &dyn Fn(usize) -> Option<usize>,
+    out: &mut DMatrix<f64>,
+) {
     for (col, u) in unknowns.iter().enumerate() {
         let joint = &model.joints[u.joint];
         if joint.cut {
             // A design parameter of the cut joint itself: Phi_s and Phi_xi of Eqs. 20-21.
-            let c = &model.cuts[model.cut_index(u.joint)];
+            let ci = model.cut_index(u.joint);
+            let Some(row) = first_row(ci) else { continue };
+            let c = &model.cuts[ci];
             let l = u.component;
             let (aa, ab) = (ws.body_rot[joint.parent], ws.body_rot[joint.child]);
             let mut v = Variation::default();
@@ -190,8 +213,9 @@ pub fn jacobian(model: &Mechanism, design: &Design, ws: &mut Workspace, unknowns
                 Field::FrameChild => v.rot_child_frame = ab.column(l).into_owned(),
                 Field::Q => unreachable!("cut joints have no coordinates"),
             }
+            let junction = ws.body_rot[c.junction];
             for (e, eq) in c.equations.iter().enumerate() {
-                ws.jacobian[(c.row + e, col)] = equation_variation(*eq, ws, c.joint, &v);
+                out[(row + e, col)] = equation_variation(*eq, ws, c.joint, &junction, &v);
             }
             continue;
         }
@@ -200,6 +224,7 @@ pub fn jacobian(model: &Mechanism, design: &Design, ws: &mut Workspace, unknowns
         }
         let (lin, ang) = tree_column(model, design, ws, u);
         for &(ci, side) in &model.effects[u.joint] {
+            let Some(row) = first_row(ci) else { continue };
             let c = &model.cuts[ci];
             let k = c.joint;
             let mut v = Variation::default();
@@ -212,15 +237,10 @@ pub fn jacobian(model: &Mechanism, design: &Design, ws: &mut Workspace, unknowns
                     v.d_child_point = lin + ang.cross(&ws.origin_child[k]);
                     v.rot_child_frame = ang;
                 }
-                Side::Both => {
-                    v.d_parent_point = lin + ang.cross(&ws.origin_parent[k]);
-                    v.rot_parent_frame = ang;
-                    v.d_child_point = lin + ang.cross(&ws.origin_child[k]);
-                    v.rot_child_frame = ang;
-                }
             }
+            let junction = ws.body_rot[c.junction];
             for (e, eq) in c.equations.iter().enumerate() {
-                ws.jacobian[(c.row + e, col)] = equation_variation(*eq, ws, k, &v);
+                out[(row + e, col)] = equation_variation(*eq, ws, k, &junction, &v);
             }
         }
     }

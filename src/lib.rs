@@ -10,6 +10,7 @@
 
 pub mod analysis;
 pub mod error;
+pub mod generate;
 pub mod kinematics;
 pub mod model;
 pub mod paper;

@@ -23,8 +23,20 @@ enum Command {
     Paper,
     /// Run the ROS 2 node (ROS arguments after --ros-args).
     Node(NodeArgs),
+    /// Write the YAML of N spatial four-bars (the scale benchmarks' mechanisms).
+    Generate(GenerateArgs),
     /// Drive one joint through a range and solve the passive joints at each step (CSV out).
     Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+struct GenerateArgs {
+    /// Number of loops.
+    #[arg(long)]
+    loops: usize,
+    /// chain: each loop hangs from the previous loop's rocker; independent: all on the ground.
+    #[arg(long, value_parser = ["chain", "independent"], default_value = "chain")]
+    kind: String,
 }
 
 #[derive(clap::Args)]
@@ -86,6 +98,9 @@ struct SolveArgs {
     /// One JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Re-run the final solve N times from the same start and add its timing to the JSON.
+    #[arg(long)]
+    repeat: Option<usize>,
     /// Sensitivities to report at the result: comma-separated parameters (JOINT.FIELD).
     #[arg(long)]
     sensitivity: Option<String>,
@@ -119,6 +134,7 @@ fn main() -> ExitCode {
         Command::Paper => reassembly::paper::print().map(|()| 0),
         Command::Node(a) => node(a, &ros_args),
         Command::Sweep(a) => sweep(a),
+        Command::Generate(a) => generate(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),
@@ -233,6 +249,15 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             }
             out["result"]["sensitivity"] = serde_json::Value::Object(map);
         }
+        if let Some(n) = args.repeat {
+            out["timing"] = timing(n, || {
+                if request.changes.is_empty() {
+                    let _ = solver::assemble(&model, &mut ws, &opts);
+                } else {
+                    let _ = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
+                }
+            })?;
+        }
         println!("{out}");
     } else {
         print!("initial assembly: {}", report::table(&model, &initial.design, &initial.report));
@@ -280,4 +305,33 @@ fn sweep(args: SweepArgs) -> Result<u8, String> {
         }
     }
     Ok(if all { 0 } else { 1 })
+}
+
+/// Median and spread of `n` runs of `f`, in nanoseconds.
+fn timing(n: usize, mut f: impl FnMut()) -> Result<serde_json::Value, String> {
+    if n == 0 || n > 10_000_000 {
+        return Err("--repeat must be from 1 to 10000000".into());
+    }
+    let mut ns: Vec<u128> = (0..n)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            f();
+            t.elapsed().as_nanos()
+        })
+        .collect();
+    ns.sort_unstable();
+    let at = |p: f64| ns[((n - 1) as f64 * p).round() as usize];
+    Ok(serde_json::json!({"repeat": n, "median_ns": at(0.5), "p10_ns": at(0.1), "p90_ns": at(0.9)}))
+}
+
+fn generate(args: GenerateArgs) -> Result<u8, String> {
+    if args.loops == 0 || args.loops > 100_000 {
+        return Err("--loops must be from 1 to 100000".into());
+    }
+    let kind = if args.kind == "chain" { reassembly::generate::Kind::Chain } else { reassembly::generate::Kind::Independent };
+    let file = reassembly::generate::fourbars(args.loops, kind);
+    let yaml = reassembly::model::file::to_yaml(&file)?;
+    println!("# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.", args.loops, args.kind);
+    print!("{yaml}");
+    Ok(0)
 }

@@ -122,6 +122,8 @@ pub fn group(model: &Mechanism, name: &str) -> Option<Vec<Param>> {
 pub fn free_params(model: &Mechanism, list: &[String], held: &[Param]) -> Result<Vec<Param>> {
     let default = ["q".to_string()];
     let list = if list.iter().all(|s| s.trim().is_empty()) { &default[..] } else { list };
+    let held: std::collections::HashSet<Param> = held.iter().copied().collect();
+    let mut seen = std::collections::HashSet::new();
     let mut out: Vec<Param> = Vec::new();
     for item in list {
         let item = item.trim();
@@ -133,7 +135,7 @@ pub fn free_params(model: &Mechanism, list: &[String], held: &[Param]) -> Result
             None => vec![Param::parse(model, item)?],
         };
         for p in params {
-            if !out.contains(&p) {
+            if seen.insert(p) {
                 out.push(p);
             }
         }
@@ -267,7 +269,7 @@ pub fn apply_step(model: &Mechanism, design: &mut Design, unknowns: &[Unknown], 
 }
 
 /// Most design changes one request may carry.
-pub const MAX_CHANGES: usize = 1024;
+pub const MAX_CHANGES: usize = 100_000;
 
 /// A validated request: the changes and the free parameters they leave.
 #[derive(Clone, Debug, PartialEq)]
@@ -286,10 +288,11 @@ impl Request {
             return Err(Error::Request(format!("at most {MAX_CHANGES} changes and free entries per request")));
         }
         let mut out = Vec::with_capacity(changes.len());
+        let mut seen = std::collections::HashSet::new();
         let mut warnings = Vec::new();
         for (name, values) in changes {
             let (c, w) = Change::parse(model, name, values)?;
-            if out.iter().any(|o: &Change| o.param == c.param) {
+            if !seen.insert(c.param) {
                 return Err(Error::Request(format!("{name} is set twice")));
             }
             warnings.extend(w);

@@ -100,8 +100,16 @@ pub fn table(model: &Mechanism, design: &Design, report: &Report) -> String {
     out
 }
 
+/// Largest number of coordinates for which `solve --json` reports the mobility.
+pub const MOBILITY_MAX_UNKNOWNS: usize = 400;
+
 /// The mobility with respect to all joint coordinates.
+/// Only for mechanisms of at most [`MOBILITY_MAX_UNKNOWNS`] coordinates (a dense SVD); `null`
+/// for larger ones.
 pub fn mobility_json(model: &Mechanism, ws: &mut crate::Workspace, design: &Design, rank_tolerance: f64) -> Value {
+    if model.nq > MOBILITY_MAX_UNKNOWNS {
+        return Value::Null;
+    }
     let q = crate::params::group(model, "q").unwrap_or_default();
     let m = crate::analysis::mobility(model, ws, design, &q, rank_tolerance);
     json!({

@@ -10,9 +10,9 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 
-use crate::kinematics::{jacobian, residual, Workspace};
+use crate::kinematics::{jacobian_into, residual, Workspace};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Param, Unknown, Value};
 
@@ -91,10 +91,11 @@ pub fn solve(
     opts: &SolveOptions,
 ) -> Outcome {
     let unknowns = params::unknowns(model, free);
+    let free_set: std::collections::HashSet<Param> = free.iter().copied().collect();
     let mut x = start.clone();
     let mut path = Vec::new();
     for c in changes {
-        if free.contains(&c.param) {
+        if free_set.contains(&c.param) {
             params::set(model, &mut x, c.param, &c.value);
         } else {
             path.push((c.param, params::get(model, start, c.param), c.value.clone()));
@@ -102,10 +103,12 @@ pub fn solve(
     }
     residual(model, &x, ws);
     let phi0 = ws.residual.clone();
+    let blocks = Blocks::new(model, &unknowns);
     let mut s = Solver {
         model,
         ws,
         unknowns: &unknowns,
+        blocks: &blocks,
         opts,
         path: &path,
         phi0: (phi0.norm() > opts.tolerance).then_some(phi0),
@@ -144,6 +147,7 @@ struct Solver<'a> {
     model: &'a Mechanism,
     ws: &'a mut Workspace,
     unknowns: &'a [Unknown],
+    blocks: &'a Blocks,
     opts: &'a SolveOptions,
     path: &'a [(Param, Value, Value)],
     phi0: Option<DVector<f64>>,
@@ -251,11 +255,11 @@ impl Solver<'_> {
     /// One Newton step from the residual in the workspace: `dx = -J+ H`, applied to `x`.
     /// Returns the largest change of an unknown.
     fn step(&mut self, x: &mut Design) -> f64 {
-        jacobian(self.model, x, self.ws, self.unknowns);
-        let dx = min_norm_step(&self.ws.jacobian, &self.ws.residual, self.opts.rank_tolerance);
-        params::apply_step(self.model, x, self.unknowns, dx.as_slice());
+        let tol = self.opts.rank_tolerance;
+        let dx = self.blocks.solve(self.model, x, self.ws, self.unknowns, |j, r| min_norm_step(j, r, tol));
+        params::apply_step(self.model, x, self.unknowns, &dx);
         self.iterations += 1;
-        dx.amax()
+        dx.iter().fold(0.0, |m, v| m.max(v.abs()))
     }
 
     /// Newton's iteration at stage `t`. Intermediate stages stop at a looser tolerance; the
@@ -299,32 +303,20 @@ impl Solver<'_> {
     /// one iteration.
     fn least_squares(&mut self, x: &mut Design) {
         let mut norm = self.homotopy_residual(x, 1.0);
-        let mut mu = -1.0;
+        let mut mu = 1e-3;
         while !self.unknowns.is_empty() && !self.out_of_budget() && norm.is_finite() {
-            jacobian(self.model, x, self.ws, self.unknowns);
-            let svd = self.ws.jacobian.clone().svd(true, true);
-            let (Some(u), Some(vt)) = (&svd.u, &svd.v_t) else { break };
-            let smax = svd.singular_values.max();
-            if !(smax > 0.0) {
-                break;
-            }
-            if mu < 0.0 {
-                mu = 1e-3 * smax * smax;
-            }
-            let utr = u.transpose() * &self.ws.residual;
             self.iterations += 1;
+            let base = x.clone();
             let mut accepted = None;
             for _ in 0..30 {
-                let scaled = DVector::from_iterator(
-                    utr.len(),
-                    utr.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + mu)),
-                );
-                let dx = vt.transpose() * scaled;
-                let mut trial = x.clone();
-                params::apply_step(self.model, &mut trial, self.unknowns, dx.as_slice());
+                self.homotopy_residual(&base, 1.0);
+                let m = mu;
+                let dx = self.blocks.solve(self.model, &base, self.ws, self.unknowns, |j, r| damped_step(j, r, m));
+                let mut trial = base.clone();
+                params::apply_step(self.model, &mut trial, self.unknowns, &dx);
                 let n = self.homotopy_residual(&trial, 1.0);
                 if n < norm {
-                    accepted = Some((trial, n, dx.amax()));
+                    accepted = Some((trial, n, dx.iter().fold(0.0, |a: f64, v| a.max(v.abs()))));
                     mu /= 3.0;
                     break;
                 }
@@ -338,13 +330,133 @@ impl Solver<'_> {
                 break;
             }
         }
+        self.homotopy_residual(x, 1.0);
+    }
+}
+
+/// The Levenberg-Marquardt step `dx = -(J^T J + mu s^2 I)^-1 J^T r`, `s` the largest singular
+/// value, through the SVD.
+fn damped_step(j: &DMatrix<f64>, r: &DVector<f64>, mu: f64) -> DVector<f64> {
+    let n = j.ncols();
+    if n == 0 || j.nrows() == 0 {
+        return DVector::zeros(n);
+    }
+    let svd = j.clone().svd(true, true);
+    let (Some(u), Some(vt)) = (&svd.u, &svd.v_t) else { return DVector::zeros(n) };
+    let smax = svd.singular_values.max();
+    if !(smax > 0.0) || !smax.is_finite() {
+        return DVector::zeros(n);
+    }
+    let damping = mu * smax * smax;
+    let utr = u.transpose() * r;
+    let scaled = DVector::from_iterator(utr.len(), utr.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + damping)));
+    vt.transpose() * scaled
+}
+
+/// The independent blocks of the Jacobian: groups of cut joints that share no unknown, with the
+/// unknowns that move them. The pseudo-inverse of a block-diagonal matrix is block-diagonal, so
+/// each block is solved alone: a mechanism of many loops costs in proportion to its loops.
+pub struct Blocks {
+    /// For each block: its cuts (each with its first row in the block) and its unknowns
+    /// (indices into the solve's unknowns).
+    blocks: Vec<(Vec<(usize, usize)>, usize, Vec<usize>)>,
+    /// For each cut: its block and its first row there.
+    place: Vec<(usize, usize)>,
+}
+
+impl Blocks {
+    pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Blocks {
+        let nc = model.cuts.len();
+        let mut root: Vec<usize> = (0..nc).collect();
+        fn find(root: &mut [usize], mut c: usize) -> usize {
+            while root[c] != c {
+                root[c] = root[root[c]];
+                c = root[c];
+            }
+            c
+        }
+        let cuts_of = |u: &Unknown| -> Vec<usize> {
+            if model.joints[u.joint].cut {
+                vec![model.cut_index(u.joint)]
+            } else {
+                model.effects[u.joint].iter().map(|(c, _)| *c).collect()
+            }
+        };
+        for u in unknowns {
+            let cs = cuts_of(u);
+            for w in cs.windows(2) {
+                let (a, b) = (find(&mut root, w[0]), find(&mut root, w[1]));
+                root[a.max(b)] = a.min(b);
+            }
+        }
+        let mut block_of_root = vec![usize::MAX; nc];
+        let mut blocks: Vec<(Vec<(usize, usize)>, usize, Vec<usize>)> = Vec::new();
+        let mut place = vec![(0, 0); nc];
+        for c in 0..nc {
+            let r = find(&mut root, c);
+            if block_of_root[r] == usize::MAX {
+                block_of_root[r] = blocks.len();
+                blocks.push((Vec::new(), 0, Vec::new()));
+            }
+            let b = block_of_root[r];
+            let rows = blocks[b].1;
+            blocks[b].0.push((c, rows));
+            blocks[b].1 += model.cuts[c].equations.len();
+            place[c] = (b, rows);
+        }
+        for (i, u) in unknowns.iter().enumerate() {
+            if let Some(&c) = cuts_of(u).first() {
+                blocks[place[c].0].2.push(i);
+            }
+        }
+        Blocks { blocks, place }
+    }
+
+    pub fn len(&self) -> usize {
+        self.blocks.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.blocks.is_empty()
+    }
+
+    /// Applies `f` (a step from a block's Jacobian and residual) to every block and puts the
+    /// pieces together. Expects the residual of `x` in the workspace.
+    fn solve(
+        &self,
+        model: &Mechanism,
+        x: &Design,
+        ws: &Workspace,
+        unknowns: &[Unknown],
+        f: impl Fn(&DMatrix<f64>, &DVector<f64>) -> DVector<f64>,
+    ) -> Vec<f64> {
+        let mut dx = vec![0.0; unknowns.len()];
+        for (b, (cuts, rows, cols)) in self.blocks.iter().enumerate() {
+            if cols.is_empty() {
+                continue;
+            }
+            let ub: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
+            let mut j = DMatrix::zeros(*rows, ub.len());
+            let first_row = |c: usize| (self.place[c].0 == b).then_some(self.place[c].1);
+            jacobian_into(model, x, ws, &ub, &first_row, &mut j);
+            let mut r = DVector::zeros(*rows);
+            for &(c, row) in cuts {
+                let cut = &model.cuts[c];
+                r.rows_mut(row, cut.equations.len()).copy_from(&ws.residual.rows(cut.row, cut.equations.len()));
+            }
+            let step = f(&j, &r);
+            for (k, &i) in cols.iter().enumerate() {
+                dx[i] = step[k];
+            }
+        }
+        dx
     }
 }
 
 /// The Moore-Penrose minimum-norm step `dx = -J+ r`, through the SVD so that redundant
 /// constraints (a rank-deficient J) are handled: singular values below
 /// `rank_tolerance * sigma_max` are treated as zero.
-pub fn min_norm_step(j: &nalgebra::DMatrix<f64>, r: &DVector<f64>, rank_tolerance: f64) -> DVector<f64> {
+pub fn min_norm_step(j: &DMatrix<f64>, r: &DVector<f64>, rank_tolerance: f64) -> DVector<f64> {
     let n = j.ncols();
     if n == 0 || j.nrows() == 0 {
         return DVector::zeros(n);

@@ -239,14 +239,6 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         for &t in &chain_b {
             effects[t].push((c, Side::Child));
         }
-        let equations_have_points = j.kind.cut_equations().iter().any(|e| matches!(e, super::Equation::Point(_)));
-        let mut above = a;
-        while let Some(t) = body_joint[above] {
-            if equations_have_points {
-                effects[t].push((c, Side::Both));
-            }
-            above = joints[t].parent;
-        }
         let equations = j.kind.cut_equations();
         cuts.push(Cut {
             joint: k,
@@ -259,6 +251,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         row += equations.len();
     }
 
+    let joint_by_name = joints.iter().enumerate().map(|(k, j)| (j.name.clone(), k)).collect();
     Ok(Mechanism {
         name: file.name.clone(),
         bodies: file.bodies.clone(),
@@ -266,6 +259,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         joints,
         tree,
         body_joint,
+        joint_by_name,
         cuts,
         cut_of_joint,
         effects,

@@ -20,9 +20,6 @@ pub enum Side {
     Parent,
     /// The cut joint's child body (j).
     Child,
-    /// Both (a tree joint between the ground and the junction body). Only the point equations
-    /// feel it, and only away from closure: a common rigid motion turns `d = P_j - P_i`.
-    Both,
 }
 
 #[derive(Clone, Debug)]
@@ -74,9 +71,11 @@ pub struct Mechanism {
     /// For each body, the tree joint whose child it is (none for the ground).
     pub body_joint: Vec<Option<usize>>,
     pub cuts: Vec<Cut>,
+    /// Joint indices by name.
+    pub joint_by_name: std::collections::HashMap<String, usize>,
     /// For each joint, its index in `cuts` if it is cut.
     pub cut_of_joint: Vec<Option<usize>>,
-    /// For each tree joint, the cuts whose bodies it moves, and which side.
+    /// For each tree joint, the cuts whose bodies it moves on one side only, and which side.
     pub effects: Vec<Vec<(usize, Side)>>,
     /// Number of joint coordinates.
     pub nq: usize,
@@ -121,7 +120,7 @@ impl Mechanism {
     }
 
     pub fn joint_index(&self, name: &str) -> Option<usize> {
-        self.joints.iter().position(|j| j.name == name)
+        self.joint_by_name.get(name).copied()
     }
 
     /// Index in `cuts` of a cut joint. Panics if the joint is not cut.

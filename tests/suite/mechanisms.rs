@@ -137,3 +137,29 @@ fn a_generic_four_revolute_loop_does_not_move() {
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     assert!(!a.report.converged, "a generic 4R loop with these estimates cannot close");
 }
+
+#[test]
+fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
+    use reassembly::generate::{design_change, fourbars, Kind};
+    for kind in [Kind::Chain, Kind::Independent] {
+        let n = 12;
+        let m = Mechanism::from_file(fourbars(n, kind)).unwrap();
+        assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+        let q = reassembly::params::unknowns(&m, &reassembly::params::group(&m, "q").unwrap());
+        // Point equations in the junction frame: no loop's rows depend on another loop's joints.
+        assert_eq!(reassembly::solver::Blocks::new(&m, &q).len(), n, "{kind:?}");
+        let mut ws = Workspace::new(&m);
+        let a = assemble(&m, &mut ws, &SolveOptions::default());
+        assert!(a.report.converged, "{kind:?}: {}", a.report.message);
+        let free = ["q".to_string()];
+        let r = Request::parse(&m, &design_change(n), &free).unwrap();
+        let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &SolveOptions::default());
+        assert!(o.report.converged, "{kind:?}: {}", o.report.message);
+        assert!(independent_violation(&m, &o.design) < 1e-9);
+        // Every loop reaches the paper's Table 2 column 4: the loops are copies.
+        let r41: Vec<f64> = (1..=n).map(|k| o.design.q[m.joints[m.joint_index(&format!("R41_{k}")).unwrap()].q_offset].to_degrees()).collect();
+        for v in r41 {
+            assert!((v - 28.9745).abs() < 0.005, "{kind:?}: {v}");
+        }
+    }
+}

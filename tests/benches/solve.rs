@@ -1,0 +1,68 @@
+//! `cargo bench --bench solve`: the paper's design changes, one Newton iteration, the initial
+//! assembly, building a workspace, and the scale mechanisms of `reassembly generate`.
+//! (Kept under tests/ so that the top level stays as the project's design card has it.)
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use reassembly::generate::{design_change, fourbars, Kind};
+use reassembly::params::Request;
+use reassembly::solver::{assemble, solve, SolveOptions};
+use reassembly::{Mechanism, Workspace};
+
+fn request(m: &Mechanism, sets: &[(String, Vec<f64>)], free: &[&str]) -> Request {
+    let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
+    Request::parse(m, sets, &free).expect("valid request")
+}
+
+fn paper(c: &mut Criterion) {
+    let m = Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).unwrap();
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&m);
+    let start = assemble(&m, &mut ws, &opts).design;
+    let t2 = vec![("S23.s_parent".to_string(), vec![0.0, -10.0, 0.0])];
+    let t3 = vec![("R43.frame_parent".to_string(), vec![0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])];
+    for (name, sets, free) in [
+        ("table2/q", &t2, &["q"][..]),
+        ("table2/s", &t2, &["s"]),
+        ("table2/q,s", &t2, &["q", "s"]),
+        ("table3/q", &t3, &["q"]),
+        ("table3/q,s", &t3, &["q", "s"]),
+        ("table3/q,s,p", &t3, &["q", "s", "p"]),
+    ] {
+        let r = request(&m, sets, free);
+        assert!(solve(&m, &mut ws, &start, &r.changes, &r.free, &opts).report.converged);
+        c.bench_function(name, |b| b.iter(|| solve(&m, &mut ws, &start, &r.changes, &r.free, &opts)));
+    }
+    let r = request(&m, &t2, &["q"]);
+    let one = SolveOptions { max_iterations: 1, continuation: false, ..opts.clone() };
+    c.bench_function("one_iteration/table2 q", |b| b.iter(|| solve(&m, &mut ws, &start, &r.changes, &r.free, &one)));
+    c.bench_function("initial_assembly", |b| b.iter(|| assemble(&m, &mut ws, &opts)));
+    c.bench_function("workspace_new", |b| b.iter(|| Workspace::new(&m)));
+}
+
+/// Tolerance 1e-10 * sqrt(N): 1e-10 per loop (root mean square). A global 1e-10 is below the
+/// rounding of 10 000 loops whose points lie up to 1e5 length units from the origin.
+fn scale(c: &mut Criterion) {
+    for kind in [Kind::Chain, Kind::Independent] {
+        let mut g = c.benchmark_group(match kind {
+            Kind::Chain => "scale/chain",
+            Kind::Independent => "scale/independent",
+        });
+        g.sample_size(10);
+        for n in [1usize, 10, 100, 1000, 10000] {
+            let opts = SolveOptions { tolerance: 1e-10 * (n as f64).sqrt(), ..Default::default() };
+            let m = Mechanism::from_file(fourbars(n, kind)).unwrap();
+            let mut ws = Workspace::new(&m);
+            let start = assemble(&m, &mut ws, &opts);
+            assert!(start.report.converged);
+            let r = request(&m, &design_change(n), &["q"]);
+            assert!(solve(&m, &mut ws, &start.design, &r.changes, &r.free, &opts).report.converged);
+            g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+                b.iter(|| solve(&m, &mut ws, &start.design, &r.changes, &r.free, &opts))
+            });
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, paper, scale);
+criterion_main!(benches);
