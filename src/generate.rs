@@ -16,23 +16,6 @@ pub enum Kind {
 /// Distance between the copies of the independent kind, along the global z axis.
 const SPACING: f64 = 30.0;
 
-fn joint(name: String, kind: &str, parent: &str, child: &str) -> JointFile {
-    JointFile {
-        name,
-        kind: kind.into(),
-        parent: parent.into(),
-        child: child.into(),
-        s_parent: None,
-        s_child: None,
-        frame_parent: None,
-        frame_child: None,
-        q: None,
-        q_deg: None,
-        cut: false,
-        coordinate_names: None,
-    }
-}
-
 fn rows(r: [[f64; 3]; 3]) -> Option<Frame> {
     Some(Frame::Matrix(r.iter().map(|row| row.to_vec()).collect()))
 }
@@ -55,19 +38,19 @@ pub fn fourbars(loops: usize, kind: Kind) -> MechanismFile {
         let z = if kind == Kind::Independent { SPACING * (k - 1) as f64 } else { 0.0 };
         // In the chain, loop k stands on rocker k-1 as the paper's loop stands on the ground: the
         // same geometry in that body's frame, so every loop assembles like the paper's.
-        let mut r41 = joint(format!("R41_{k}"), "revolute", &base, &crank);
+        let mut r41 = JointFile::new(format!("R41_{k}"), "revolute", &base, &crank);
         r41.s_parent = Some(vec![0.0, 0.0, z]);
         r41.frame_parent = rows([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]]);
         r41.q_deg = Some(vec![0.0]);
-        let mut u12 = joint(format!("U12_{k}"), "universal", &crank, &coupler);
+        let mut u12 = JointFile::new(format!("U12_{k}"), "universal", &crank, &coupler);
         u12.s_parent = Some(vec![2.0, 0.0, 0.0]);
         u12.frame_parent = Some(c12.clone());
         u12.q_deg = Some(vec![180.0, 227.6]);
-        let mut r43 = joint(format!("R43_{k}"), "revolute", &base, &rocker);
+        let mut r43 = JointFile::new(format!("R43_{k}"), "revolute", &base, &rocker);
         r43.s_parent = Some(vec![-4.0, -8.5, z]);
         r43.frame_parent = rows([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]);
         r43.q_deg = Some(vec![208.3]);
-        let mut s23 = joint(format!("S23_{k}"), "spherical", &coupler, &rocker);
+        let mut s23 = JointFile::new(format!("S23_{k}"), "spherical", &coupler, &rocker);
         s23.s_parent = Some(vec![0.0, -12.2, 0.0]);
         s23.s_child = Some(vec![0.0, -7.4, 0.0]);
         s23.cut = true;

@@ -52,6 +52,27 @@ pub struct JointFile {
     pub coordinate_names: Option<Vec<String>>,
 }
 
+impl JointFile {
+    /// A joint with everything else at its default (zero attachments, identity frames, no
+    /// estimates, not cut).
+    pub fn new(name: impl Into<String>, kind: &str, parent: &str, child: &str) -> JointFile {
+        JointFile {
+            name: name.into(),
+            kind: kind.into(),
+            parent: parent.into(),
+            child: child.into(),
+            s_parent: None,
+            s_child: None,
+            frame_parent: None,
+            frame_child: None,
+            q: None,
+            q_deg: None,
+            cut: false,
+            coordinate_names: None,
+        }
+    }
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum Frame {

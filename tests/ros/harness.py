@@ -120,3 +120,13 @@ def spin_executor(ex, cond, timeout):
         if cond():
             return True
     return False
+
+
+def cleanup(procs, node):
+    """Kills any node process still running and shuts rclpy down."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    node.destroy_node()
+    rclpy.shutdown()

@@ -17,7 +17,7 @@ import rclpy.executors
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from harness import RESULTS, Harness, change, check, joint_dict, reliable, spin_executor, start_node, stop_node, summary
+from harness import cleanup, RESULTS, Harness, change, check, joint_dict, reliable, spin_executor, start_node, stop_node, summary
 
 from reassembly_interfaces.msg import DesignChange, DesignRequest, MechanismDesign, ReassembleResult
 from reassembly_interfaces.srv import GetDesign, Reassemble
@@ -201,12 +201,7 @@ def main():
                   topic_request, reset_design, remapped, shutdown):
             t()
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        node.destroy_node()
-        rclpy.shutdown()
+        cleanup(procs, node)
     return summary()
 
 

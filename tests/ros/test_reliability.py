@@ -21,7 +21,7 @@ import time
 
 import rclpy
 
-from harness import Harness, change, check, start_node, stop_node, summary
+from harness import cleanup, Harness, change, check, start_node, stop_node, summary
 from reassembly_interfaces.srv import GetDesign, Reassemble
 
 
@@ -221,12 +221,7 @@ def main():
         crash()
         load()
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        node.destroy_node()
-        rclpy.shutdown()
+        cleanup(procs, node)
     for k, v in figures.items():
         print(f"figure: {k}: {v}")
     return summary()

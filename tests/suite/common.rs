@@ -101,20 +101,7 @@ pub fn independent_violation(model: &Mechanism, design: &Design) -> f64 {
 }
 
 pub fn joint(name: &str, kind: &str, parent: &str, child: &str) -> JointFile {
-    JointFile {
-        name: name.into(),
-        kind: kind.into(),
-        parent: parent.into(),
-        child: child.into(),
-        s_parent: None,
-        s_child: None,
-        frame_parent: None,
-        frame_child: None,
-        q: None,
-        q_deg: None,
-        cut: false,
-        coordinate_names: None,
-    }
+    JointFile::new(name, kind, parent, child)
 }
 
 pub fn euler(m: &Matrix3<f64>) -> Frame {
