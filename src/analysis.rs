@@ -92,3 +92,94 @@ pub fn sensitivity(model: &Mechanism, ws: &mut Workspace, design: &Design, free:
     }
     (ux.iter().map(|u| unknown_name(model, u)).collect(), out)
 }
+
+/// The branch (assembly mode) of a configuration, per independent block of loops: the sign of
+/// the determinant of a square part of the Jacobian (the dependent coordinates and independent
+/// equations, chosen by column and row pivoting where it is computed). A change of sign along a
+/// path means the path went through a singular configuration into another assembly mode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Branch {
+    /// Rows (cut equations) and columns (indices into the unknowns of `free`).
+    pub rows: Vec<usize>,
+    pub cols: Vec<usize>,
+    pub sign: f64,
+}
+
+/// Greedy pivoting: the `k` columns of `m` that are most independent (Gram-Schmidt on the
+/// largest remaining column).
+fn pivot_columns(m: &DMatrix<f64>, k: usize) -> Vec<usize> {
+    let mut rest = m.clone();
+    let mut chosen = Vec::new();
+    for _ in 0..k {
+        let Some((best, norm)) = (0..rest.ncols())
+            .filter(|c| !chosen.contains(c))
+            .map(|c| (c, rest.column(c).norm()))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            break;
+        };
+        if norm == 0.0 {
+            break;
+        }
+        chosen.push(best);
+        let q = rest.column(best) / norm;
+        for c in 0..rest.ncols() {
+            let p = q.dot(&rest.column(c));
+            let mut col = rest.column_mut(c);
+            col.axpy(-p, &q, 1.0);
+        }
+    }
+    chosen.sort_unstable();
+    chosen
+}
+
+/// The branch signature of `design` for every block of loops (see [`Branch`]).
+pub fn branch_signature(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], rank_tolerance: f64) -> Vec<Branch> {
+    let us = params::unknowns(model, free);
+    residual(model, design, ws);
+    jacobian(model, design, ws, &us);
+    let j = ws.jacobian.clone();
+    let blocks = crate::solver::Blocks::new(model, &us);
+    blocks
+        .iter()
+        .map(|(cuts, cols)| {
+            let rows: Vec<usize> = cuts
+                .iter()
+                .flat_map(|&c| model.cuts[c].row..model.cuts[c].row + model.cuts[c].equations.len())
+                .collect();
+            let sub = j.select_rows(rows.iter()).select_columns(cols.iter());
+            let sv = singular_values(&sub);
+            let smax = sv.iter().copied().fold(0.0, f64::max);
+            let k = sv.iter().filter(|s| **s > rank_tolerance * smax).count();
+            let pc = pivot_columns(&sub, k);
+            let pr = pivot_columns(&sub.transpose(), k);
+            let square = sub.select_rows(pr.iter()).select_columns(pc.iter());
+            Branch {
+                rows: pr.iter().map(|&r| rows[r]).collect(),
+                cols: pc.iter().map(|&c| cols[c]).collect(),
+                sign: square.determinant().signum(),
+            }
+        })
+        .collect()
+}
+
+/// Whether `design` is on another branch than `reference` (same rows and columns), per block.
+pub fn branch_changed(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], reference: &[Branch]) -> Vec<bool> {
+    let us = params::unknowns(model, free);
+    residual(model, design, ws);
+    jacobian(model, design, ws, &us);
+    reference
+        .iter()
+        .map(|b| {
+            let square = ws.jacobian.select_rows(b.rows.iter()).select_columns(b.cols.iter());
+            square.determinant().signum() != b.sign
+        })
+        .collect()
+}
+
+/// The smallest change of the design parameters `free` (usually the attachment vectors) that
+/// makes `closest` assemble: the minimum-norm Newton iteration on them alone, from the closest
+/// configuration a failed solve returned. The outcome's design is the suggested design.
+pub fn nearest_feasible(model: &Mechanism, ws: &mut Workspace, closest: &Design, free: &[Param], opts: &crate::SolveOptions) -> crate::Outcome {
+    crate::solver::solve(model, ws, closest, &[], free, opts)
+}

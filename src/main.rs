@@ -212,6 +212,9 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         Some(d) => solver::solve(&model, &mut ws, d, &[], &[], &opts),
         None => solver::assemble(&model, &mut ws, &opts),
     };
+    let small = model.nq <= report::MOBILITY_MAX_UNKNOWNS;
+    let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
+    let branch = small.then(|| reassembly::analysis::branch_signature(&model, &mut ws, &initial.design, &q_group, opts.rank_tolerance));
     let result = if initial.report.converged {
         solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts)
     } else {
@@ -239,6 +242,34 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         out["result"] = report::section_json(&model, &result.design, &result.report);
         for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
             out[section]["mobility"] = report::mobility_json(&model, &mut ws, design, opts.rank_tolerance);
+        }
+        if let (Some(b), true) = (&branch, result.report.converged) {
+            let changed = reassembly::analysis::branch_changed(&model, &mut ws, &result.design, &q_group, b);
+            out["result"]["branch_changed"] = serde_json::json!(changed.iter().any(|c| *c));
+        }
+        if !result.report.converged && initial.report.converged {
+            // What to change so that it assembles: the smallest move of the attachment vectors
+            // (those the request did not set) from the closest configuration.
+            let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
+            let s_free = reassembly::params::free_params(&model, &["s".to_string()], &held).map_err(|e| e.to_string())?;
+            let nf = reassembly::analysis::nearest_feasible(&model, &mut ws, &result.design, &s_free, &opts);
+            let mut changes = serde_json::Map::new();
+            for p in &s_free {
+                let (reassembly::params::Value::Vector(a), reassembly::params::Value::Vector(b)) =
+                    (reassembly::params::get(&model, &result.design, *p), reassembly::params::get(&model, &nf.design, *p))
+                else {
+                    continue;
+                };
+                if (b - a).norm() > 1e-12 {
+                    changes.insert(p.display(&model).to_string(), serde_json::json!(b.as_slice()));
+                }
+            }
+            out["result"]["nearest_feasible"] = serde_json::json!({
+                "free": "s",
+                "converged": nf.report.converged,
+                "residual_norm": nf.report.residual_norm,
+                "set": changes,
+            });
         }
         if !sensitivities.is_empty() {
             let mut map = serde_json::Map::new();

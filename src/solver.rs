@@ -416,6 +416,11 @@ impl Blocks {
         self.blocks.len()
     }
 
+    /// Each block's cuts and unknowns (indices into the unknowns it was built from).
+    pub fn iter(&self) -> impl Iterator<Item = (Vec<usize>, &[usize])> + '_ {
+        self.blocks.iter().map(|(cuts, _, cols)| (cuts.iter().map(|(c, _)| *c).collect(), cols.as_slice()))
+    }
+
     pub fn is_empty(&self) -> bool {
         self.blocks.is_empty()
     }

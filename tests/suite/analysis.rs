@@ -116,3 +116,54 @@ fn driving_the_bennett_linkage_solves_the_passive_joints() {
     let _ = std::fs::remove_dir_all(&dir);
     let _ = Request::parse(&m, &[], &[]);
 }
+
+#[test]
+fn branch_signature_tells_assembly_modes_apart() {
+    use reassembly::analysis::{branch_changed, branch_signature};
+    let m = fourbar();
+    let mut ws = Workspace::new(&m);
+    let opts = SolveOptions::default();
+    let q = group(&m, "q").unwrap();
+    let a = assemble(&m, &mut ws, &opts);
+    let sig = branch_signature(&m, &mut ws, &a.design, &q, 1e-9);
+    assert_eq!(sig.len(), 1);
+    assert_eq!(sig[0].cols.len(), 3, "three dependent coordinates, q3 idle");
+    // The paper's change, reached by continuation, stays on the branch.
+    let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &["q".into()]).unwrap();
+    let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &opts);
+    assert_eq!(branch_changed(&m, &mut ws, &o.design, &q, &sig), [false]);
+    // Another assembly of the same design, from other estimates: the other mode.
+    let mut d = m.nominal.clone();
+    d.q[1] = 300f64.to_radians();
+    d.q[3] = 250f64.to_radians();
+    let other = solve(&m, &mut ws, &d, &[], &q, &opts);
+    assert!(other.report.converged);
+    assert!(independent_violation(&m, &other.design) < 1e-9);
+    assert!((other.design.q[0] - a.design.q[0]).abs() > 1.0, "a different configuration");
+    assert_eq!(branch_changed(&m, &mut ws, &other.design, &q, &sig), [true]);
+}
+
+#[test]
+fn nearest_feasible_design_for_the_impossible_change() {
+    let m = fourbar();
+    let mut ws = Workspace::new(&m);
+    let opts = SolveOptions::default();
+    let a = assemble(&m, &mut ws, &opts);
+    let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -6.0, 0.0])], &["q".into()]).unwrap();
+    let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &opts);
+    assert!(!o.report.converged);
+    let held: Vec<Param> = r.changes.iter().map(|c| c.param).collect();
+    let s = reassembly::params::free_params(&m, &["s".into()], &held).unwrap();
+    let nf = reassembly::analysis::nearest_feasible(&m, &mut ws, &o.design, &s, &opts);
+    assert!(nf.report.converged, "{}", nf.report.message);
+    assert!(independent_violation(&m, &nf.design) < 1e-9, "the suggested design assembles");
+    assert_eq!(nf.design.joints[3].s_parent, o.design.joints[3].s_parent, "the set parameter is kept");
+    assert_eq!(nf.design.q, o.design.q, "only design parameters move");
+    // Smallest: moving one attachment by the gap alone would close it, so the change is at most
+    // the gap ||Phi|| of the closest configuration.
+    let change: f64 = (0..m.joints.len())
+        .map(|k| (nf.design.joints[k].s_parent - o.design.joints[k].s_parent).norm_squared() + (nf.design.joints[k].s_child - o.design.joints[k].s_child).norm_squared())
+        .sum::<f64>()
+        .sqrt();
+    assert!(change <= o.report.residual_norm + 1e-9, "change {change} vs gap {}", o.report.residual_norm);
+}
