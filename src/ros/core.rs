@@ -216,18 +216,7 @@ impl NodeCore {
     pub fn reassemble(&mut self, req: &ReassembleRequest, stamp: Time) -> (ReassembleResponse, Outputs) {
         let parsed = match self.validate(req) {
             Ok(p) => p,
-            Err(e) => {
-                let resp = ReassembleResponse {
-                    success: false,
-                    status: status::INVALID_REQUEST,
-                    message: format!("invalid request: {e}"),
-                    iterations: 0,
-                    residual_norm: self.residual_norm,
-                    joint_state: self.joint_state_of(&self.design, stamp),
-                    design: self.joint_designs(&self.design),
-                };
-                return (resp, Outputs::default());
-            }
+            Err(e) => return (self.refusal(&e, stamp), Outputs::default()),
         };
         let (request, opts) = parsed;
         let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
@@ -270,6 +259,19 @@ impl NodeCore {
         (resp, outputs)
     }
 
+    /// The answer to an invalid request: the held design, unchanged.
+    fn refusal(&self, why: &str, stamp: Time) -> ReassembleResponse {
+        ReassembleResponse {
+            success: false,
+            status: status::INVALID_REQUEST,
+            message: format!("invalid request: {why}"),
+            iterations: 0,
+            residual_norm: self.residual_norm,
+            joint_state: self.joint_state_of(&self.design, stamp),
+            design: self.joint_designs(&self.design),
+        }
+    }
+
     fn validate(&self, req: &ReassembleRequest) -> Result<(Request, SolveOptions), String> {
         let changes: Vec<(String, Vec<f64>)> =
             req.changes.iter().map(|DesignChange { parameter, value }| (parameter.clone(), value.clone())).collect();
@@ -290,6 +292,36 @@ impl NodeCore {
             t => return Err(format!("timeout must be 0 (node default) or positive, not {t}")),
         };
         Ok((request, options(&self.settings, tolerance, max_iterations, timeout)))
+    }
+
+    /// The ~/drive topic: hold the coordinates named in `input` (sensor_msgs/JointState names, as
+    /// published on joint_states) at its positions and solve the passive ones, as a Reassemble
+    /// request with free q. A joint given only in part keeps its other coordinates as they are.
+    pub fn drive(&mut self, input: &JointState, stamp: Time) -> (ReassembleResponse, Outputs) {
+        let mut changes: Vec<DesignChange> = Vec::new();
+        let mut error = None;
+        if input.name.len() != input.position.len() {
+            error = Some(format!("{} names but {} positions", input.name.len(), input.position.len()));
+        }
+        for (name, value) in input.name.iter().zip(&input.position) {
+            let found = self.model.joints.iter().enumerate().find_map(|(k, j)| {
+                (!j.cut).then(|| j.coordinate_names.iter().position(|n| n == name).map(|i| (k, i))).flatten()
+            });
+            let Some((k, i)) = found else {
+                error = Some(format!("unknown coordinate '{name}'"));
+                break;
+            };
+            let parameter = format!("{}.q", self.model.joints[k].name);
+            if !changes.iter().any(|c| c.parameter == parameter) {
+                changes.push(DesignChange { parameter: parameter.clone(), value: self.model.q_of(&self.design, k).to_vec() });
+            }
+            let c = changes.iter_mut().find(|c| c.parameter == parameter).expect("just added");
+            c.value[i] = *value;
+        }
+        if let Some(e) = error {
+            return (self.refusal(&format!("drive: {e}"), stamp), Outputs::default());
+        }
+        self.reassemble(&ReassembleRequest { changes, free: vec!["q".into()], ..Default::default() }, stamp)
     }
 
     /// The GetDesign service.

@@ -175,6 +175,8 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
     let result = node.create_publisher::<ReassembleResponse>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
     let t = topic(&mut node, "~/design_change", "reassembly_interfaces", "DesignRequest", &volatile)?;
     let changes = node.create_subscription::<ReassembleRequest>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
+    let t = topic(&mut node, "~/drive", "sensor_msgs", "JointState", &volatile)?;
+    let drive = node.create_subscription::<JointState>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
 
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -215,6 +217,7 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         let mut get_requests = get_design.receive_request_stream();
         let mut reset_requests = reset.receive_request_stream();
         let mut change_messages = Box::pin(changes.async_stream());
+        let mut drive_messages = Box::pin(drive.async_stream());
         let mut last_periodic = Instant::now();
         loop {
             if stop.load(Ordering::Relaxed) {
@@ -265,6 +268,16 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
                         let _ = result.publish(resp);
                     }
                     Err(e) => log::warn!("design_change: bad message: {e:?}"),
+                },
+                m = drive_messages.select_next_some() => match m {
+                    Ok((input, _info)) => {
+                        let (resp, out) = core.drive(&input, now(&node));
+                        if !resp.success {
+                            log::warn!("drive: {}", resp.message);
+                        }
+                        publish(&out);
+                    }
+                    Err(e) => log::warn!("drive: bad message: {e:?}"),
                 },
                 _ = tick => {}
             }

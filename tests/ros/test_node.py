@@ -192,13 +192,43 @@ def main():
             n2.destroy_node()
             rclpy.shutdown(context=ctx)
 
+    @check("~/drive: a driven joint of the Bennett linkage, passive joints solved on joint_states")
+    def drive():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        config = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config", "bennett.yaml")
+        other = start_node(args.binary, domain, ["-r", "__ns:=/b"], node_args=["--config", config])
+        procs.append(other)
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        n2 = rclpy.create_node("drive_client", context=ctx)
+        try:
+            ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+            ex.add_node(n2)
+            got = []
+            sub = n2.create_subscription(JointState, "/b/joint_states", got.append, reliable(10))
+            pub = n2.create_publisher(JointState, "/b/reassembly/drive", reliable(10))
+            assert spin_executor(ex, lambda: pub.get_subscription_count() > 0 and got, 20.0), "no joint_states"
+            start = joint_dict(got[-1])
+            target = start["R1"] + 0.3
+            time.sleep(0.5)
+            pub.publish(JointState(name=["R1"], position=[target]))
+            assert spin_executor(ex, lambda: any(abs(joint_dict(m)["R1"] - target) < 1e-12 for m in got), 10.0), "not driven"
+            m = [m for m in got if abs(joint_dict(m)["R1"] - target) < 1e-12][-1]
+            q = joint_dict(m)
+            assert q["R2"] != start["R2"] and q["R3"] != start["R3"], "the passive joints moved"
+            n2.destroy_subscription(sub)
+            assert stop_node(other) == 0
+        finally:
+            n2.destroy_node()
+            rclpy.shutdown(context=ctx)
+
     @check("SIGINT stops the node cleanly")
     def shutdown():
         assert stop_node(proc) == 0, proc.returncode
 
     try:
         for t in (discovered, paper_change, joint_states, latched, refused, parameters, tf,
-                  topic_request, reset_design, remapped, shutdown):
+                  topic_request, reset_design, remapped, drive, shutdown):
             t()
     finally:
         cleanup(procs, node)

@@ -163,3 +163,11 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
         }
     }
 }
+
+#[test]
+fn shipped_bennett_config_is_the_test_fixture() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/bennett.yaml")).unwrap();
+    let shipped = Mechanism::from_yaml(&text).unwrap();
+    let fixture = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
+    assert_eq!(shipped.nominal, fixture.nominal);
+}

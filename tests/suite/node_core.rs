@@ -209,3 +209,29 @@ fn parameters_are_validated() {
         assert_eq!(s, before);
     }
 }
+
+#[test]
+fn driving_holds_the_inputs_and_solves_the_passive_joints() {
+    use reassembly::ros::msg::JointState;
+    let m = Mechanism::from_file(super::common::bennett([0.6, 2.0, -0.5])).unwrap();
+    let mut c = NodeCore::new(m, Settings::default(), T0).unwrap();
+    let q1 = c.design().q[0] + 0.2;
+    let input = JointState { name: vec!["R1".into()], position: vec![q1], ..Default::default() };
+    let (resp, out) = c.drive(&input, T1);
+    assert!(resp.success, "{}", resp.message);
+    let js = out.joint_state.expect("published");
+    assert_eq!(js.name, ["R1", "R2", "R3"]);
+    assert_eq!(js.position[0], q1, "the driven joint is held exactly");
+    assert!(super::common::independent_violation(c.model(), c.design()) < 1e-9, "the passive joints close the loop");
+    let before = c.design().clone();
+    for bad in [
+        JointState { name: vec!["nope".into()], position: vec![0.0], ..Default::default() },
+        JointState { name: vec!["R1".into()], position: vec![f64::NAN], ..Default::default() },
+        JointState { name: vec!["R1".into(), "R2".into()], position: vec![0.0], ..Default::default() },
+    ] {
+        let (resp, out) = c.drive(&bad, T1);
+        assert_eq!(resp.status, status::INVALID_REQUEST, "{}", resp.message);
+        assert_eq!(out, Default::default());
+        assert_eq!(c.design(), &before);
+    }
+}
