@@ -185,12 +185,12 @@ impl Solver<'_> {
                 }
                 Stage::Exhausted => {
                     why = if self.timed_out { "timed out" } else { "iteration limit reached" };
-                    *x = self.closest(x, &trial);
+                    *x = self.at_new_design(trial);
                     return (false, stages, why);
                 }
                 Stage::Failed if !self.opts.continuation => {
                     why = "the Newton iteration stopped contracting";
-                    *x = self.closest(x, &trial);
+                    *x = self.at_new_design(trial);
                     return (false, stages, why);
                 }
                 Stage::Failed => {
@@ -218,12 +218,11 @@ impl Solver<'_> {
         (false, stages, why)
     }
 
-    /// Of a design left at an intermediate stage and the trial at the new design, the one to
-    /// return: the trial, moved to the new design (what the caller asked for).
-    fn closest(&mut self, _x: &Design, trial: &Design) -> Design {
-        let mut d = trial.clone();
-        self.move_design(&mut d, 1.0);
-        d
+    /// Where a failed stage got to, with the changed parameters at their new values (what the
+    /// caller asked for), to return as the closest configuration.
+    fn at_new_design(&self, mut trial: Design) -> Design {
+        self.move_design(&mut trial, 1.0);
+        trial
     }
 
     /// Puts the changed (held) parameters at fraction `t` of their way.
