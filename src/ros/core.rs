@@ -139,8 +139,9 @@ pub struct Outputs {
 /// The mechanism the node holds and the design it has accepted.
 pub struct NodeCore {
     model: Mechanism,
-    /// The file's design as assembled at start-up: what `reset` returns to.
+    /// The file's design as assembled at start-up: what `reset` returns to, and its residual.
     assembled: Design,
+    assembled_residual: f64,
     design: Design,
     residual_norm: f64,
     accepted_at: Time,
@@ -173,7 +174,7 @@ impl NodeCore {
             }
             None => None,
         };
-        let design = match resumed {
+        let (design, residual_norm) = match resumed {
             Some(d) => {
                 crate::kinematics::residual(&model, &d, &mut ws);
                 let r = ws.residual.norm();
@@ -181,18 +182,26 @@ impl NodeCore {
                     return Err(format!("state file: its design does not close the loops (||Phi|| = {r:.3e})"));
                 }
                 log::info!("resumed the design from the state file");
-                d
+                (d, r)
             }
             None => {
                 if let Some(p) = &state_file {
                     crate::state::save(&model, &a.design, p).map_err(|e| e.to_string())?;
                 }
-                a.design.clone()
+                (a.design.clone(), a.report.residual_norm)
             }
         };
-        crate::kinematics::residual(&model, &design, &mut ws);
-        let residual_norm = ws.residual.norm();
-        Ok(NodeCore { assembled: a.design, design, residual_norm, accepted_at: stamp, settings, model, ws, state_file })
+        Ok(NodeCore {
+            assembled_residual: a.report.residual_norm,
+            assembled: a.design,
+            design,
+            residual_norm,
+            accepted_at: stamp,
+            settings,
+            model,
+            ws,
+            state_file,
+        })
     }
 
     /// Persists a design about to be accepted (nothing to do without a state file).
@@ -335,9 +344,7 @@ impl NodeCore {
             return (TriggerResponse { success: false, message: format!("not reset: {e}") }, Outputs::default());
         }
         self.design = self.assembled.clone();
-        let mut ws = Workspace::new(&self.model);
-        crate::kinematics::residual(&self.model, &self.design, &mut ws);
-        self.residual_norm = ws.residual.norm();
+        self.residual_norm = self.assembled_residual;
         self.accepted_at = stamp;
         (
             TriggerResponse { success: true, message: "design reset to the mechanism file's".into() },

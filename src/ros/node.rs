@@ -84,6 +84,14 @@ fn now(node: &Node) -> Time {
     Time::from_nanos(node.time_now().to_nanos())
 }
 
+/// A request refused for its content or because the design could not be stored is worth a
+/// warning on the node's side too (a design that does not assemble is an ordinary answer).
+fn warn_if_refused(resp: &ReassembleResponse) {
+    if resp.status == status::INVALID_REQUEST || resp.status == status::STORAGE_ERROR {
+        log::warn!("{}", resp.message);
+    }
+}
+
 /// Starts the node and serves until SIGINT or SIGTERM.
 pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<(), String> {
     ros.load_params_files()?;
@@ -229,9 +237,7 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
                 r = reassemble_requests.select_next_some() => match r {
                     Ok((id, req)) => {
                         let (resp, out) = core.reassemble(&req, now(&node));
-                        if resp.status == status::INVALID_REQUEST || resp.status == status::STORAGE_ERROR {
-                            log::warn!("{}", resp.message);
-                        }
+                        warn_if_refused(&resp);
                         publish(&out);
                         if let Err(e) = reassemble.async_send_response(id, resp).await {
                             log::warn!("reassemble: sending the response: {e:?}");
@@ -261,9 +267,7 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
                 m = change_messages.select_next_some() => match m {
                     Ok((req, _info)) => {
                         let (resp, out) = core.reassemble(&req, now(&node));
-                        if resp.status == status::INVALID_REQUEST {
-                            log::warn!("{}", resp.message);
-                        }
+                        warn_if_refused(&resp);
                         publish(&out);
                         let _ = result.publish(resp);
                     }
