@@ -1,6 +1,7 @@
 """Shared by the ROS 2 suites: checks with a closing 'N passed, N failed' line, QoS, a harness
 around an rclpy node, and starting and stopping the node binary."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -8,6 +9,7 @@ import time
 import traceback
 
 import rclpy
+import rclpy.executors
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
 from reassembly_interfaces.msg import DesignChange
 
@@ -130,3 +132,20 @@ def cleanup(procs, node):
             p.wait()
     node.destroy_node()
     rclpy.shutdown()
+
+
+@contextlib.contextmanager
+def client_on(domain, name):
+    """An rclpy node of its own on another domain, with a Harness spinning its own executor."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node(name, context=ctx)
+    try:
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        h = Harness(node)
+        h.spin_until = lambda cond, timeout: spin_executor(ex, cond, timeout)
+        yield h
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)

@@ -13,11 +13,10 @@ import sys
 import time
 
 import rclpy
-import rclpy.executors
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from harness import cleanup, RESULTS, Harness, change, check, joint_dict, reliable, spin_executor, start_node, stop_node, summary
+from harness import cleanup, client_on, Harness, change, check, joint_dict, reliable, start_node, stop_node, summary
 
 from reassembly_interfaces.msg import DesignChange, DesignRequest, MechanismDesign, ReassembleResult
 from reassembly_interfaces.srv import GetDesign, Reassemble
@@ -172,25 +171,14 @@ def main():
         domain = args.domain + 1 if args.domain < 101 else args.domain - 1
         other = start_node(args.binary, domain, ["-r", "__ns:=/lab", "-r", "__node:=asm", "-p", "frame_prefix:=lab/"])
         procs.append(other)
-        os.environ["ROS_DOMAIN_ID"] = str(domain)
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        n2 = rclpy.create_node("remap_client", context=ctx)
-        try:
-            h2 = Harness(n2)
-            ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-            ex.add_node(n2)
-            h2.spin_until = lambda cond, timeout: spin_executor(ex, cond, timeout)
-            c = n2.create_client(GetDesign, "/lab/asm/get_design")
+        with client_on(domain, "remap_client") as h2:
+            c = h2.node.create_client(GetDesign, "/lab/asm/get_design")
             h2.wait_service(c)
             r = h2.call(c, GetDesign.Request(), retries=5)
             assert r.design.header.frame_id == "lab/ground", r.design.header.frame_id
             js = h2.latest("/lab/joint_states", JointState, reliable(10), 5.0)
             assert "R41" in js.name
             assert stop_node(other) == 0
-        finally:
-            n2.destroy_node()
-            rclpy.shutdown(context=ctx)
 
     @check("~/drive: a driven joint of the Bennett linkage, passive joints solved on joint_states")
     def drive():
@@ -198,29 +186,21 @@ def main():
         config = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config", "bennett.yaml")
         other = start_node(args.binary, domain, ["-r", "__ns:=/b"], node_args=["--config", config])
         procs.append(other)
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        n2 = rclpy.create_node("drive_client", context=ctx)
-        try:
-            ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-            ex.add_node(n2)
+        with client_on(domain, "drive_client") as h2:
             got = []
-            sub = n2.create_subscription(JointState, "/b/joint_states", got.append, reliable(10))
-            pub = n2.create_publisher(JointState, "/b/reassembly/drive", reliable(10))
-            assert spin_executor(ex, lambda: pub.get_subscription_count() > 0 and got, 20.0), "no joint_states"
+            sub = h2.node.create_subscription(JointState, "/b/joint_states", got.append, reliable(10))
+            pub = h2.node.create_publisher(JointState, "/b/reassembly/drive", reliable(10))
+            assert h2.spin_until(lambda: pub.get_subscription_count() > 0 and got, 20.0), "no joint_states"
             start = joint_dict(got[-1])
             target = start["R1"] + 0.3
             time.sleep(0.5)
             pub.publish(JointState(name=["R1"], position=[target]))
-            assert spin_executor(ex, lambda: any(abs(joint_dict(m)["R1"] - target) < 1e-12 for m in got), 10.0), "not driven"
+            assert h2.spin_until(lambda: any(abs(joint_dict(m)["R1"] - target) < 1e-12 for m in got), 10.0), "not driven"
             m = [m for m in got if abs(joint_dict(m)["R1"] - target) < 1e-12][-1]
             q = joint_dict(m)
             assert q["R2"] != start["R2"] and q["R3"] != start["R3"], "the passive joints moved"
-            n2.destroy_subscription(sub)
+            h2.node.destroy_subscription(sub)
             assert stop_node(other) == 0
-        finally:
-            n2.destroy_node()
-            rclpy.shutdown(context=ctx)
 
     @check("SIGINT stops the node cleanly")
     def shutdown():
