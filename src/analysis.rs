@@ -47,7 +47,7 @@ fn singular_values(j: &DMatrix<f64>) -> DVector<f64> {
 pub fn mobility(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], rank_tolerance: f64) -> Mobility {
     let us = params::unknowns(model, free);
     residual(model, design, ws);
-    jacobian(model, design, ws, &us);
+    jacobian(model, ws, &us);
     let j = ws.jacobian.clone();
     let sv = singular_values(&j);
     let smax = sv.iter().copied().fold(0.0, f64::max);
@@ -81,9 +81,9 @@ pub fn sensitivity(model: &Mechanism, ws: &mut Workspace, design: &Design, free:
     let ux = params::unknowns(model, &free);
     let ub = params::unknowns(model, &[of]);
     residual(model, design, ws);
-    jacobian(model, design, ws, &ub);
+    jacobian(model, ws, &ub);
     let jb = ws.jacobian.clone();
-    jacobian(model, design, ws, &ux);
+    jacobian(model, ws, &ux);
     let jx = ws.jacobian.clone();
     let mut out = DMatrix::zeros(ux.len(), ub.len());
     for c in 0..ub.len() {
@@ -137,7 +137,7 @@ fn pivot_columns(m: &DMatrix<f64>, k: usize) -> Vec<usize> {
 pub fn branch_signature(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], rank_tolerance: f64) -> Vec<Branch> {
     let us = params::unknowns(model, free);
     residual(model, design, ws);
-    jacobian(model, design, ws, &us);
+    jacobian(model, ws, &us);
     let j = ws.jacobian.clone();
     let blocks = crate::solver::Blocks::new(model, &us);
     blocks
@@ -167,7 +167,7 @@ pub fn branch_signature(model: &Mechanism, ws: &mut Workspace, design: &Design, 
 pub fn branch_changed(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], reference: &[Branch]) -> Vec<bool> {
     let us = params::unknowns(model, free);
     residual(model, design, ws);
-    jacobian(model, design, ws, &us);
+    jacobian(model, ws, &us);
     reference
         .iter()
         .map(|b| {

@@ -36,8 +36,13 @@ pub struct Workspace {
     pub origin_child: Vec<Vector3<f64>>,
     /// Child-side joint frame `A_j C_ji`, per joint.
     pub frame_child: Vec<Matrix3<f64>>,
+    /// `sin_cos` of every joint coordinate (angles; lengths get (0, 1)), at [`Joint::q_offset`].
+    pub q_sin_cos: Vec<(f64, f64)>,
     pub residual: DVector<f64>,
     pub jacobian: DMatrix<f64>,
+    /// The solver's memory (its unknowns, blocks and scratch designs), kept between solves so
+    /// that a solve allocates nothing once the workspace exists.
+    pub(crate) solver: crate::solver::Scratch,
 }
 
 impl Workspace {
@@ -50,8 +55,10 @@ impl Workspace {
             frame_parent: vec![Matrix3::identity(); nj],
             origin_child: vec![Vector3::zeros(); nj],
             frame_child: vec![Matrix3::identity(); nj],
+            q_sin_cos: vec![(0.0, 1.0); model.nq],
             residual: DVector::zeros(model.nrows),
             jacobian: DMatrix::zeros(model.nrows, 0),
+            solver: crate::solver::Scratch::for_joint_coordinates(model),
         }
     }
 }
@@ -64,17 +71,21 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
         let j = &model.joints[k];
         let p = &design.joints[k];
         let (ai, ri) = (ws.body_rot[j.parent], ws.body_pos[j.parent]);
-        let (arel, drel) = j.kind.relative_pose(model.q_of(design, k));
+        let q = model.q_of(design, k);
+        let sc = &mut ws.q_sin_cos[j.q_offset..j.q_offset + q.len()];
+        j.kind.sin_cos(q, sc);
         let o = ri + ai * p.s_parent;
         let f = ai * p.frame_parent;
-        let aj = f * arel * p.frame_child.transpose();
-        let q = o + f * drel;
+        // A_j C_ji = A_i C_ij A''(q)
+        let (fa, fd) = j.kind.pose_in(&f, q, sc);
+        let aj = fa * p.frame_child.transpose();
+        let point = o + fd;
         ws.body_rot[j.child] = aj;
-        ws.body_pos[j.child] = q - aj * p.s_child;
+        ws.body_pos[j.child] = point - aj * p.s_child;
         ws.origin_parent[k] = o;
         ws.frame_parent[k] = f;
-        ws.origin_child[k] = q;
-        ws.frame_child[k] = aj * p.frame_child;
+        ws.origin_child[k] = point;
+        ws.frame_child[k] = fa;
     }
     for c in &model.cuts {
         let k = c.joint;
@@ -146,16 +157,15 @@ fn equation_variation(eq: Equation, ws: &Workspace, k: usize, junction: &Matrix3
 
 /// The state variation `dz~ = (v, omega)` that a unit change of a tree joint's unknown gives the
 /// bodies beyond it: a column of B (Eq. 35), M (Eq. 36) or N (Eq. 37).
-fn tree_column(model: &Mechanism, design: &Design, ws: &Workspace, u: &Unknown) -> (Vector3<f64>, Vector3<f64>) {
+fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown) -> (Vector3<f64>, Vector3<f64>) {
     let k = u.joint;
     let j = &model.joints[k];
     let l = u.component;
     let rotation_about = |point: Vector3<f64>, axis: Vector3<f64>| (point.cross(&axis), axis);
     match u.field {
         Field::Q => {
-            let mut motions = [Motion::Translation(Vector3::zeros()); 3];
-            j.kind.motions(model.q_of(design, k), &mut motions);
-            match motions[l] {
+            let sc = &ws.q_sin_cos[j.q_offset..j.q_offset + j.nq()];
+            match j.kind.motion(sc, l) {
                 Motion::Rotation(a) => rotation_about(ws.origin_child[k], ws.frame_parent[k] * a),
                 Motion::Translation(a) => (ws.frame_parent[k] * a, Vector3::zeros()),
             }
@@ -172,29 +182,29 @@ fn tree_column(model: &Mechanism, design: &Design, ws: &Workspace, u: &Unknown) 
 }
 
 /// The joint-space Jacobian of every cut equation with respect to `unknowns`, into
-/// `ws.jacobian` (rows: cut equations in order; columns: unknowns in order). Expects
-/// [`residual`] (or [`forward`]) to have run on the same design.
-pub fn jacobian(model: &Mechanism, design: &Design, ws: &mut Workspace, unknowns: &[Unknown]) {
+/// `ws.jacobian` (rows: cut equations in order; columns: unknowns in order), at the design
+/// [`residual`] (or [`forward`]) last ran on.
+pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
     let mut j = std::mem::replace(&mut ws.jacobian, DMatrix::zeros(0, 0));
     if j.ncols() != unknowns.len() || j.nrows() != model.nrows {
         j = DMatrix::zeros(model.nrows, unknowns.len());
     } else {
         j.fill(0.0);
     }
-    jacobian_into(model, design, ws, unknowns, &|c| Some(model.cuts[c].row), &mut j);
+    jacobian_into(model, ws, unknowns, &|c| Some(model.cuts[c].row), &mut |r, c, v| j[(r, c)] = v);
     ws.jacobian = j;
 }
 
-/// The Jacobian of some cuts' equations with respect to `unknowns`, into `out` (zeroed by the
-/// caller): `first_row(cut)` gives the row of a cut's first equation in `out`, or `None` for a
-/// cut left out. Lets a solver assemble one block of a block-diagonal Jacobian alone.
+/// The non-zero entries of the Jacobian of some cuts' equations with respect to `unknowns`,
+/// given to `put(row, column, value)` (the caller zeroes its matrix): `first_row(cut)` gives the
+/// row of a cut's first equation, or `None` for a cut left out. Lets a solver assemble one block
+/// of a block-diagonal Jacobian alone, in the layout it wants.
 pub fn jacobian_into(
     model: &Mechanism,
-    design: &Design,
     ws: &Workspace,
     unknowns: &[Unknown],
     first_row: &dyn Fn(usize) -> Option<usize>,
-    out: &mut DMatrix<f64>,
+    put: &mut dyn FnMut(usize, usize, f64),
 ) {
     for (col, u) in unknowns.iter().enumerate() {
         let joint = &model.joints[u.joint];
@@ -215,14 +225,14 @@ pub fn jacobian_into(
             }
             let junction = ws.body_rot[c.junction];
             for (e, eq) in c.equations.iter().enumerate() {
-                out[(row + e, col)] = equation_variation(*eq, ws, c.joint, &junction, &v);
+                put(row + e, col, equation_variation(*eq, ws, c.joint, &junction, &v));
             }
             continue;
         }
         if model.effects[u.joint].is_empty() {
             continue;
         }
-        let (lin, ang) = tree_column(model, design, ws, u);
+        let (lin, ang) = tree_column(model, ws, u);
         for &(ci, side) in &model.effects[u.joint] {
             let Some(row) = first_row(ci) else { continue };
             let c = &model.cuts[ci];
@@ -240,7 +250,7 @@ pub fn jacobian_into(
             }
             let junction = ws.body_rot[c.junction];
             for (e, eq) in c.equations.iter().enumerate() {
-                out[(row + e, col)] = equation_variation(*eq, ws, k, &junction, &v);
+                put(row + e, col, equation_variation(*eq, ws, k, &junction, &v));
             }
         }
     }

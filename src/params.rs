@@ -228,14 +228,53 @@ pub fn set(model: &Mechanism, design: &mut Design, p: Param, value: &Value) {
     }
 }
 
-/// The value a fraction `t` of the way from `a` to `b`: linear for coordinates and vectors, along
-/// the geodesic for frames.
-pub fn interpolate(a: &Value, b: &Value, t: f64) -> Value {
-    match (a, b) {
-        (Value::Q(a), Value::Q(b)) => Value::Q(a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect()),
-        (Value::Vector(a), Value::Vector(b)) => Value::Vector(a + (b - a) * t),
-        (Value::Frame(a), Value::Frame(b)) => Value::Frame(exp(&(log(&(b * a.transpose())) * t)) * a),
-        _ => panic!("interpolating values of different kinds"),
+/// The value of a parameter kept without allocating: where a continuation starts from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Snapshot {
+    Q([f64; 3]),
+    Vector(Vector3<f64>),
+    Frame(Matrix3<f64>),
+}
+
+/// The current value of a parameter, as a [`Snapshot`].
+pub fn snapshot(model: &Mechanism, design: &Design, p: Param) -> Snapshot {
+    let jp = &design.joints[p.joint];
+    match p.field {
+        Field::Q => {
+            let mut q = [0.0; 3];
+            let v = model.q_of(design, p.joint);
+            q[..v.len()].copy_from_slice(v);
+            Snapshot::Q(q)
+        }
+        Field::SParent => Snapshot::Vector(jp.s_parent),
+        Field::SChild => Snapshot::Vector(jp.s_child),
+        Field::FrameParent => Snapshot::Frame(jp.frame_parent),
+        Field::FrameChild => Snapshot::Frame(jp.frame_child),
+    }
+}
+
+/// Sets a parameter to the value a fraction `t` of the way from `from` to `to`: linear for
+/// coordinates and vectors, along the geodesic for frames.
+pub fn set_between(model: &Mechanism, design: &mut Design, p: Param, from: &Snapshot, to: &Value, t: f64) {
+    let jp = &mut design.joints[p.joint];
+    match (p.field, from, to) {
+        (Field::Q, Snapshot::Q(a), Value::Q(b)) => {
+            let off = model.joints[p.joint].q_offset;
+            for (k, y) in b.iter().enumerate() {
+                design.q[off + k] = a[k] + t * (y - a[k]);
+            }
+        }
+        (Field::SParent, Snapshot::Vector(a), Value::Vector(b)) => jp.s_parent = a + (b - a) * t,
+        (Field::SChild, Snapshot::Vector(a), Value::Vector(b)) => jp.s_child = a + (b - a) * t,
+        (Field::FrameParent | Field::FrameChild, Snapshot::Frame(a), Value::Frame(b)) => {
+            let m = exp(&(log(&(b * a.transpose())) * t)) * a;
+            if p.field == Field::FrameParent {
+                jp.frame_parent = m;
+            } else {
+                jp.frame_child = m;
+            }
+        }
+        _ => panic!("values of different kinds for {:?}", p.field),
     }
 }
 

@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::kinematics::{jacobian_into, residual, Workspace};
 use crate::model::{Design, Mechanism};
-use crate::params::{self, Change, Param, Unknown, Value};
+use crate::params::{self, Change, Param, Snapshot, Unknown};
 
 /// Solver settings. Lengths in the model's unit.
 #[derive(Clone, Debug, PartialEq)]
@@ -78,6 +78,38 @@ pub struct Outcome {
     pub report: Report,
 }
 
+/// Why a solve did not assemble the mechanism.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Failure {
+    TimedOut,
+    IterationLimit,
+    /// The plain Newton iteration (no continuation) stopped reducing the residual.
+    NotContracting,
+    /// The continuation found no assembly on its way to the new design.
+    NoAssemblyOnPath,
+}
+
+impl Failure {
+    pub fn describe(self) -> &'static str {
+        match self {
+            Failure::TimedOut => "timed out",
+            Failure::IterationLimit => "iteration limit reached",
+            Failure::NotContracting => "the Newton iteration stopped contracting",
+            Failure::NoAssemblyOnPath => "the continuation could not reach the new design",
+        }
+    }
+}
+
+/// What [`solve_in_place`] found: a [`Report`] without the parts that need memory.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Summary {
+    pub converged: bool,
+    pub iterations: usize,
+    pub residual_norm: f64,
+    pub stages: usize,
+    pub failure: Option<Failure>,
+}
+
 /// Applies `changes` to `start` and re-assembles the mechanism by moving the `free` parameters.
 /// Parameters that are both changed and free start at their new value; the others are held at
 /// it. Never fails: a design that cannot be assembled comes back with `converged: false`, the
@@ -90,70 +122,171 @@ pub fn solve(
     free: &[Param],
     opts: &SolveOptions,
 ) -> Outcome {
-    let unknowns = params::unknowns(model, free);
-    let free_set: std::collections::HashSet<Param> = free.iter().copied().collect();
-    let mut x = start.clone();
-    let mut path = Vec::new();
-    for c in changes {
-        if free_set.contains(&c.param) {
-            params::set(model, &mut x, c.param, &c.value);
-        } else {
-            path.push((c.param, params::get(model, start, c.param), c.value.clone()));
-        }
-    }
-    residual(model, &x, ws);
-    let phi0 = ws.residual.clone();
-    let blocks = Blocks::new(model, &unknowns);
-    let mut s = Solver {
-        model,
-        ws,
-        unknowns: &unknowns,
-        blocks: &blocks,
-        opts,
-        path: &path,
-        phi0: (phi0.norm() > opts.tolerance).then_some(phi0),
-        iterations: 0,
-        started: Instant::now(),
-        timed_out: false,
-    };
-    let (converged, stages, why) = s.run(&mut x);
-    let iterations = s.iterations;
-    let timed_out = s.timed_out;
-    residual(model, &x, ws);
+    let mut design = start.clone();
+    let summary = solve_in_place(model, ws, &mut design, changes, free, opts);
+    Outcome { design, report: report(model, ws, &summary) }
+}
+
+/// The report of a solve, from its summary and the residual it left in the workspace.
+fn report(model: &Mechanism, ws: &Workspace, s: &Summary) -> Report {
     let cut_residuals: Vec<f64> = model
         .cuts
         .iter()
         .map(|c| ws.residual.rows(c.row, c.equations.len()).norm())
         .collect();
-    let residual_norm = ws.residual.norm();
-    let message = if converged {
-        format!("assembled in {iterations} iterations (||Phi|| = {residual_norm:.3e})")
-    } else {
-        let worst = cut_residuals
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(c, r)| format!(", largest at cut joint {} ({r:.3e})", model.joints[model.cuts[c].joint].name))
-            .unwrap_or_default();
-        format!("not assembled: {why} after {iterations} iterations; smallest ||Phi|| reached {residual_norm:.3e}{worst}")
+    let (iterations, residual_norm) = (s.iterations, s.residual_norm);
+    let message = match s.failure {
+        None => format!("assembled in {iterations} iterations (||Phi|| = {residual_norm:.3e})"),
+        Some(why) => {
+            let worst = cut_residuals
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .map(|(c, r)| format!(", largest at cut joint {} ({r:.3e})", model.joints[model.cuts[c].joint].name))
+                .unwrap_or_default();
+            format!(
+                "not assembled: {} after {iterations} iterations; smallest ||Phi|| reached {residual_norm:.3e}{worst}",
+                why.describe()
+            )
+        }
     };
-    Outcome {
-        design: x,
-        report: Report { converged, iterations, residual_norm, cut_residuals, stages, timed_out, message },
+    Report {
+        converged: s.converged,
+        iterations,
+        residual_norm,
+        cut_residuals,
+        stages: s.stages,
+        timed_out: s.failure == Some(Failure::TimedOut),
+        message,
+    }
+}
+
+/// [`solve`] on `design` itself: it starts there and ends at the design reached. Leaves the
+/// residual of that design in `ws.residual`. Once the workspace has solved for the same free
+/// parameters (a new workspace has, for the joint coordinates), a solve allocates no memory
+/// unless a block of its Jacobian is rank-deficient or ill-conditioned (then the SVD is used) or
+/// no assembly is found (the least-squares iteration).
+pub fn solve_in_place(
+    model: &Mechanism,
+    ws: &mut Workspace,
+    design: &mut Design,
+    changes: &[Change],
+    free: &[Param],
+    opts: &SolveOptions,
+) -> Summary {
+    let mut sc = std::mem::take(&mut ws.solver);
+    sc.prepare(model, free);
+    sc.path.clear();
+    for (i, c) in changes.iter().enumerate() {
+        if sc.plan.is_free(c.param) {
+            params::set(model, design, c.param, &c.value);
+        } else {
+            sc.path.push(Leg { param: c.param, from: params::snapshot(model, design, c.param), change: i });
+        }
+    }
+    residual(model, design, ws);
+    sc.phi0.copy_from(&ws.residual);
+    let homotopy = sc.phi0.norm() > opts.tolerance;
+    let mut s = Solver {
+        model,
+        ws,
+        changes,
+        opts,
+        sc,
+        homotopy,
+        iterations: 0,
+        started: opts.timeout.map(|_| Instant::now()),
+        timed_out: false,
+        fresh: false,
+    };
+    let (converged, stages, failure) = s.run(design);
+    let iterations = s.iterations;
+    let fresh = s.fresh;
+    let (ws, sc) = (s.ws, s.sc);
+    ws.solver = sc;
+    if !fresh {
+        residual(model, design, ws);
+    }
+    Summary { converged, iterations, residual_norm: ws.residual.norm(), stages, failure }
+}
+
+/// A changed parameter the solve holds: it moves from `from` to the value of `changes[change]`.
+#[derive(Clone, Copy, Debug)]
+struct Leg {
+    param: Param,
+    from: Snapshot,
+    change: usize,
+}
+
+/// The unknowns and blocks of one free list, kept while the free list stays the same.
+#[derive(Clone, Debug, Default)]
+struct Plan {
+    free: Vec<Param>,
+    unknowns: Vec<Unknown>,
+    /// Per joint, a bit per free [`Field`].
+    free_fields: Vec<u8>,
+    blocks: Blocks,
+}
+
+impl Plan {
+    fn is_free(&self, p: Param) -> bool {
+        self.free_fields[p.joint] & (1 << p.field as u8) != 0
+    }
+}
+
+/// The solver's memory in a [`Workspace`].
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    plan: Plan,
+    planned: bool,
+    trial: Design,
+    base: Design,
+    phi0: DVector<f64>,
+    path: Vec<Leg>,
+    dx: Vec<f64>,
+}
+
+impl Scratch {
+    /// Ready for solves that move the joint coordinates (the default free list).
+    pub(crate) fn for_joint_coordinates(model: &Mechanism) -> Scratch {
+        let mut s = Scratch::default();
+        s.prepare(model, &params::group(model, "q").unwrap_or_default());
+        s.trial = model.nominal.clone();
+        s.base = model.nominal.clone();
+        s
+    }
+
+    fn prepare(&mut self, model: &Mechanism, free: &[Param]) {
+        if self.phi0.len() != model.nrows {
+            self.phi0 = DVector::zeros(model.nrows);
+        }
+        if self.planned && self.plan.free == free {
+            return;
+        }
+        let unknowns = params::unknowns(model, free);
+        let mut free_fields = vec![0u8; model.joints.len()];
+        for p in free {
+            free_fields[p.joint] |= 1 << p.field as u8;
+        }
+        self.dx = vec![0.0; unknowns.len()];
+        self.plan = Plan { free: free.to_vec(), blocks: Blocks::new(model, &unknowns), unknowns, free_fields };
+        self.planned = true;
     }
 }
 
 struct Solver<'a> {
     model: &'a Mechanism,
     ws: &'a mut Workspace,
-    unknowns: &'a [Unknown],
-    blocks: &'a Blocks,
+    changes: &'a [Change],
     opts: &'a SolveOptions,
-    path: &'a [(Param, Value, Value)],
-    phi0: Option<DVector<f64>>,
+    sc: Scratch,
+    /// Whether the start's residual is subtracted (`Phi_0` of the homotopy is not zero).
+    homotopy: bool,
     iterations: usize,
-    started: Instant,
+    started: Option<Instant>,
     timed_out: bool,
+    /// Whether `ws.residual` is the residual of the design returned, at the new design.
+    fresh: bool,
 }
 
 enum Stage {
@@ -165,33 +298,35 @@ enum Stage {
 
 impl Solver<'_> {
     /// The continuation loop; it may use three fifths of the iterations, the rest are kept for
-    /// the least-squares iteration when no assembly is found. Returns (converged, stages accepted, reason of a failure).
-    fn run(&mut self, x: &mut Design) -> (bool, usize, &'static str) {
+    /// the least-squares iteration when no assembly is found. Returns (converged, stages
+    /// accepted, reason of a failure).
+    fn run(&mut self, x: &mut Design) -> (bool, usize, Option<Failure>) {
         if self.model.nrows == 0 {
-            return (true, 0, "");
+            return (true, 0, None);
         }
         let (mut t, mut dt, mut stages) = (0.0_f64, 1.0_f64, 0);
-        let mut why = "the continuation could not reach the new design";
+        let mut trial = std::mem::take(&mut self.sc.trial);
+        let mut result = None;
         while t < 1.0 {
             let target = if self.opts.continuation { (t + dt).min(1.0) } else { 1.0 };
-            let mut trial = x.clone();
+            trial.clone_from(x);
             self.move_design(&mut trial, target);
             match self.corrector(&mut trial, target) {
                 Stage::Converged => {
-                    *x = trial;
+                    std::mem::swap(x, &mut trial);
                     t = target;
                     stages += 1;
                     dt = (dt * 2.0).min(1.0);
+                    self.fresh = t >= 1.0;
                 }
                 Stage::Exhausted => {
-                    why = if self.timed_out { "timed out" } else { "iteration limit reached" };
-                    *x = self.at_new_design(trial);
-                    return (false, stages, why);
+                    let why = if self.timed_out { Failure::TimedOut } else { Failure::IterationLimit };
+                    result = Some(why);
+                    break;
                 }
                 Stage::Failed if !self.opts.continuation => {
-                    why = "the Newton iteration stopped contracting";
-                    *x = self.at_new_design(trial);
-                    return (false, stages, why);
+                    result = Some(Failure::NotContracting);
+                    break;
                 }
                 Stage::Failed => {
                     dt /= 2.0;
@@ -201,63 +336,68 @@ impl Solver<'_> {
                 }
             }
         }
+        if let Some(why) = result {
+            // Where the failed stage got to, with the changed parameters at their new values
+            // (what the caller asked for), as the closest configuration.
+            self.move_design(&mut trial, 1.0);
+            std::mem::swap(x, &mut trial);
+            self.sc.trial = trial;
+            return (false, stages, Some(why));
+        }
+        self.sc.trial = trial;
         if t >= 1.0 {
-            return (true, stages, "");
+            return (true, stages, None);
         }
         // No assembly on the way: finish at the new design with the least-squares iteration
         // and return the closest configuration it finds.
-        let mut trial = x.clone();
-        self.move_design(&mut trial, 1.0);
-        self.least_squares(&mut trial);
-        *x = trial;
-        if self.timed_out {
-            why = "timed out";
+        self.move_design(x, 1.0);
+        self.least_squares(x);
+        let why = if self.timed_out {
+            Failure::TimedOut
         } else if self.iterations >= self.opts.max_iterations {
-            why = "iteration limit reached";
-        }
-        (false, stages, why)
-    }
-
-    /// Where a failed stage got to, with the changed parameters at their new values (what the
-    /// caller asked for), to return as the closest configuration.
-    fn at_new_design(&self, mut trial: Design) -> Design {
-        self.move_design(&mut trial, 1.0);
-        trial
+            Failure::IterationLimit
+        } else {
+            Failure::NoAssemblyOnPath
+        };
+        (false, stages, Some(why))
     }
 
     /// Puts the changed (held) parameters at fraction `t` of their way.
     fn move_design(&self, x: &mut Design, t: f64) {
-        for (p, from, to) in self.path {
-            let v = if t >= 1.0 { to.clone() } else { params::interpolate(from, to, t) };
-            params::set(self.model, x, *p, &v);
+        for leg in &self.sc.path {
+            let to = &self.changes[leg.change].value;
+            if t >= 1.0 {
+                params::set(self.model, x, leg.param, to);
+            } else {
+                params::set_between(self.model, x, leg.param, &leg.from, to, t);
+            }
         }
     }
 
     /// `H(x, t)` into `ws.residual`; returns its norm.
     fn homotopy_residual(&mut self, x: &Design, t: f64) -> f64 {
         residual(self.model, x, self.ws);
-        if let Some(phi0) = &self.phi0 {
-            self.ws.residual.axpy(-(1.0 - t), phi0, 1.0);
+        if self.homotopy {
+            self.ws.residual.axpy(-(1.0 - t), &self.sc.phi0, 1.0);
         }
         self.ws.residual.norm()
     }
 
     fn out_of_budget(&mut self) -> bool {
-        if let Some(limit) = self.opts.timeout {
-            if self.started.elapsed() > limit {
+        if let (Some(limit), Some(started)) = (self.opts.timeout, self.started) {
+            if started.elapsed() > limit {
                 self.timed_out = true;
             }
         }
         self.timed_out || self.iterations >= self.opts.max_iterations
     }
 
-    /// One Newton step from the residual in the workspace: `dx = -J+ H`, applied to `x`.
-    /// Returns the largest change of an unknown.
-    fn step(&mut self, x: &mut Design) -> f64 {
-        let tol = self.opts.rank_tolerance;
-        let dx = self.blocks.solve(self.model, x, self.ws, self.unknowns, |j, r| min_norm_step(j, r, tol));
-        params::apply_step(self.model, x, self.unknowns, &dx);
-        self.iterations += 1;
+    /// One step from the residual in the workspace, applied to `x`: `dx = -J+ H` (or the damped
+    /// step). Returns the largest change of an unknown.
+    fn step(&mut self, x: &mut Design, method: Method) -> f64 {
+        let Scratch { plan, dx, .. } = &mut self.sc;
+        plan.blocks.solve(self.model, self.ws, method, dx);
+        params::apply_step(self.model, x, &plan.unknowns, dx);
         dx.iter().fold(0.0, |m, v| m.max(v.abs()))
     }
 
@@ -277,7 +417,7 @@ impl Solver<'_> {
             if norm <= tol && (!last || last_step <= self.opts.step_tolerance) {
                 return Stage::Converged;
             }
-            if self.unknowns.is_empty() {
+            if self.sc.plan.unknowns.is_empty() {
                 return Stage::Failed;
             }
             if self.out_of_budget() {
@@ -286,7 +426,8 @@ impl Solver<'_> {
             if taken >= STAGE_ITERATIONS && self.opts.continuation {
                 return Stage::Failed;
             }
-            last_step = self.step(x);
+            last_step = self.step(x, Method::MinimumNorm(self.opts.rank_tolerance));
+            self.iterations += 1;
             taken += 1;
             let new = self.homotopy_residual(x, t);
             if !(new < norm || new <= tol) {
@@ -303,34 +444,47 @@ impl Solver<'_> {
     fn least_squares(&mut self, x: &mut Design) {
         let mut norm = self.homotopy_residual(x, 1.0);
         let mut mu = 1e-3;
-        while !self.unknowns.is_empty() && !self.out_of_budget() && norm.is_finite() {
+        let mut trial = std::mem::take(&mut self.sc.trial);
+        let mut base = std::mem::take(&mut self.sc.base);
+        while !self.sc.plan.unknowns.is_empty() && !self.out_of_budget() && norm.is_finite() {
             self.iterations += 1;
-            let base = x.clone();
+            base.clone_from(x);
             let mut accepted = None;
             for _ in 0..30 {
                 self.homotopy_residual(&base, 1.0);
-                let m = mu;
-                let dx = self.blocks.solve(self.model, &base, self.ws, self.unknowns, |j, r| damped_step(j, r, m));
-                let mut trial = base.clone();
-                params::apply_step(self.model, &mut trial, self.unknowns, &dx);
+                trial.clone_from(&base);
+                let step = self.step(&mut trial, Method::Damped(mu));
                 let n = self.homotopy_residual(&trial, 1.0);
                 if n < norm {
-                    accepted = Some((trial, n, dx.iter().fold(0.0, |a: f64, v| a.max(v.abs()))));
+                    accepted = Some((n, step));
                     mu /= 3.0;
                     break;
                 }
                 mu *= 4.0;
             }
-            let Some((trial, n, step)) = accepted else { break };
-            *x = trial;
+            let Some((n, step)) = accepted else { break };
+            std::mem::swap(x, &mut trial);
             let gain = norm - n;
             norm = n;
             if step <= self.opts.step_tolerance || gain <= 1e-14 * norm {
                 break;
             }
         }
+        self.sc.trial = trial;
+        self.sc.base = base;
         self.homotopy_residual(x, 1.0);
+        self.fresh = true;
     }
+}
+
+/// How a block's step is computed from its Jacobian and residual.
+#[derive(Clone, Copy, Debug)]
+enum Method {
+    /// Newton: the Moore-Penrose minimum-norm step, singular values below this fraction of the
+    /// largest treated as zero.
+    MinimumNorm(f64),
+    /// Levenberg-Marquardt with this damping.
+    Damped(f64),
 }
 
 /// The Levenberg-Marquardt step `dx = -(J^T J + mu s^2 I)^-1 J^T r`, `s` the largest singular
@@ -352,13 +506,138 @@ fn damped_step(j: &DMatrix<f64>, r: &DVector<f64>, mu: f64) -> DVector<f64> {
     vt.transpose() * scaled
 }
 
+/// The Cholesky path of the minimum-norm step is taken when `trace(J J^T) trace((J J^T)^-1)`,
+/// which bounds the condition number of `J J^T` from above (and exceeds it at most by the
+/// square of the block's rows), is below this: `J` is then conditioned better than about 1e5,
+/// and the step through the normal equations is accurate to about 1e-6 of itself, which keeps
+/// Newton's convergence. Worse-conditioned or rank-deficient blocks take the SVD.
+const CHOLESKY_CONDITION: f64 = 1e10;
+
+/// One independent block of the Jacobian and the memory its step is computed in.
+#[derive(Clone, Debug)]
+struct Block {
+    /// Its cuts, each with its first row in the block.
+    cuts: Vec<(usize, usize)>,
+    rows: usize,
+    /// Its unknowns: indices into the solve's unknowns, and the unknowns themselves.
+    cols: Vec<usize>,
+    unknowns: Vec<Unknown>,
+    /// `J^T` of the block (unknowns x equations), `J J^T`, the residual, two row vectors and
+    /// the step.
+    jt: DMatrix<f64>,
+    jjt: DMatrix<f64>,
+    r: DVector<f64>,
+    y: DVector<f64>,
+    z: DVector<f64>,
+    step: DVector<f64>,
+}
+
+impl Block {
+    /// The step of this block's unknowns into `self.step`, from `jt` and `r`.
+    fn step(&mut self, method: Method) {
+        if self.rows == 0 || self.cols.is_empty() {
+            self.step.fill(0.0);
+            return;
+        }
+        let step = match method {
+            Method::MinimumNorm(tol) => {
+                if self.cholesky_step() {
+                    return;
+                }
+                min_norm_step(&self.jt.transpose(), &self.r, tol)
+            }
+            Method::Damped(mu) => damped_step(&self.jt.transpose(), &self.r, mu),
+        };
+        self.step.copy_from(&step);
+    }
+
+    /// The minimum-norm step `-J^T (J J^T)^-1 r` through the Cholesky factor of `J J^T`, when the
+    /// block is well enough conditioned (see [`CHOLESKY_CONDITION`]). Allocates nothing.
+    ///
+    /// Written out rather than through nalgebra's `Cholesky`: that one takes its matrix by value
+    /// (a failed factorisation loses the buffer) and its per-call cost on the 3x3 systems of a
+    /// loop was the larger part of a Newton step (measured in the issue note).
+    fn cholesky_step(&mut self) -> bool {
+        let m = self.rows;
+        let n = self.cols.len();
+        let jt = self.jt.as_slice(); // column e: the row of equation e, contiguous
+        let a = self.jjt.as_mut_slice(); // m x m, column-major; L in the lower triangle
+        for c in 0..m {
+            for r in c..m {
+                let (x, y) = (&jt[r * n..(r + 1) * n], &jt[c * n..(c + 1) * n]);
+                a[c * m + r] = x.iter().zip(y).map(|(u, v)| u * v).sum();
+            }
+        }
+        let trace: f64 = (0..m).map(|i| a[i * m + i]).sum();
+        // Cholesky, column by column: a[j][j] = l_jj, a[i][j] = l_ij below.
+        for j in 0..m {
+            let mut d = a[j * m + j];
+            for k in 0..j {
+                d -= a[k * m + j] * a[k * m + j];
+            }
+            if !(d > 0.0) {
+                return false;
+            }
+            let l = d.sqrt();
+            a[j * m + j] = l;
+            for i in j + 1..m {
+                let mut v = a[j * m + i];
+                for k in 0..j {
+                    v -= a[k * m + i] * a[k * m + j];
+                }
+                a[j * m + i] = v / l;
+            }
+        }
+        // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
+        let z = self.z.as_mut_slice();
+        let mut inverse_trace = 0.0;
+        for c in 0..m {
+            for i in 0..m {
+                let mut v = if i == c { 1.0 } else { 0.0 };
+                for k in c..i {
+                    v -= a[k * m + i] * z[k];
+                }
+                z[i] = if i < c { 0.0 } else { v / a[i * m + i] };
+                inverse_trace += z[i] * z[i];
+            }
+        }
+        if !(trace * inverse_trace < CHOLESKY_CONDITION) {
+            return false;
+        }
+        // y = -(L L^T)^-1 r: forward, then back substitution.
+        let y = self.y.as_mut_slice();
+        for i in 0..m {
+            let mut v = -self.r[i];
+            for k in 0..i {
+                v -= a[k * m + i] * y[k];
+            }
+            y[i] = v / a[i * m + i];
+        }
+        for i in (0..m).rev() {
+            let mut v = y[i];
+            for k in i + 1..m {
+                v -= a[i * m + k] * y[k];
+            }
+            y[i] = v / a[i * m + i];
+        }
+        // step = J^T y
+        let step = self.step.as_mut_slice();
+        step.fill(0.0);
+        for (e, ye) in y.iter().enumerate() {
+            for (s, j) in step.iter_mut().zip(&jt[e * n..(e + 1) * n]) {
+                *s += j * ye;
+            }
+        }
+        true
+    }
+}
+
 /// The independent blocks of the Jacobian: groups of cut joints that share no unknown, with the
 /// unknowns that move them. The pseudo-inverse of a block-diagonal matrix is block-diagonal, so
 /// each block is solved alone: a mechanism of many loops costs in proportion to its loops.
+#[derive(Clone, Debug, Default)]
 pub struct Blocks {
-    /// For each block: its cuts (each with its first row in the block) and its unknowns
-    /// (indices into the solve's unknowns).
-    blocks: Vec<(Vec<(usize, usize)>, usize, Vec<usize>)>,
+    blocks: Vec<Block>,
     /// For each cut: its block and its first row there.
     place: Vec<(usize, usize)>,
 }
@@ -389,25 +668,43 @@ impl Blocks {
             }
         }
         let mut block_of_root = vec![usize::MAX; nc];
-        let mut blocks: Vec<(Vec<(usize, usize)>, usize, Vec<usize>)> = Vec::new();
+        let mut groups: Vec<(Vec<(usize, usize)>, usize, Vec<usize>)> = Vec::new();
         let mut place = vec![(0, 0); nc];
         for c in 0..nc {
             let r = find(&mut root, c);
             if block_of_root[r] == usize::MAX {
-                block_of_root[r] = blocks.len();
-                blocks.push((Vec::new(), 0, Vec::new()));
+                block_of_root[r] = groups.len();
+                groups.push((Vec::new(), 0, Vec::new()));
             }
             let b = block_of_root[r];
-            let rows = blocks[b].1;
-            blocks[b].0.push((c, rows));
-            blocks[b].1 += model.cuts[c].equations.len();
+            let rows = groups[b].1;
+            groups[b].0.push((c, rows));
+            groups[b].1 += model.cuts[c].equations.len();
             place[c] = (b, rows);
         }
         for (i, u) in unknowns.iter().enumerate() {
             if let Some(&c) = cuts_of(u).first() {
-                blocks[place[c].0].2.push(i);
+                groups[place[c].0].2.push(i);
             }
         }
+        let blocks = groups
+            .into_iter()
+            .map(|(cuts, rows, cols)| {
+                let n = cols.len();
+                Block {
+                    cuts,
+                    rows,
+                    unknowns: cols.iter().map(|&i| unknowns[i]).collect(),
+                    cols,
+                    jt: DMatrix::zeros(n, rows),
+                    jjt: DMatrix::zeros(rows, rows),
+                    r: DVector::zeros(rows),
+                    y: DVector::zeros(rows),
+                    z: DVector::zeros(rows),
+                    step: DVector::zeros(n),
+                }
+            })
+            .collect();
         Blocks { blocks, place }
     }
 
@@ -417,43 +714,35 @@ impl Blocks {
 
     /// Each block's cuts and unknowns (indices into the unknowns it was built from).
     pub fn iter(&self) -> impl Iterator<Item = (Vec<usize>, &[usize])> + '_ {
-        self.blocks.iter().map(|(cuts, _, cols)| (cuts.iter().map(|(c, _)| *c).collect(), cols.as_slice()))
+        self.blocks.iter().map(|b| (b.cuts.iter().map(|(c, _)| *c).collect(), b.cols.as_slice()))
     }
 
     pub fn is_empty(&self) -> bool {
         self.blocks.is_empty()
     }
 
-    /// Applies `f` (a step from a block's Jacobian and residual) to every block and puts the
-    /// pieces together. Expects the residual of `x` in the workspace.
-    fn solve(
-        &self,
-        model: &Mechanism,
-        x: &Design,
-        ws: &Workspace,
-        unknowns: &[Unknown],
-        f: impl Fn(&DMatrix<f64>, &DVector<f64>) -> DVector<f64>,
-    ) -> Vec<f64> {
-        let mut dx = vec![0.0; unknowns.len()];
-        for (b, (cuts, rows, cols)) in self.blocks.iter().enumerate() {
-            if cols.is_empty() {
+    /// The step of every block into `dx` (one entry per unknown), at the design whose residual
+    /// is in the workspace.
+    fn solve(&mut self, model: &Mechanism, ws: &Workspace, method: Method, dx: &mut [f64]) {
+        dx.fill(0.0);
+        let place = &self.place;
+        for (b, blk) in self.blocks.iter_mut().enumerate() {
+            if blk.cols.is_empty() {
                 continue;
             }
-            let ub: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
-            let mut j = DMatrix::zeros(*rows, ub.len());
-            let first_row = |c: usize| (self.place[c].0 == b).then_some(self.place[c].1);
-            jacobian_into(model, x, ws, &ub, &first_row, &mut j);
-            let mut r = DVector::zeros(*rows);
-            for &(c, row) in cuts {
+            blk.jt.fill(0.0);
+            let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
+            let jt = &mut blk.jt;
+            jacobian_into(model, ws, &blk.unknowns, &first_row, &mut |r, c, v| jt[(c, r)] = v);
+            for &(c, row) in &blk.cuts {
                 let cut = &model.cuts[c];
-                r.rows_mut(row, cut.equations.len()).copy_from(&ws.residual.rows(cut.row, cut.equations.len()));
+                blk.r.rows_mut(row, cut.equations.len()).copy_from(&ws.residual.rows(cut.row, cut.equations.len()));
             }
-            let step = f(&j, &r);
-            for (k, &i) in cols.iter().enumerate() {
-                dx[i] = step[k];
+            blk.step(method);
+            for (k, &i) in blk.cols.iter().enumerate() {
+                dx[i] = blk.step[k];
             }
         }
-        dx
     }
 }
 

@@ -113,37 +113,57 @@ impl JointKind {
         }
     }
 
-    /// The motion of each coordinate at `q`, in the parent-side joint frame (the columns of
-    /// `H_j` and `dd/dq` of Eqs. 27 and 35).
-    pub fn motions(self, q: &[f64], out: &mut [Motion; 3]) -> usize {
-        let z = Vector3::z();
+    /// `(F A''(q), F d''(q))` for a frame `F`: the relative pose seen from `F`, computed by
+    /// turning `F`'s columns (cheaper than building `A''` and multiplying). `sc[k]` is
+    /// `q[k].sin_cos()` for the angles among the coordinates.
+    pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], sc: &[(f64, f64)]) -> (Matrix3<f64>, Vector3<f64>) {
+        let mut m = *f;
+        let mut d = Vector3::zeros();
+        // Turning by Rz, Ry, Rx on the right: two columns mix.
+        let turn = |m: &mut Matrix3<f64>, a: usize, b: usize, (s, c): (f64, f64)| {
+            let (x, y) = (m.column(a).into_owned(), m.column(b).into_owned());
+            m.set_column(a, &(x * c + y * s));
+            m.set_column(b, &(y * c - x * s));
+        };
         match self {
-            JointKind::Fixed => 0,
-            JointKind::Revolute => {
-                out[0] = Motion::Rotation(z);
-                1
-            }
-            JointKind::Prismatic => {
-                out[0] = Motion::Translation(z);
-                1
-            }
+            JointKind::Fixed => {}
+            JointKind::Revolute => turn(&mut m, 0, 1, sc[0]),
+            JointKind::Prismatic => d = f.column(2) * q[0],
             JointKind::Cylindrical => {
-                out[0] = Motion::Rotation(z);
-                out[1] = Motion::Translation(z);
-                2
+                turn(&mut m, 0, 1, sc[0]);
+                d = f.column(2) * q[1];
             }
             JointKind::Universal => {
-                out[0] = Motion::Rotation(z);
-                out[1] = Motion::Rotation(rot_z(q[0]) * Vector3::y());
-                2
+                turn(&mut m, 0, 1, sc[0]);
+                turn(&mut m, 2, 0, sc[1]);
             }
             JointKind::Spherical => {
-                let rz = rot_z(q[0]);
-                out[0] = Motion::Rotation(z);
-                out[1] = Motion::Rotation(rz * Vector3::y());
-                out[2] = Motion::Rotation(rz * rot_y(q[1]) * Vector3::x());
-                3
+                turn(&mut m, 0, 1, sc[0]);
+                turn(&mut m, 2, 0, sc[1]);
+                turn(&mut m, 1, 2, sc[2]);
             }
+        }
+        (m, d)
+    }
+
+    /// The sines and cosines [`JointKind::pose_in`] and [`JointKind::motion`] take.
+    pub fn sin_cos(self, q: &[f64], out: &mut [(f64, f64)]) {
+        for (k, (v, o)) in q.iter().zip(out.iter_mut()).enumerate() {
+            *o = if self.is_angle(k) { v.sin_cos() } else { (0.0, 1.0) };
+        }
+    }
+
+    /// The motion of coordinate `k` at the coordinates whose [`JointKind::sin_cos`] is `sc`, in
+    /// the parent-side joint frame (a column of `H_j` or `dd/dq` of Eqs. 27 and 35).
+    pub fn motion(self, sc: &[(f64, f64)], k: usize) -> Motion {
+        let z = Vector3::z();
+        match (self, k) {
+            (JointKind::Prismatic, _) | (JointKind::Cylindrical, 1) => Motion::Translation(z),
+            (_, 0) => Motion::Rotation(z),
+            // Rz(q0) y
+            (_, 1) => Motion::Rotation(Vector3::new(-sc[0].0, sc[0].1, 0.0)),
+            // Rz(q0) Ry(q1) x
+            _ => Motion::Rotation(Vector3::new(sc[0].1 * sc[1].1, sc[0].0 * sc[1].1, -sc[1].0)),
         }
     }
 
@@ -175,9 +195,14 @@ mod tests {
         let h = 1e-7;
         for kind in JointKind::ALL {
             let n = kind.nq();
-            let mut m = [Motion::Translation(Vector3::zeros()); 3];
-            assert_eq!(kind.motions(&q[..n], &mut m), n);
+            let mut sc = [(0.0, 1.0); 3];
+            kind.sin_cos(&q[..n], &mut sc[..n]);
+            let m: Vec<Motion> = (0..n).map(|k| kind.motion(&sc[..n], k)).collect();
             let (a0, d0) = kind.relative_pose(&q[..n]);
+            // pose_in is F times the relative pose.
+            let f = crate::rotation::exp(&Vector3::new(0.3, -0.5, 0.8));
+            let (fa, fd) = kind.pose_in(&f, &q[..n], &sc[..n]);
+            assert!((fa - f * a0).norm() < 1e-14 && (fd - f * d0).norm() < 1e-14, "{kind:?}");
             for k in 0..n {
                 let mut qp = q;
                 qp[k] += h;

@@ -90,11 +90,24 @@ pub struct Mechanism {
 }
 
 /// The values a design change may move.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, Default, PartialEq)]
 pub struct Design {
     /// Joint coordinates of the tree joints (radians, lengths), at [`Joint::q_offset`].
     pub q: Vec<f64>,
     pub joints: Vec<JointParams>,
+}
+
+// By hand for `clone_from`, which reuses the vectors' memory: the solver copies designs between
+// its scratch designs without allocating.
+impl Clone for Design {
+    fn clone(&self) -> Self {
+        Design { q: self.q.clone(), joints: self.joints.clone() }
+    }
+
+    fn clone_from(&mut self, source: &Self) {
+        self.q.clone_from(&source.q);
+        self.joints.clone_from(&source.joints);
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -5,7 +5,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use reassembly::generate::{design_change, fourbars, Kind};
 use reassembly::params::Request;
-use reassembly::solver::{assemble, solve, SolveOptions};
+use reassembly::solver::{assemble, solve, solve_in_place, SolveOptions};
 use reassembly::{Mechanism, Workspace};
 
 fn request(m: &Mechanism, sets: &[(String, Vec<f64>)], free: &[&str]) -> Request {
@@ -30,11 +30,29 @@ fn paper(c: &mut Criterion) {
     ] {
         let r = request(&m, sets, free);
         assert!(solve(&m, &mut ws, &start, &r.changes, &r.free, &opts).report.converged);
-        c.bench_function(name, |b| b.iter(|| solve(&m, &mut ws, &start, &r.changes, &r.free, &opts)));
+        let mut design = start.clone();
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                design.clone_from(&start);
+                solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts)
+            })
+        });
     }
     let r = request(&m, &t2, &["q"]);
+    // The same through `solve`, which also copies the design and writes the report's message.
+    c.bench_function("table2/q with report", |b| b.iter(|| solve(&m, &mut ws, &start, &r.changes, &r.free, &opts)));
     let one = SolveOptions { max_iterations: 1, continuation: false, ..opts.clone() };
-    c.bench_function("one_iteration/table2 q", |b| b.iter(|| solve(&m, &mut ws, &start, &r.changes, &r.free, &one)));
+    let mut design = start.clone();
+    c.bench_function("one_iteration/table2 q", |b| {
+        b.iter(|| {
+            design.clone_from(&start);
+            solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &one)
+        })
+    });
+    // The two primitives of a Newton step.
+    let q = reassembly::params::unknowns(&m, &r.free);
+    c.bench_function("residual/four-bar", |b| b.iter(|| reassembly::kinematics::residual(&m, &start, &mut ws)));
+    c.bench_function("jacobian/four-bar q", |b| b.iter(|| reassembly::kinematics::jacobian(&m, &mut ws, &q)));
     c.bench_function("initial_assembly", |b| b.iter(|| assemble(&m, &mut ws, &opts)));
     c.bench_function("workspace_new", |b| b.iter(|| Workspace::new(&m)));
 }
@@ -56,8 +74,12 @@ fn scale(c: &mut Criterion) {
             assert!(start.report.converged);
             let r = request(&m, &design_change(n), &["q"]);
             assert!(solve(&m, &mut ws, &start.design, &r.changes, &r.free, &opts).report.converged);
+            let mut design = start.design.clone();
             g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-                b.iter(|| solve(&m, &mut ws, &start.design, &r.changes, &r.free, &opts))
+                b.iter(|| {
+                    design.clone_from(&start.design);
+                    solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts)
+                })
             });
         }
         g.finish();

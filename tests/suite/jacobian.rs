@@ -69,7 +69,7 @@ fn check_all_columns(model: &Mechanism) {
     let design = model.nominal.clone();
     let mut ws = Workspace::new(model);
     residual(model, &design, &mut ws);
-    jacobian(model, &design, &mut ws, &us);
+    jacobian(model, &mut ws, &us);
     let analytic = ws.jacobian.clone();
     let h = 1e-6;
     let mut checked = 0;
@@ -123,7 +123,7 @@ fn fourbar_q1_column_is_the_papers_b1_product() {
     let mut ws = Workspace::new(&m);
     residual(&m, &d, &mut ws);
     let us = unknowns(&m, &[Param::parse(&m, "R41.q").unwrap()]);
-    jacobian(&m, &d, &mut ws, &us);
+    jacobian(&m, &mut ws, &us);
     let crank = m.bodies.iter().position(|b| b == "crank").unwrap();
     let coupler = m.bodies.iter().position(|b| b == "coupler").unwrap();
     let r1 = ws.body_pos[crank];

@@ -99,7 +99,7 @@ fn rank(m: &Mechanism, d: &reassembly::Design) -> usize {
     let mut ws = Workspace::new(m);
     let us = reassembly::params::unknowns(m, &reassembly::params::group(m, "q").unwrap());
     kinematics::residual(m, d, &mut ws);
-    kinematics::jacobian(m, d, &mut ws, &us);
+    kinematics::jacobian(m, &mut ws, &us);
     let sv = ws.jacobian.clone().svd(false, false).singular_values;
     sv.iter().filter(|s| **s > 1e-8 * sv.max()).count()
 }
