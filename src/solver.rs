@@ -253,6 +253,8 @@ impl Scratch {
         s.prepare(model, &params::group(model, "q").unwrap_or_default());
         s.trial = model.nominal.clone();
         s.base = model.nominal.clone();
+        // A request sets each parameter once at most: five fields a joint.
+        s.path.reserve(5 * model.joints.len());
         s
     }
 
@@ -522,13 +524,14 @@ struct Block {
     /// Its unknowns: indices into the solve's unknowns, and the unknowns themselves.
     cols: Vec<usize>,
     unknowns: Vec<Unknown>,
-    /// `J^T` of the block (unknowns x equations), `J J^T`, the residual, two row vectors and
+    /// `J^T` of the block (unknowns x equations), `J J^T`, the residual, three row vectors and
     /// the step.
     jt: DMatrix<f64>,
     jjt: DMatrix<f64>,
     r: DVector<f64>,
     y: DVector<f64>,
     z: DVector<f64>,
+    inv: DVector<f64>,
     step: DVector<f64>,
 }
 
@@ -569,6 +572,7 @@ impl Block {
             }
         }
         let trace: f64 = (0..m).map(|i| a[i * m + i]).sum();
+        let inv = self.inv.as_mut_slice(); // 1 / l_jj
         // Cholesky, column by column: a[j][j] = l_jj, a[i][j] = l_ij below.
         for j in 0..m {
             let mut d = a[j * m + j];
@@ -580,12 +584,13 @@ impl Block {
             }
             let l = d.sqrt();
             a[j * m + j] = l;
+            inv[j] = 1.0 / l;
             for i in j + 1..m {
                 let mut v = a[j * m + i];
                 for k in 0..j {
                     v -= a[k * m + i] * a[k * m + j];
                 }
-                a[j * m + i] = v / l;
+                a[j * m + i] = v * inv[j];
             }
         }
         // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
@@ -597,7 +602,7 @@ impl Block {
                 for k in c..i {
                     v -= a[k * m + i] * z[k];
                 }
-                z[i] = if i < c { 0.0 } else { v / a[i * m + i] };
+                z[i] = if i < c { 0.0 } else { v * inv[i] };
                 inverse_trace += z[i] * z[i];
             }
         }
@@ -611,14 +616,14 @@ impl Block {
             for k in 0..i {
                 v -= a[k * m + i] * y[k];
             }
-            y[i] = v / a[i * m + i];
+            y[i] = v * inv[i];
         }
         for i in (0..m).rev() {
             let mut v = y[i];
             for k in i + 1..m {
                 v -= a[i * m + k] * y[k];
             }
-            y[i] = v / a[i * m + i];
+            y[i] = v * inv[i];
         }
         // step = J^T y
         let step = self.step.as_mut_slice();
@@ -701,6 +706,7 @@ impl Blocks {
                     r: DVector::zeros(rows),
                     y: DVector::zeros(rows),
                     z: DVector::zeros(rows),
+                    inv: DVector::zeros(rows),
                     step: DVector::zeros(n),
                 }
             })

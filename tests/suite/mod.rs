@@ -1,4 +1,5 @@
 pub mod common;
+mod allocation;
 mod analysis;
 mod cli;
 mod interfaces;
