@@ -177,6 +177,32 @@ pub fn branch_changed(model: &Mechanism, ws: &mut Workspace, design: &Design, fr
         .collect()
 }
 
+/// What to tell the designer when a result is on another branch than its start: which loops
+/// (named by their cut joints) changed assembly mode. `None` when none did.
+pub fn branch_note(model: &Mechanism, reference: &[Branch], changed: &[bool], continuation: bool) -> Option<String> {
+    let loops: Vec<&str> = reference
+        .iter()
+        .zip(changed)
+        .filter(|(_, c)| **c)
+        .flat_map(|(b, _)| {
+            model.cuts.iter().filter(|c| b.rows.iter().any(|r| (c.row..c.row + c.equations.len()).contains(r)))
+        })
+        .map(|c| model.joints[c.joint].name.as_str())
+        .collect();
+    if loops.is_empty() {
+        return None;
+    }
+    let why = if continuation {
+        "the continuation found no assembly on the original branch (it passed a singular configuration)"
+    } else {
+        "the plain Newton iteration (no continuation) jumped; try without --no-continuation"
+    };
+    Some(format!(
+        "no assembly on the original branch: the loop(s) closed by {} are in another assembly mode; {why}",
+        loops.join(", ")
+    ))
+}
+
 /// The smallest change of the design parameters `free` (usually the attachment vectors) that
 /// makes `closest` assemble: the minimum-norm Newton iteration on them alone, from the closest
 /// configuration a failed solve returned. The outcome's design is the suggested design.

@@ -234,6 +234,17 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| e.to_string())?,
     };
+    let branch_changed = match (&branch, result.report.converged) {
+        (Some(b), true) => Some(reassembly::analysis::branch_changed(&model, &mut ws, &result.design, &q_group, b)),
+        _ => None,
+    };
+    let branch_note = match (&branch, &branch_changed) {
+        (Some(b), Some(changed)) => reassembly::analysis::branch_note(&model, b, changed, opts.continuation),
+        _ => None,
+    };
+    if let Some(note) = &branch_note {
+        log::warn!("{note}");
+    }
     if args.json {
         let mut out = report::topology_json(&model);
         out["free"] = request.free.iter().map(|p| p.display(&model).to_string()).collect();
@@ -243,9 +254,11 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
             out[section]["mobility"] = report::mobility_json(&model, &mut ws, design, opts.rank_tolerance);
         }
-        if let (Some(b), true) = (&branch, result.report.converged) {
-            let changed = reassembly::analysis::branch_changed(&model, &mut ws, &result.design, &q_group, b);
+        if let Some(changed) = &branch_changed {
             out["result"]["branch_changed"] = serde_json::json!(changed.iter().any(|c| *c));
+            if let Some(note) = &branch_note {
+                out["result"]["branch_note"] = serde_json::json!(note);
+            }
         }
         if !result.report.converged && initial.report.converged {
             // What to change so that it assembles: the smallest move of the attachment vectors
@@ -281,12 +294,16 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             out["result"]["sensitivity"] = serde_json::Value::Object(map);
         }
         if let Some(n) = args.repeat {
+            // The allocation-free solve the benchmarks time, from the same start every time.
+            let (start, changes, free) = if request.changes.is_empty() {
+                (&model.nominal, &[][..], &q_group)
+            } else {
+                (&initial.design, &request.changes[..], &request.free)
+            };
+            let mut d = start.clone();
             out["timing"] = timing(n, || {
-                if request.changes.is_empty() {
-                    let _ = solver::assemble(&model, &mut ws, &opts);
-                } else {
-                    let _ = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
-                }
+                d.clone_from(start);
+                let _ = solver::solve_in_place(&model, &mut ws, &mut d, changes, free, &opts);
             })?;
         }
         println!("{out}");

@@ -1,0 +1,218 @@
+//! The node under load, measured from a ros2-client client over DDS (run by
+//! `bash tests/ros/load.sh`, which starts the trivial rclpy service this compares with):
+//!
+//! - the round trip of `~/reassemble` for the paper's Table 2 change (a dry run, so that every
+//!   call solves the same change from the same design), p50/p90/p99 over `--calls` calls,
+//!   interleaved call by call with the same client type calling a trivial rclpy service of the
+//!   same type (`--trivial`), which answers at once with an empty response: the bare transport;
+//! - the node's start-up: process spawned to service discovered, and to first answer;
+//! - the node's resident memory idle (after start-up and a second's rest) and after
+//!   `--requests` committed requests (the paper's change and back, alternately).
+//!
+//! `cargo bench --bench node_load -- --node target/release/reassembly --trivial /trivial/reassemble --domain 42`
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use futures::FutureExt;
+use reassembly::ros::msg::{DesignChange, ReassembleRequest, ReassembleResponse};
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{Client, Context, ContextOptions, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
+
+struct Args {
+    node: String,
+    trivial: String,
+    domain: u16,
+    calls: usize,
+    requests: usize,
+}
+
+fn args() -> Result<Args, String> {
+    let mut a = Args { node: String::new(), trivial: "/trivial/reassemble".into(), domain: 42, calls: 1000, requests: 10_000 };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let mut v = || it.next().ok_or_else(|| format!("{k} needs a value"));
+        match k.as_str() {
+            "--node" => a.node = v()?,
+            "--trivial" => a.trivial = v()?,
+            "--domain" => a.domain = v()?.parse().map_err(|e| format!("--domain: {e}"))?,
+            "--calls" => a.calls = v()?.parse().map_err(|e| format!("--calls: {e}"))?,
+            "--requests" => a.requests = v()?.parse().map_err(|e| format!("--requests: {e}"))?,
+            "--bench" => {} // added by `cargo bench`
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    if a.node.is_empty() {
+        return Err("--node PATH (the reassembly binary) is required".into());
+    }
+    Ok(a)
+}
+
+type ReassembleClient = Client<ReassembleRequest, ReassembleResponse>;
+
+fn client(node: &mut Node, full: &str) -> Result<ReassembleClient, String> {
+    let (ns, base) = full.rsplit_once('/').ok_or("service names are absolute")?;
+    let name = Name::new(if ns.is_empty() { "/" } else { ns }, base).map_err(|e| format!("{e:?}"))?;
+    let qos = QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 });
+    node.create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new("reassembly_interfaces", "Reassemble"), qos.clone(), qos)
+        .map_err(|e| format!("client {full}: {e:?}"))
+}
+
+fn change(y: f64, dry_run: bool) -> ReassembleRequest {
+    ReassembleRequest {
+        changes: vec![DesignChange { parameter: "S23.s_parent".into(), value: vec![0.0, y, 0.0] }],
+        free: vec!["q".into()],
+        tolerance: 0.0,
+        max_iterations: 0,
+        dry_run,
+        timeout: 0.0,
+    }
+}
+
+/// One call with a time limit; the round trip in nanoseconds.
+async fn call(c: &ReassembleClient, req: ReassembleRequest) -> Result<(u64, ReassembleResponse), String> {
+    let t = Instant::now();
+    let answer = c.async_call_service(req).map(Some);
+    let limit = smol::Timer::after(Duration::from_secs(5)).map(|_| None);
+    match futures::select_biased! { a = answer.fuse() => a, l = limit.fuse() => l } {
+        Some(Ok(r)) => Ok((t.elapsed().as_nanos() as u64, r)),
+        Some(Err(e)) => Err(format!("call failed: {e:?}")),
+        None => Err("no answer within 5 s".into()),
+    }
+}
+
+fn rss_kb(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn percentile(sorted: &[u64], p: f64) -> f64 {
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i] as f64 / 1000.0
+}
+
+struct Stop(Child);
+impl Drop for Stop {
+    fn drop(&mut self) {
+        // SIGINT: the node's orderly shutdown.
+        let _ = Command::new("kill").arg("-INT").arg(self.0.id().to_string()).status();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn run(a: Args) -> Result<(), String> {
+    let context = Context::with_options(ContextOptions::new().domain_id(a.domain)).map_err(|e| format!("DDS: {e:?}"))?;
+    let mut node = context
+        .new_node(NodeName::new("/", "load_generator").map_err(|e| format!("{e:?}"))?, NodeOptions::new())
+        .map_err(|e| format!("{e:?}"))?;
+    let ours = client(&mut node, "/reassembly_load/reassemble")?;
+    let trivial = client(&mut node, &a.trivial)?;
+    smol::spawn(node.spinner().map_err(|e| format!("{e:?}"))?.spin()).detach();
+
+    let spawned = Instant::now();
+    let child = Command::new(&a.node)
+        .args(["node", "--ros-args", "-r", "__node:=reassembly_load", "-p", "publish_rate:=0.0"])
+        .env("ROS_DOMAIN_ID", a.domain.to_string())
+        // ros2-client's server warns on every request of its own client (which sends no
+        // related_sample_identity; the server falls back to the sample identity, correctly):
+        // that would time the logging.
+        .env("RUST_LOG", "warn,ros2_client::service::wrappers=error")
+        .stdin(Stdio::null())
+        .spawn()
+        .map_err(|e| format!("starting {}: {e}", a.node))?;
+    let pid = child.id();
+    let _stop = Stop(child);
+
+    smol::block_on(async {
+        ours.wait_for_service(&node).await;
+        let discovered = spawned.elapsed();
+        // The first call after discovery can be lost while the reply route is matched (see
+        // README): retry it.
+        let mut first = None;
+        for _ in 0..20 {
+            if call(&ours, change(-10.0, true)).await.is_ok() {
+                first = Some(spawned.elapsed());
+                break;
+            }
+        }
+        let first = first.ok_or("the node never answered")?;
+        trivial.wait_for_service(&node).await;
+        for _ in 0..20 {
+            if call(&trivial, change(-10.0, true)).await.is_ok() {
+                break;
+            }
+        }
+        smol::Timer::after(Duration::from_secs(1)).await;
+        let idle = rss_kb(pid).ok_or("no /proc entry for the node")?;
+
+        // Round trips, interleaved.
+        for _ in 0..50 {
+            call(&ours, change(-10.0, true)).await?;
+            call(&trivial, change(-10.0, true)).await?;
+        }
+        let (mut t_ours, mut t_trivial) = (Vec::with_capacity(a.calls), Vec::with_capacity(a.calls));
+        for _ in 0..a.calls {
+            let (t, r) = call(&ours, change(-10.0, true)).await?;
+            if !r.success {
+                return Err(format!("the node refused the paper's change: {}", r.message));
+            }
+            t_ours.push(t);
+            t_trivial.push(call(&trivial, change(-10.0, true)).await?.0);
+        }
+        t_ours.sort_unstable();
+        t_trivial.sort_unstable();
+
+        // Committed requests: the paper's change and back.
+        let started = Instant::now();
+        let mut samples = Vec::new();
+        for i in 0..a.requests {
+            if i > 0 && i % (a.requests / 5).max(1) == 0 {
+                samples.push((i, rss_kb(pid).unwrap_or(0)));
+            }
+            let y = if i % 2 == 0 { -10.0 } else { -12.2 };
+            let (_, r) = call(&ours, change(y, false)).await?;
+            if !r.success {
+                return Err(format!("request {i} failed: {}", r.message));
+            }
+        }
+        let busy = started.elapsed();
+        let after = rss_kb(pid).ok_or("no /proc entry for the node")?;
+        samples.push((a.requests, after));
+
+        println!("round trip of ~/reassemble, Table 2 change (dry run), {} calls each, interleaved:", a.calls);
+        println!("  {:<34} {:>9} {:>9} {:>9}", "", "p50 µs", "p90 µs", "p99 µs");
+        for (label, t) in [("reassembly node (ros2-client)", &t_ours), ("trivial rclpy service", &t_trivial)] {
+            println!("  {label:<34} {:>9.1} {:>9.1} {:>9.1}", percentile(t, 0.5), percentile(t, 0.9), percentile(t, 0.99));
+        }
+        let ratio = |p| percentile(&t_ours, p) / percentile(&t_trivial, p);
+        println!("  {:<34} {:>9.2} {:>9.2} {:>9.2}", "ratio node / trivial", ratio(0.5), ratio(0.9), ratio(0.99));
+        println!("start-up: service discovered {:.0} ms, first answer {:.0} ms after spawn", discovered.as_secs_f64() * 1e3, first.as_secs_f64() * 1e3);
+        println!(
+            "resident memory: idle {idle} kB, after {} committed requests {after} kB ({:+} kB; {:.0} requests/s)",
+            a.requests,
+            after as i64 - idle as i64,
+            a.requests as f64 / busy.as_secs_f64()
+        );
+        let trace: Vec<String> = samples.iter().map(|(i, kb)| format!("{i}: {kb}")).collect();
+        println!("resident memory (kB) after n requests: {}", trace.join(", "));
+        Ok::<(), String>(())
+    })
+}
+
+fn main() {
+    if let Err(e) = args().and_then(run) {
+        eprintln!("node_load: {e}");
+        std::process::exit(1);
+    }
+}
