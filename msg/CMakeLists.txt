@@ -14,8 +14,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MechanismDesign.msg"
   "msg/DesignRequest.msg"
   "msg/ReassembleResult.msg"
+  "msg/Sensitivity.msg"
   "srv/Reassemble.srv"
   "srv/GetDesign.srv"
+  "srv/Analyze.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs sensor_msgs std_msgs
 )
 

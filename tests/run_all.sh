@@ -4,4 +4,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo test --locked
+# The benchmarks are not run here (they are measurements, not tests), but they must build.
+cargo build --locked --benches
 bash tests/ros/run.sh

@@ -12,8 +12,9 @@ use crate::rotation::euler_from_matrix;
 use crate::solver::{self, SolveOptions, MAX_ITERATIONS};
 
 use super::msg::{
-    status, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
-    ReassembleRequest, ReassembleResponse, TfMessage, Time, Transform, TransformStamped, TriggerResponse, Vector3,
+    status, AnalyzeRequest, AnalyzeResponse, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
+    ReassembleRequest, ReassembleResponse, Sensitivity, TfMessage, Time, Transform, TransformStamped, TriggerResponse,
+    Vector3,
 };
 
 /// A parameter value as ROS carries it (the subset the node's parameters use).
@@ -331,6 +332,57 @@ impl NodeCore {
             return (self.refusal(&format!("drive: {e}"), stamp), Outputs::default());
         }
         self.reassemble(&ReassembleRequest { changes, free: vec!["q".into()], ..Default::default() }, stamp)
+    }
+
+    /// The ~/analyze service: mobility and sensitivities at the held design. Changes nothing.
+    pub fn analyze(&mut self, req: &AnalyzeRequest) -> AnalyzeResponse {
+        let refuse = |message: String| AnalyzeResponse { success: false, message, ..Default::default() };
+        let free = match Request::parse(&self.model, &[], &req.free) {
+            Ok(r) => r.free,
+            Err(e) => return refuse(format!("refused: {e}")),
+        };
+        let mut of = Vec::with_capacity(req.sensitivity.len());
+        for name in &req.sensitivity {
+            match crate::params::Param::parse(&self.model, name.trim()) {
+                Ok(p) => of.push((name.trim().to_string(), p)),
+                Err(e) => return refuse(format!("refused: sensitivity: {e}")),
+            }
+        }
+        let n: usize = free.iter().map(|p| p.dim(&self.model)).sum();
+        if n > crate::report::MOBILITY_MAX_UNKNOWNS || req.sensitivity.len() > crate::report::MOBILITY_MAX_UNKNOWNS {
+            return refuse(format!(
+                "refused: the analysis is dense, for at most {} unknowns and parameters ({n} unknowns asked)",
+                crate::report::MOBILITY_MAX_UNKNOWNS
+            ));
+        }
+        let tol = SolveOptions::default().rank_tolerance;
+        let m = crate::analysis::mobility(&self.model, &mut self.ws, &self.design, &free, tol);
+        let sensitivities = of
+            .iter()
+            .map(|(name, p)| {
+                let (rows, d) = crate::analysis::sensitivity(&self.model, &mut self.ws, &self.design, &free, *p, tol);
+                Sensitivity {
+                    parameter: name.clone(),
+                    columns: d.ncols() as u32,
+                    values: (0..d.nrows()).flat_map(|r| (0..d.ncols()).map(move |c| (r, c))).map(|rc| d[rc]).collect(),
+                    unknowns: rows,
+                }
+            })
+            .collect();
+        AnalyzeResponse {
+            success: true,
+            message: format!("rank {} of {} equations, {} degrees of freedom", m.rank, m.equations, m.dof),
+            equations: m.equations as u32,
+            unknowns: m.unknowns as u32,
+            rank: m.rank as u32,
+            dof: m.dof as u32,
+            redundant: m.redundant as u32,
+            idle: m.idle,
+            dof_without_idle: m.dof_without_idle as u32,
+            smallest_singular_value: m.smallest_singular_value,
+            largest_singular_value: m.largest_singular_value,
+            sensitivities,
+        }
     }
 
     /// The GetDesign service.

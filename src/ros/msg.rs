@@ -163,3 +163,36 @@ pub struct TriggerResponse {
     pub success: bool,
     pub message: String,
 }
+
+/// reassembly_interfaces/Sensitivity.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sensitivity {
+    pub parameter: String,
+    pub unknowns: Vec<String>,
+    pub columns: u32,
+    pub values: Vec<f64>,
+}
+
+/// reassembly_interfaces/srv/Analyze request.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AnalyzeRequest {
+    pub free: Vec<String>,
+    pub sensitivity: Vec<String>,
+}
+
+/// reassembly_interfaces/srv/Analyze response.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AnalyzeResponse {
+    pub success: bool,
+    pub message: String,
+    pub equations: u32,
+    pub unknowns: u32,
+    pub rank: u32,
+    pub dof: u32,
+    pub redundant: u32,
+    pub idle: Vec<String>,
+    pub dof_without_idle: u32,
+    pub smallest_singular_value: f64,
+    pub largest_singular_value: f64,
+    pub sensitivities: Vec<Sensitivity>,
+}

@@ -31,6 +31,8 @@ impl Message for ReassembleResponse {}
 impl Message for Empty {}
 impl Message for GetDesignResponse {}
 impl Message for TriggerResponse {}
+impl Message for AnalyzeRequest {}
+impl Message for AnalyzeResponse {}
 
 fn from_ros(v: &ParameterValue) -> ParamValue {
     match v {
@@ -160,6 +162,10 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
     let get_design = node
         .create_server::<Empty, GetDesignResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
         .map_err(|e| format!("service: {e:?}"))?;
+    let (n, t) = service("~/analyze", "reassembly_interfaces", "Analyze")?;
+    let analyze = node
+        .create_server::<AnalyzeRequest, AnalyzeResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
+        .map_err(|e| format!("service: {e:?}"))?;
     let (n, t) = service("~/reset", "std_srvs", "Trigger")?;
     let reset = node
         .create_server::<Empty, TriggerResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
@@ -224,6 +230,7 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         let mut reassemble_requests = reassemble.receive_request_stream();
         let mut get_requests = get_design.receive_request_stream();
         let mut reset_requests = reset.receive_request_stream();
+        let mut analyze_requests = analyze.receive_request_stream();
         let mut change_messages = Box::pin(changes.async_stream());
         let mut drive_messages = Box::pin(drive.async_stream());
         let mut last_periodic = Instant::now();
@@ -253,6 +260,18 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
                         }
                     }
                     Err(e) => log::warn!("get_design: bad request: {e:?}"),
+                },
+                r = analyze_requests.select_next_some() => match r {
+                    Ok((id, req)) => {
+                        let resp = core.analyze(&req);
+                        if !resp.success {
+                            log::warn!("analyze: {}", resp.message);
+                        }
+                        if let Err(e) = analyze.async_send_response(id, resp).await {
+                            log::warn!("analyze: sending the response: {e:?}");
+                        }
+                    }
+                    Err(e) => log::warn!("analyze: bad request: {e:?}"),
                 },
                 r = reset_requests.select_next_some() => match r {
                     Ok((id, _)) => {

@@ -7,7 +7,8 @@
 //!   same type (`--trivial`), which answers at once with an empty response: the bare transport;
 //! - the node's start-up: process spawned to service discovered, and to first answer;
 //! - the node's resident memory idle (after start-up and a second's rest) and after
-//!   `--requests` committed requests (the paper's change and back, alternately).
+//!   `--requests` committed requests (the paper's change and back, alternately), and for
+//!   comparison that of the same requests through `NodeCore` alone, in this process, before DDS.
 //!
 //! `cargo bench --bench node_load -- --node target/release/reassembly --trivial /trivial/reassemble --domain 42`
 
@@ -111,7 +112,25 @@ impl Drop for Stop {
     }
 }
 
+/// The same committed requests through `NodeCore` alone, in this process, before any DDS: the
+/// resident memory of the core without the transport (kB before, after).
+fn core_alone(requests: usize) -> Result<(u64, u64), String> {
+    use reassembly::ros::{msg::Time, NodeCore, Settings};
+    let own = std::process::id();
+    let model = reassembly::Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).map_err(|e| e.to_string())?;
+    let mut core = NodeCore::new(model, Settings::default(), Time::default())?;
+    let before = rss_kb(own).ok_or("no /proc entry")?;
+    for i in 0..requests {
+        let (r, _) = core.reassemble(&change(if i % 2 == 0 { -10.0 } else { -12.2 }, false), Time::default());
+        if !r.success {
+            return Err(format!("NodeCore request {i} failed: {}", r.message));
+        }
+    }
+    Ok((before, rss_kb(own).ok_or("no /proc entry")?))
+}
+
 fn run(a: Args) -> Result<(), String> {
+    let (core_before, core_after) = core_alone(a.requests)?;
     let context = Context::with_options(ContextOptions::new().domain_id(a.domain)).map_err(|e| format!("DDS: {e:?}"))?;
     let mut node = context
         .new_node(NodeName::new("/", "load_generator").map_err(|e| format!("{e:?}"))?, NodeOptions::new())
@@ -203,6 +222,10 @@ fn run(a: Args) -> Result<(), String> {
             a.requests,
             after as i64 - idle as i64,
             a.requests as f64 / busy.as_secs_f64()
+        );
+        println!(
+            "resident memory of NodeCore alone (this process, no DDS): {core_before} kB before, {core_after} kB after {} requests",
+            a.requests
         );
         let trace: Vec<String> = samples.iter().map(|(i, kb)| format!("{i}: {kb}")).collect();
         println!("resident memory (kB) after n requests: {}", trace.join(", "));

@@ -19,7 +19,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from harness import cleanup, client_on, Harness, change, check, joint_dict, reliable, start_node, stop_node, summary
 
 from reassembly_interfaces.msg import DesignChange, DesignRequest, MechanismDesign, ReassembleResult
-from reassembly_interfaces.srv import GetDesign, Reassemble
+from reassembly_interfaces.srv import Analyze, GetDesign, Reassemble
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
@@ -42,6 +42,7 @@ def main():
     reassemble = node.create_client(Reassemble, "/reassembly/reassemble")
     get_design = node.create_client(GetDesign, "/reassembly/get_design")
     reset = node.create_client(Trigger, "/reassembly/reset")
+    analyze = node.create_client(Analyze, "/reassembly/analyze")
     state = {}
 
     @check("services are discovered and answer")
@@ -165,6 +166,27 @@ def main():
         s23 = [j for j in g.design.joints if j.name == "S23"][0]
         assert s23.s_parent.y == -12.2
         assert joint_dict(g.joint_state) == joint_dict(state["initial"].joint_state)
+
+    @check("~/analyze: mobility, and a sensitivity that matches differences of dry runs")
+    def analysis():
+        h.wait_service(analyze)
+        a = h.call(analyze, Analyze.Request(sensitivity=["S23.s_parent"]), retries=5)
+        assert a.success, a.message
+        assert (a.equations, a.unknowns, a.rank, a.dof, a.redundant) == (3, 4, 3, 1, 0), a
+        assert list(a.idle) == ["U12.q[1]"] and a.dof_without_idle == 0, a.idle
+        s = a.sensitivities[0]
+        assert s.parameter == "S23.s_parent" and s.columns == 3 and len(s.values) == 12, s
+        eps = 1e-5
+        pos = []
+        for y in (-12.2 + eps, -12.2 - eps):
+            r = h.call(reassemble, Reassemble.Request(changes=[change("S23.s_parent", [0, y, 0])], free=["q"], dry_run=True))
+            assert r.success, r.message
+            pos.append(list(r.joint_state.position))
+        for row in range(4):
+            fd = (pos[0][row] - pos[1][row]) / (2 * eps)
+            assert abs(fd - s.values[row * 3 + 1]) < 1e-5 * (1 + abs(fd)), (s.unknowns[row], fd, s.values[row * 3 + 1])
+        bad = h.call(analyze, Analyze.Request(free=["X99.q"]))
+        assert not bad.success and bad.message.startswith("refused"), bad.message
 
     @check("remapped namespace and node name on another domain")
     def remapped():

@@ -203,8 +203,13 @@ fn sample_response() -> ReassembleResponse {
     ReassembleResponse { joint_state: sample_joint_state(), design: vec![sample_joint_design()], ..Default::default() }
 }
 
+fn sample_sensitivity() -> Sensitivity {
+    Sensitivity { unknowns: vec!["R41.q[0]".into()], values: vec![0.0], ..Default::default() }
+}
+
 #[test]
 fn messages_match_their_msg_files() {
+    assert_eq!(shape(&sample_sensitivity()), parse(&definition("Sensitivity")));
     assert_eq!(shape(&sample_joint_design()), parse(&definition("JointDesign")));
     assert_eq!(shape(&sample_design()), parse(&definition("MechanismDesign")));
     assert_eq!(shape(&DesignChange { parameter: "x".into(), value: vec![1.0] }), parse(&definition("DesignChange")));
@@ -221,6 +226,10 @@ fn services_match_their_srv_files() {
     let (req, resp) = srv("GetDesign");
     assert_eq!(shape(&Empty::default()), req);
     assert_eq!(shape(&GetDesignResponse { design: sample_design(), joint_state: sample_joint_state() }), resp);
+    let (req, resp) = srv("Analyze");
+    assert_eq!(shape(&AnalyzeRequest { free: vec!["q".into()], sensitivity: vec!["S23.s_parent".into()] }), req);
+    let sample = AnalyzeResponse { idle: vec!["U12.q[1]".into()], sensitivities: vec![sample_sensitivity()], ..Default::default() };
+    assert_eq!(shape(&sample), resp);
 }
 
 #[test]

@@ -235,3 +235,48 @@ fn driving_holds_the_inputs_and_solves_the_passive_joints() {
         assert_eq!(c.design(), &before);
     }
 }
+
+fn analyze(free: &[&str], sensitivity: &[&str]) -> reassembly::ros::msg::AnalyzeRequest {
+    reassembly::ros::msg::AnalyzeRequest {
+        free: free.iter().map(|s| s.to_string()).collect(),
+        sensitivity: sensitivity.iter().map(|s| s.to_string()).collect(),
+    }
+}
+
+/// ~/analyze: the four-bar's mobility (q3 idle, one freedom that is the idle spin), and a
+/// sensitivity that matches central differences of dry-run re-solves through the same core.
+#[test]
+fn analyze_reports_mobility_and_sensitivity_without_changing_the_design() {
+    let mut c = core();
+    let before = c.design().clone();
+    let a = c.analyze(&analyze(&[], &["S23.s_parent"]));
+    assert!(a.success, "{}", a.message);
+    assert_eq!((a.equations, a.unknowns, a.rank, a.dof, a.redundant), (3, 4, 3, 1, 0));
+    assert_eq!(a.idle, ["U12.q[1]"]);
+    assert_eq!(a.dof_without_idle, 0);
+    assert!(a.smallest_singular_value > 0.0 && a.largest_singular_value >= a.smallest_singular_value);
+    let s = &a.sensitivities[0];
+    assert_eq!((s.parameter.as_str(), s.columns, s.unknowns.len()), ("S23.s_parent", 3, 4));
+    // Column 1 (the y component) by central differences of full solves.
+    let h = 1e-5;
+    let y0 = -12.2;
+    let solve_at = |c: &mut NodeCore, y: f64| {
+        let mut r = req(&[("S23.s_parent", &[0.0, y, 0.0])], &["q"]);
+        r.dry_run = true;
+        let (resp, _) = c.reassemble(&r, T1);
+        assert!(resp.success);
+        resp.joint_state.position
+    };
+    let (p, m) = (solve_at(&mut c, y0 + h), solve_at(&mut c, y0 - h));
+    for row in 0..4 {
+        let fd = (p[row] - m[row]) / (2.0 * h);
+        let analytic = s.values[row * 3 + 1];
+        assert!((fd - analytic).abs() < 1e-5 * (1.0 + fd.abs()), "{}: {fd} vs {analytic}", s.unknowns[row]);
+    }
+    // Refusals say why and change nothing.
+    for bad in [analyze(&["X99.q"], &[]), analyze(&[], &["S23.nothing"])] {
+        let r = c.analyze(&bad);
+        assert!(!r.success && r.message.starts_with("refused"), "{}", r.message);
+    }
+    assert_eq!(c.design(), &before);
+}
