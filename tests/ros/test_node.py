@@ -230,7 +230,7 @@ def main():
 
     try:
         for t in (discovered, paper_change, joint_states, latched, refused, parameters, tf,
-                  topic_request, reset_design, remapped, drive, shutdown):
+                  topic_request, reset_design, analysis, remapped, drive, shutdown):
             t()
     finally:
         cleanup(procs, node)
