@@ -15,6 +15,7 @@ pub mod kinematics;
 pub mod model;
 pub mod paper;
 pub mod params;
+pub mod render;
 pub mod report;
 pub mod ros;
 pub mod rotation;

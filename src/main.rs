@@ -27,6 +27,24 @@ enum Command {
     Generate(GenerateArgs),
     /// Drive one joint through a range and solve the passive joints at each step (CSV out).
     Sweep(SweepArgs),
+    /// Draw the mechanism before and after a design change in three views (SVG).
+    Render(RenderArgs),
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled design alone).
+    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
+    set: Vec<String>,
+    /// Free unknowns (groups q, s, p and parameter names).
+    #[arg(long, default_value = "q")]
+    free: String,
+    /// The SVG file to write (default: standard output).
+    #[arg(long, short)]
+    output: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -134,6 +152,7 @@ fn main() -> ExitCode {
         Command::Paper => reassembly::paper::print().map(|()| 0),
         Command::Node(a) => node(a, &ros_args),
         Command::Sweep(a) => sweep(a),
+        Command::Render(a) => render(a),
         Command::Generate(a) => generate(a),
     };
     match result {
@@ -319,6 +338,42 @@ fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
     let model = load(args.config.as_deref())?;
     reassembly::ros::node::run(model, ros, args.state_file)?;
     Ok(0)
+}
+
+fn render(args: RenderArgs) -> Result<u8, String> {
+    use reassembly::render;
+    let model = load(args.config.as_deref())?;
+    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &opts);
+    if !initial.report.converged {
+        return Err(format!("initial assembly failed: {}", initial.report.message));
+    }
+    let mut layers = vec![render::layer(&model, &mut ws, &initial.design, &format!("{} as assembled", model.name))];
+    let mut converged = true;
+    if !request.changes.is_empty() {
+        let o = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
+        converged = o.report.converged;
+        let what = args.set.join(" ");
+        let label = if converged {
+            format!("after {what}")
+        } else {
+            format!("after {what}: NOT assembled, closest configuration (||Phi|| = {:.3e})", o.report.residual_norm)
+        };
+        if !converged {
+            log::warn!("{}", o.report.message);
+        }
+        layers.push(render::layer(&model, &mut ws, &o.design, &label));
+    }
+    let svg = render::svg(&model.name, &layers);
+    match &args.output {
+        Some(p) => std::fs::write(p, svg).map_err(|e| format!("cannot write {}: {e}", p.display()))?,
+        None => print!("{svg}"),
+    }
+    Ok(if converged { 0 } else { 1 })
 }
 
 fn sweep(args: SweepArgs) -> Result<u8, String> {

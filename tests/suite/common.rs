@@ -39,7 +39,9 @@ fn joint_motion(kind: &str, q: &[f64]) -> Matrix4<f64> {
 
 /// The largest violation of any cut joint's geometric condition, for a design of `model`.
 /// Uses the model only for its file (names, kinds, cut flags) and the design's plain values.
-pub fn independent_violation(model: &Mechanism, design: &Design) -> f64 {
+/// Every body's pose (4x4, body to global) by propagating 4x4 transforms over the tree joints,
+/// written from the file and the joint definitions, not the library's kinematics.
+fn independent_world(model: &Mechanism, design: &Design) -> Vec<Option<Matrix4<f64>>> {
     let file = &model.source;
     let body: HashMap<&str, usize> = file.bodies.iter().enumerate().map(|(i, b)| (b.as_str(), i)).collect();
     let mut world: Vec<Option<Matrix4<f64>>> = vec![None; file.bodies.len()];
@@ -52,10 +54,6 @@ pub fn independent_violation(model: &Mechanism, design: &Design) -> f64 {
         q_of.push(design.q[off..off + n].to_vec());
         off += n;
     }
-    let placement = |k: usize| {
-        let p = &design.joints[k];
-        (pose(p.frame_parent, p.s_parent), pose(p.frame_child, p.s_child))
-    };
     // Propagate poses over the tree joints until nothing changes.
     loop {
         let mut progress = false;
@@ -65,7 +63,7 @@ pub fn independent_violation(model: &Mechanism, design: &Design) -> f64 {
             }
             let (i, j) = (body[jf.parent.as_str()], body[jf.child.as_str()]);
             if let (Some(wi), None) = (world[i], world[j]) {
-                let (pp, pc) = placement(k);
+                let (pp, pc) = placement(design, k);
                 world[j] = Some(wi * pp * joint_motion(&jf.kind, &q_of[k]) * pc.try_inverse().unwrap());
                 progress = true;
             }
@@ -74,6 +72,37 @@ pub fn independent_violation(model: &Mechanism, design: &Design) -> f64 {
             break;
         }
     }
+    world
+}
+
+fn placement(design: &Design, k: usize) -> (Matrix4<f64>, Matrix4<f64>) {
+    let p = &design.joints[k];
+    (pose(p.frame_parent, p.s_parent), pose(p.frame_child, p.s_child))
+}
+
+/// Every joint's origin on its parent body, global, by [`independent_world`].
+pub fn independent_joint_points(model: &Mechanism, design: &Design) -> Vec<Vector3<f64>> {
+    let world = independent_world(model, design);
+    let body: HashMap<&str, usize> = model.source.bodies.iter().enumerate().map(|(i, b)| (b.as_str(), i)).collect();
+    model
+        .source
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(k, jf)| {
+            let m = world[body[jf.parent.as_str()]].unwrap() * placement(design, k).0;
+            Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)])
+        })
+        .collect()
+}
+
+/// The largest violation of any cut joint's geometric condition, for a design of `model`.
+pub fn independent_violation(model: &Mechanism, design: &Design) -> f64 {
+    let file = &model.source;
+    let body: HashMap<&str, usize> = file.bodies.iter().enumerate().map(|(i, b)| (b.as_str(), i)).collect();
+    let world = independent_world(model, design);
+    let cut: Vec<bool> = model.joints.iter().map(|j| j.cut).collect();
+    let placement = |k: usize| placement(design, k);
     let mut worst: f64 = 0.0;
     for (k, jf) in file.joints.iter().enumerate() {
         if !cut[k] {

@@ -8,5 +8,6 @@ mod jacobian;
 mod mechanisms;
 mod paper;
 mod properties;
+mod render;
 mod state;
 mod topology;

@@ -1,0 +1,148 @@
+//! Pictures of a mechanism for people: three orthographic views (front, side, top, like the
+//! paper's Fig. 4) of one or more designs drawn over each other, as an SVG. Links are drawn as
+//! lines between the joint points on each body, joints as circles; the first design is drawn
+//! grey and dashed (before), the others in colour (after).
+//!
+//! Written out rather than through an SVG crate: a handful of elements, and their attributes
+//! (`data-joint`, `data-view`, `data-layer`) are what the tests read back.
+
+use std::fmt::Write;
+
+use nalgebra::Vector3;
+
+use crate::kinematics::{forward, Workspace};
+use crate::model::{Design, Mechanism};
+
+/// One design's geometry in global coordinates.
+#[derive(Clone, Debug)]
+pub struct Layer {
+    pub label: String,
+    /// Per body, the points of the joints on it (polylines).
+    pub links: Vec<Vec<Vector3<f64>>>,
+    /// Per joint, its name and the joint origin on each side (equal when the joint is closed).
+    pub joints: Vec<(String, Vector3<f64>, Vector3<f64>)>,
+}
+
+/// The views: name and the two global axes shown (horizontal, vertical).
+pub const VIEWS: [(&str, usize, usize); 3] = [("front", 0, 2), ("side", 1, 2), ("top", 0, 1)];
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// The geometry of `design`.
+pub fn layer(model: &Mechanism, ws: &mut Workspace, design: &Design, label: &str) -> Layer {
+    forward(model, design, ws);
+    let mut links = vec![Vec::new(); model.bodies.len()];
+    for (k, j) in model.joints.iter().enumerate() {
+        links[j.parent].push(ws.origin_parent[k]);
+        links[j.child].push(ws.origin_child[k]);
+    }
+    let joints = model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(k, j)| (j.name.clone(), ws.origin_parent[k], ws.origin_child[k]))
+        .collect();
+    Layer { label: label.to_string(), links, joints }
+}
+
+/// Size of one view's square panel, and the margin around the drawing in it, in pixels.
+pub const PANEL: f64 = 320.0;
+const MARGIN: f64 = 30.0;
+const TOP: f64 = 40.0;
+
+/// Where a global point lands in a view: the scale is common to all views and layers (so that
+/// lengths compare), each view centred on the drawing's bounding box.
+pub struct Projection {
+    pub scale: f64,
+    mid: Vector3<f64>,
+}
+
+impl Projection {
+    pub fn fit(layers: &[Layer]) -> Projection {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for p in layers.iter().flat_map(|l| l.joints.iter().flat_map(|(_, a, b)| [a, b])) {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        if !lo.x.is_finite() {
+            return Projection { scale: 1.0, mid: Vector3::zeros() };
+        }
+        let extent = (hi - lo).max().max(1e-9);
+        Projection { scale: (PANEL - 2.0 * MARGIN) / extent, mid: (lo + hi) / 2.0 }
+    }
+
+    /// Pixel coordinates of `p` in view `v` (SVG's y grows downwards).
+    pub fn at(&self, v: usize, p: &Vector3<f64>) -> (f64, f64) {
+        let (_, a, b) = VIEWS[v];
+        let x0 = v as f64 * PANEL + PANEL / 2.0;
+        let y0 = TOP + PANEL / 2.0;
+        (x0 + self.scale * (p[a] - self.mid[a]), y0 - self.scale * (p[b] - self.mid[b]))
+    }
+}
+
+/// The SVG of `layers` in the three views.
+pub fn svg(title: &str, layers: &[Layer]) -> String {
+    let pr = Projection::fit(layers);
+    let (w, h) = (3.0 * PANEL, TOP + PANEL + 30.0);
+    let mut s = String::new();
+    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="11">"#);
+    let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let _ = writeln!(s, r#"<text x="{}" y="18" text-anchor="middle" font-size="14">{}</text>"#, w / 2.0, escape(title));
+    for (v, (name, a, b)) in VIEWS.iter().enumerate() {
+        let x0 = v as f64 * PANEL;
+        let _ = writeln!(s, r##"<rect x="{}" y="{TOP}" width="{}" height="{PANEL}" fill="none" stroke="#ccc"/>"##, x0 + 2.0, PANEL - 4.0);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" text-anchor="middle">{name} view: {} to the right, {} up</text>"#,
+            x0 + PANEL / 2.0,
+            TOP + PANEL + 18.0,
+            AXES[*a],
+            AXES[*b]
+        );
+        for (i, layer) in layers.iter().enumerate() {
+            let (colour, dash) = if i == 0 && layers.len() > 1 { ("#999", r#" stroke-dasharray="5 3""#) } else { (PALETTE[i % PALETTE.len()], "") };
+            let _ = writeln!(s, r#"<g data-view="{name}" data-layer="{}">"#, escape(&layer.label));
+            for link in layer.links.iter().filter(|l| l.len() >= 2) {
+                let pts: Vec<String> = link
+                    .iter()
+                    .chain(if link.len() > 2 { link.first() } else { None })
+                    .map(|p| {
+                        let (x, y) = pr.at(v, p);
+                        format!("{x:.2},{y:.2}")
+                    })
+                    .collect();
+                let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="2"{dash}/>"#, pts.join(" "));
+            }
+            for (joint, p, q) in &layer.joints {
+                for (side, point) in [("parent", p), ("child", q)] {
+                    if side == "child" && (p - q).norm() * pr.scale < 0.5 {
+                        continue; // closed: one circle
+                    }
+                    let (x, y) = pr.at(v, point);
+                    let _ = writeln!(
+                        s,
+                        r#"<circle cx="{x:.2}" cy="{y:.2}" r="4" fill="white" stroke="{colour}" stroke-width="1.5" data-joint="{}" data-side="{side}"/>"#,
+                        escape(joint)
+                    );
+                }
+                if i + 1 == layers.len() {
+                    let (x, y) = pr.at(v, p);
+                    let _ = writeln!(s, r##"<text x="{:.2}" y="{:.2}" fill="#333">{}</text>"##, x + 6.0, y - 6.0, escape(joint));
+                }
+            }
+            let _ = writeln!(s, "</g>");
+        }
+    }
+    for (i, layer) in layers.iter().enumerate() {
+        let colour = if i == 0 && layers.len() > 1 { "#999" } else { PALETTE[i % PALETTE.len()] };
+        let _ = writeln!(s, r#"<text x="12" y="{}" fill="{colour}">{}</text>"#, TOP + 16.0 + 14.0 * i as f64, escape(&layer.label));
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+const PALETTE: [&str; 4] = ["#c0392b", "#c0392b", "#2471a3", "#1e8449"];
+
+fn escape(t: &str) -> String {
+    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
