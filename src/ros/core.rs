@@ -12,8 +12,8 @@ use crate::rotation::euler_from_matrix;
 use crate::solver::{self, SolveOptions, MAX_ITERATIONS};
 
 use super::msg::{
-    status, AnalyzeRequest, AnalyzeResponse, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
-    ReassembleRequest, ReassembleResponse, Sensitivity, TfMessage, Time, Transform, TransformStamped, TriggerResponse,
+    marker, status, AnalyzeRequest, AnalyzeResponse, ColorRgba, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
+    Marker, MarkerArray, Point, Pose, ReassembleRequest, ReassembleResponse, Sensitivity, TfMessage, Time, Transform, TransformStamped, TriggerResponse,
     Vector3,
 };
 
@@ -135,6 +135,8 @@ pub struct Outputs {
     pub joint_state: Option<JointState>,
     pub design: Option<MechanismDesign>,
     pub tf: Option<TfMessage>,
+    /// The held design for RViz: links as lines, joints as spheres, joint names.
+    pub markers: Option<MarkerArray>,
 }
 
 /// The mechanism the node holds and the design it has accepted.
@@ -410,7 +412,56 @@ impl NodeCore {
             joint_state: Some(self.joint_state_of(&self.design, stamp)),
             design: Some(self.design_msg()),
             tf: Some(self.tf(stamp)),
+            markers: Some(self.markers(stamp)),
         }
+    }
+
+    /// visualization_msgs/MarkerArray of the held design, in the ground body's frame: one
+    /// LINE_LIST (every body drawn as lines between the joint points on it), one SPHERE_LIST (the
+    /// joints) and a TEXT_VIEW_FACING label a joint. Sizes follow the mechanism's extent.
+    pub fn markers(&mut self, stamp: Time) -> MarkerArray {
+        let layer = crate::render::layer(&self.model, &mut self.ws, &self.design, "");
+        let point = |p: &nalgebra::Vector3<f64>| Point { x: p.x, y: p.y, z: p.z };
+        let mut lo = nalgebra::Vector3::repeat(f64::INFINITY);
+        let mut hi = nalgebra::Vector3::repeat(f64::NEG_INFINITY);
+        for (_, p, _) in &layer.joints {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        let extent = if lo.x.is_finite() { (hi - lo).max() } else { 0.0 };
+        let extent = if extent > 0.0 { extent } else { 1.0 };
+        let header = Header { stamp, frame_id: self.frame(self.model.ground) };
+        let identity = Pose { position: Point::default(), orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 } };
+        let base = |ns: &str, id: i32, kind: i32, size: f64, color: ColorRgba| Marker {
+            header: header.clone(),
+            ns: ns.to_string(),
+            id,
+            kind,
+            action: marker::ADD,
+            pose: identity,
+            scale: Vector3 { x: size, y: size, z: size },
+            color,
+            ..Default::default()
+        };
+        let mut lines = base("links", 0, marker::LINE_LIST, extent / 120.0, ColorRgba { r: 0.75, g: 0.22, b: 0.17, a: 1.0 });
+        for link in layer.links.iter().filter(|l| l.len() >= 2) {
+            let closed = link.len() > 2;
+            let n = if closed { link.len() } else { 1 };
+            for i in 0..n {
+                lines.points.push(point(&link[i]));
+                lines.points.push(point(&link[(i + 1) % link.len()]));
+            }
+        }
+        let mut spheres = base("joints", 0, marker::SPHERE_LIST, extent / 25.0, ColorRgba { r: 0.14, g: 0.44, b: 0.64, a: 1.0 });
+        spheres.points = layer.joints.iter().map(|(_, p, _)| point(p)).collect();
+        let mut markers = vec![lines, spheres];
+        for (k, (name, p, _)) in layer.joints.iter().enumerate() {
+            let mut label = base("labels", k as i32, marker::TEXT_VIEW_FACING, extent / 20.0, ColorRgba { r: 0.1, g: 0.1, b: 0.1, a: 1.0 });
+            label.pose.position = point(p);
+            label.text = name.clone();
+            markers.push(label);
+        }
+        MarkerArray { markers }
     }
 
     /// joint_states for the held design (the periodic publication).

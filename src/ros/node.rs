@@ -31,6 +31,7 @@ impl Message for ReassembleResponse {}
 impl Message for Empty {}
 impl Message for GetDesignResponse {}
 impl Message for TriggerResponse {}
+impl Message for MarkerArray {}
 impl Message for AnalyzeRequest {}
 impl Message for AnalyzeResponse {}
 
@@ -182,6 +183,8 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
     let joint_states = node.create_publisher::<JointState>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
     let t = topic(&mut node, "~/design", "reassembly_interfaces", "MechanismDesign", &latched)?;
     let design = node.create_publisher::<MechanismDesign>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?;
+    let t = topic(&mut node, "~/markers", "visualization_msgs", "MarkerArray", &latched)?;
+    let markers = node.create_publisher::<MarkerArray>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?;
     let tf_qos = reliable(100, Durability::Volatile);
     let t = topic(&mut node, "/tf", "tf2_msgs", "TFMessage", &tf_qos)?;
     let tf = node.create_publisher::<TfMessage>(&t, Some(tf_qos)).map_err(|e| format!("{e:?}"))?;
@@ -211,6 +214,9 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         }
         if let Some(m) = &out.tf {
             let _ = tf.publish(m.clone());
+        }
+        if let Some(m) = &out.markers {
+            let _ = markers.publish(m.clone());
         }
     };
 

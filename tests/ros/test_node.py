@@ -23,6 +23,7 @@ from reassembly_interfaces.srv import Analyze, GetDesign, Reassemble
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import Marker, MarkerArray
 
 # Table 2, column 4 of the paper (q only, s'23 -> [0, -10, 0]), degrees.
 TABLE2_COL4 = {"R41": 28.9745, "U12_1": 142.6831, "R43": 175.4225}
@@ -88,6 +89,29 @@ def main():
         assert s23.s_parent.y == -10.0, s23.s_parent
         assert d.residual_norm < 1e-9
         assert [j.name for j in d.joints] == ["R41", "U12", "R43", "S23"]
+
+    @check("~/markers: RViz markers of the held design agree with /tf")
+    def markers():
+        m = h.latest("/reassembly/markers", MarkerArray, reliable(1, latched=True), 5.0)
+        kinds = sorted(k.type for k in m.markers)
+        assert kinds == [Marker.LINE_LIST, Marker.SPHERE_LIST] + [Marker.TEXT_VIEW_FACING] * 4, kinds
+        assert all(k.header.frame_id == "ground" for k in m.markers)
+        labels = {k.text: k.pose.position for k in m.markers if k.type == Marker.TEXT_VIEW_FACING}
+        spheres = [k for k in m.markers if k.type == Marker.SPHERE_LIST][0].points
+        lines = [k for k in m.markers if k.type == Marker.LINE_LIST][0].points
+        assert len(spheres) == 4 and len(lines) == 8, (len(spheres), len(lines))
+        # S23 sits at s'23 = [0, -10, 0] on the coupler: its pose from /tf, rotated by hand.
+        t = {x.child_frame_id: x.transform for x in h.latest("/tf", TFMessage, reliable(100), 5.0).transforms}["coupler"]
+        qx, qy, qz, qw = t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w
+        v = (0.0, -10.0, 0.0)
+        # v' = v + 2 w (q x v) + 2 q x (q x v)
+        c1 = (qy * v[2] - qz * v[1], qz * v[0] - qx * v[2], qx * v[1] - qy * v[0])
+        c2 = (qy * c1[2] - qz * c1[1], qz * c1[0] - qx * c1[2], qx * c1[1] - qy * c1[0])
+        want = [t.translation.x + v[0] + 2 * (qw * c1[0] + c2[0]), t.translation.y + v[1] + 2 * (qw * c1[1] + c2[1]),
+                t.translation.z + v[2] + 2 * (qw * c1[2] + c2[2])]
+        got = labels["S23"]
+        assert max(abs(a - b) for a, b in zip(want, [got.x, got.y, got.z])) < 1e-9, (want, got)
+        assert any(abs(p.x - got.x) + abs(p.y - got.y) + abs(p.z - got.z) < 1e-12 for p in spheres)
 
     @check("NaN and unknown-joint requests are refused, the node keeps serving")
     def refused():
@@ -229,7 +253,7 @@ def main():
         assert stop_node(proc) == 0, proc.returncode
 
     try:
-        for t in (discovered, paper_change, joint_states, latched, refused, parameters, tf,
+        for t in (discovered, paper_change, joint_states, latched, markers, refused, parameters, tf,
                   topic_request, reset_design, analysis, remapped, drive, shutdown):
             t()
     finally:

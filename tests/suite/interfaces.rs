@@ -132,6 +132,25 @@ const STANDARD: &[(&str, &str)] = &[
     ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z"),
     ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1"),
     ("sensor_msgs/JointState", "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort"),
+    // visualization_msgs/MarkerArray as Jazzy defines it, with what it contains (types within a
+    // package written with their package; the DDS suite checks the real thing with rclpy).
+    ("builtin_interfaces/Duration", "int32 sec\nuint32 nanosec"),
+    ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z"),
+    ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation"),
+    ("std_msgs/ColorRGBA", "float32 r\nfloat32 g\nfloat32 b\nfloat32 a"),
+    ("sensor_msgs/CompressedImage", "std_msgs/Header header\nstring format\nuint8[] data"),
+    ("visualization_msgs/UVCoordinate", "float32 u\nfloat32 v"),
+    ("visualization_msgs/MeshFile", "string filename\nuint8[] data"),
+    (
+        "visualization_msgs/Marker",
+        "int32 ARROW=0\nint32 SPHERE_LIST=7\nint32 LINE_LIST=5\nint32 TEXT_VIEW_FACING=9\nint32 ADD=0\n\
+         std_msgs/Header header\nstring ns\nint32 id\nint32 type\nint32 action\ngeometry_msgs/Pose pose\n\
+         geometry_msgs/Vector3 scale\nstd_msgs/ColorRGBA color\nbuiltin_interfaces/Duration lifetime\nbool frame_locked\n\
+         geometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] colors\nstring texture_resource\n\
+         sensor_msgs/CompressedImage texture\nvisualization_msgs/UVCoordinate[] uv_coordinates\nstring text\nstring mesh_resource\n\
+         visualization_msgs/MeshFile mesh_file\nbool mesh_use_embedded_materials",
+    ),
+    ("visualization_msgs/MarkerArray", "visualization_msgs/Marker[] markers"),
 ];
 
 fn definition(ty: &str) -> String {
@@ -207,8 +226,21 @@ fn sample_sensitivity() -> Sensitivity {
     Sensitivity { unknowns: vec!["R41.q[0]".into()], values: vec![0.0], ..Default::default() }
 }
 
+fn sample_markers() -> MarkerArray {
+    let m = Marker {
+        points: vec![Point::default()],
+        colors: vec![ColorRgba::default()],
+        texture: CompressedImage { data: vec![0], ..Default::default() },
+        uv_coordinates: vec![UvCoordinate::default()],
+        mesh_file: MeshFile { data: vec![0], ..Default::default() },
+        ..Default::default()
+    };
+    MarkerArray { markers: vec![m] }
+}
+
 #[test]
 fn messages_match_their_msg_files() {
+    assert_eq!(shape(&sample_markers()), parse(&definition("visualization_msgs/MarkerArray")));
     assert_eq!(shape(&sample_sensitivity()), parse(&definition("Sensitivity")));
     assert_eq!(shape(&sample_joint_design()), parse(&definition("JointDesign")));
     assert_eq!(shape(&sample_design()), parse(&definition("MechanismDesign")));

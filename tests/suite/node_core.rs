@@ -280,3 +280,32 @@ fn analyze_reports_mobility_and_sensitivity_without_changing_the_design() {
     }
     assert_eq!(c.design(), &before);
 }
+
+/// Markers for RViz after an accepted change: joint spheres at the joint points (computed
+/// independently), link lines between them, a label a joint, in the ground frame.
+#[test]
+fn markers_show_the_held_design() {
+    use reassembly::ros::msg::marker;
+    let mut c = core();
+    let (resp, out) = c.reassemble(&req(&[("S23.s_parent", &[0.0, -10.0, 0.0])], &["q"]), T1);
+    assert!(resp.success);
+    let m = out.markers.expect("markers after an accepted change");
+    let pts = super::common::independent_joint_points(c.model(), c.design());
+    let spheres = m.markers.iter().find(|k| k.kind == marker::SPHERE_LIST).unwrap();
+    assert_eq!(spheres.points.len(), 4);
+    for (s, p) in spheres.points.iter().zip(&pts) {
+        assert!((s.x - p.x).abs() + (s.y - p.y).abs() + (s.z - p.z).abs() < 1e-9);
+    }
+    let lines = m.markers.iter().find(|k| k.kind == marker::LINE_LIST).unwrap();
+    // Four bodies with two joints each: four segments, each between two joint points.
+    assert_eq!(lines.points.len(), 8);
+    for e in &lines.points {
+        assert!(pts.iter().any(|p| (e.x - p.x).abs() + (e.y - p.y).abs() + (e.z - p.z).abs() < 1e-9));
+    }
+    let labels: Vec<&str> = m.markers.iter().filter(|k| k.kind == marker::TEXT_VIEW_FACING).map(|k| k.text.as_str()).collect();
+    assert_eq!(labels, ["R41", "U12", "R43", "S23"]);
+    for k in &m.markers {
+        assert_eq!((k.header.frame_id.as_str(), k.header.stamp, k.pose.orientation.w), ("ground", T1, 1.0));
+        assert!(k.scale.x > 0.0 && k.color.a == 1.0);
+    }
+}
