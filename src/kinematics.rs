@@ -64,24 +64,31 @@ impl Workspace {
 }
 
 /// Poses of every body along the tree, then the geometry of every cut joint.
+///
+/// Products with the ground's pose (the identity) and with identity joint frames or zero
+/// attachment vectors, common in mechanism files, are skipped: the results are the same to the
+/// last bit (a product with the identity is exact), and a residual costs less.
 pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     ws.body_rot[model.ground] = Matrix3::identity();
     ws.body_pos[model.ground] = Vector3::zeros();
     for &k in &model.tree {
         let j = &model.joints[k];
         let p = &design.joints[k];
-        let (ai, ri) = (ws.body_rot[j.parent], ws.body_pos[j.parent]);
         let q = model.q_of(design, k);
         let sc = &mut ws.q_sin_cos[j.q_offset..j.q_offset + q.len()];
         j.kind.sin_cos(q, sc);
-        let o = ri + ai * p.s_parent;
-        let f = ai * p.frame_parent;
+        let (o, f) = if j.parent == model.ground {
+            (p.s_parent, p.frame_parent)
+        } else {
+            let (ai, ri) = (&ws.body_rot[j.parent], &ws.body_pos[j.parent]);
+            (ri + ai * p.s_parent, ai * p.frame_parent)
+        };
         // A_j C_ji = A_i C_ij A''(q)
         let (fa, fd) = j.kind.pose_in(&f, q, sc);
-        let aj = fa * p.frame_child.transpose();
+        let aj = times_transpose(&fa, &p.frame_child);
         let point = o + fd;
         ws.body_rot[j.child] = aj;
-        ws.body_pos[j.child] = point - aj * p.s_child;
+        ws.body_pos[j.child] = if p.s_child == Vector3::zeros() { point } else { point - aj * p.s_child };
         ws.origin_parent[k] = o;
         ws.frame_parent[k] = f;
         ws.origin_child[k] = point;
@@ -93,10 +100,20 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
         let p = &design.joints[k];
         let (aa, ab) = (ws.body_rot[j.parent], ws.body_rot[j.child]);
         ws.origin_parent[k] = ws.body_pos[j.parent] + aa * p.s_parent;
-        ws.frame_parent[k] = aa * p.frame_parent;
+        ws.frame_parent[k] = times(&aa, &p.frame_parent);
         ws.origin_child[k] = ws.body_pos[j.child] + ab * p.s_child;
-        ws.frame_child[k] = ab * p.frame_child;
+        ws.frame_child[k] = times(&ab, &p.frame_child);
     }
+}
+
+/// `a b`, without the product when `b` is the identity.
+fn times(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    if *b == Matrix3::identity() { *a } else { a * b }
+}
+
+/// `a b^T`, without the product when `b` is the identity.
+fn times_transpose(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    if *b == Matrix3::identity() { *a } else { a * b.transpose() }
 }
 
 fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
