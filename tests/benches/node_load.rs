@@ -26,10 +26,15 @@ struct Args {
     domain: u16,
     calls: usize,
     requests: usize,
+    /// The memory run with dry runs (nothing published, nothing stored): tells the service's
+    /// share of the growth from the publishers'.
+    dry: bool,
+    /// Committed requests per second in the memory run (0: as fast as answered).
+    rate: f64,
 }
 
 fn args() -> Result<Args, String> {
-    let mut a = Args { node: String::new(), trivial: "/trivial/reassemble".into(), domain: 42, calls: 1000, requests: 10_000 };
+    let mut a = Args { node: String::new(), trivial: "/trivial/reassemble".into(), domain: 42, calls: 1000, requests: 10_000, dry: false, rate: 0.0 };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let mut v = || it.next().ok_or_else(|| format!("{k} needs a value"));
@@ -39,6 +44,8 @@ fn args() -> Result<Args, String> {
             "--domain" => a.domain = v()?.parse().map_err(|e| format!("--domain: {e}"))?,
             "--calls" => a.calls = v()?.parse().map_err(|e| format!("--calls: {e}"))?,
             "--requests" => a.requests = v()?.parse().map_err(|e| format!("--requests: {e}"))?,
+            "--dry" => a.dry = true,
+            "--rate" => a.rate = v()?.parse().map_err(|e| format!("--rate: {e}"))?,
             "--bench" => {} // added by `cargo bench`
             other => return Err(format!("unknown argument {other}")),
         }
@@ -200,7 +207,13 @@ fn run(a: Args) -> Result<(), String> {
                 samples.push((i, rss_kb(pid).unwrap_or(0)));
             }
             let y = if i % 2 == 0 { -10.0 } else { -12.2 };
-            let (_, r) = call(&ours, change(y, false)).await?;
+            if a.rate > 0.0 {
+                let due = started + Duration::from_secs_f64(i as f64 / a.rate);
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    smol::Timer::after(wait).await;
+                }
+            }
+            let (_, r) = call(&ours, change(y, a.dry)).await?;
             if !r.success {
                 return Err(format!("request {i} failed: {}", r.message));
             }
