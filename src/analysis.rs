@@ -177,9 +177,9 @@ pub fn branch_changed(model: &Mechanism, ws: &mut Workspace, design: &Design, fr
         .collect()
 }
 
-/// What to tell the designer when a result is on another branch than its start: which loops
+/// What to tell the designer when a design is on another branch than a reference: which loops
 /// (named by their cut joints) changed assembly mode. `None` when none did.
-pub fn branch_note(model: &Mechanism, reference: &[Branch], changed: &[bool], continuation: bool) -> Option<String> {
+pub fn branch_note(model: &Mechanism, reference: &[Branch], changed: &[bool]) -> Option<String> {
     let loops: Vec<&str> = reference
         .iter()
         .zip(changed)
@@ -189,18 +189,7 @@ pub fn branch_note(model: &Mechanism, reference: &[Branch], changed: &[bool], co
         })
         .map(|c| model.joints[c.joint].name.as_str())
         .collect();
-    if loops.is_empty() {
-        return None;
-    }
-    let why = if continuation {
-        "the continuation found no assembly on the original branch (it passed a singular configuration)"
-    } else {
-        "the plain Newton iteration (no continuation) jumped; try without --no-continuation"
-    };
-    Some(format!(
-        "no assembly on the original branch: the loop(s) closed by {} are in another assembly mode; {why}",
-        loops.join(", ")
-    ))
+    (!loops.is_empty()).then(|| format!("the loop(s) closed by {} are in another assembly mode", loops.join(", ")))
 }
 
 /// The smallest change of the design parameters `free` (usually the attachment vectors) that

@@ -258,7 +258,14 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         _ => None,
     };
     let branch_note = match (&branch, &branch_changed) {
-        (Some(b), Some(changed)) => reassembly::analysis::branch_note(&model, b, changed, opts.continuation),
+        (Some(b), Some(changed)) => reassembly::analysis::branch_note(&model, b, changed).map(|note| {
+            let why = if opts.continuation {
+                "the continuation found none (it passed a singular configuration)"
+            } else {
+                "the plain Newton iteration jumped; try without --no-continuation"
+            };
+            format!("no assembly on the original branch: {note}; {why}")
+        }),
         _ => None,
     };
     if let Some(note) = &branch_note {

@@ -145,6 +145,8 @@ pub struct NodeCore {
     /// The file's design as assembled at start-up: what `reset` returns to, and its residual.
     assembled: Design,
     assembled_residual: f64,
+    /// The branch (assembly mode) of `assembled`, joint coordinates free (small mechanisms).
+    branch: Option<Vec<crate::analysis::Branch>>,
     design: Design,
     residual_norm: f64,
     accepted_at: Time,
@@ -194,7 +196,12 @@ impl NodeCore {
                 (a.design.clone(), a.report.residual_norm)
             }
         };
+        let branch = (model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS).then(|| {
+            let q = crate::params::group(&model, "q").unwrap_or_default();
+            crate::analysis::branch_signature(&model, &mut ws, &a.design, &q, opts.rank_tolerance)
+        });
         Ok(NodeCore {
+            branch,
             assembled_residual: a.report.residual_norm,
             assembled: a.design,
             design,
@@ -371,7 +378,18 @@ impl NodeCore {
                 }
             })
             .collect();
+        let (mut branch_changed, mut branch_note) = (false, String::new());
+        if let Some(b) = &self.branch {
+            let q = crate::params::group(&self.model, "q").unwrap_or_default();
+            let changed = crate::analysis::branch_changed(&self.model, &mut self.ws, &self.design, &q, b);
+            branch_changed = changed.iter().any(|c| *c);
+            branch_note = crate::analysis::branch_note(&self.model, b, &changed)
+                .map(|n| format!("{n} than at start-up"))
+                .unwrap_or_default();
+        }
         AnalyzeResponse {
+            branch_changed,
+            branch_note,
             success: true,
             message: format!("rank {} of {} equations, {} degrees of freedom", m.rank, m.equations, m.dof),
             equations: m.equations as u32,

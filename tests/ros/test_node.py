@@ -198,6 +198,7 @@ def main():
         assert a.success, a.message
         assert (a.equations, a.unknowns, a.rank, a.dof, a.redundant) == (3, 4, 3, 1, 0), a
         assert list(a.idle) == ["U12.q[1]"] and a.dof_without_idle == 0, a.idle
+        assert not a.branch_changed and a.branch_note == "", a.branch_note
         s = a.sensitivities[0]
         assert s.parameter == "S23.s_parent" and s.columns == 3 and len(s.values) == 12, s
         eps = 1e-5

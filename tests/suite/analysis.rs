@@ -142,9 +142,9 @@ fn branch_signature_tells_assembly_modes_apart() {
     assert!((other.design.q[0] - a.design.q[0]).abs() > 1.0, "a different configuration");
     assert_eq!(branch_changed(&m, &mut ws, &other.design, &q, &sig), [true]);
     // Said in words, naming the loop by its cut joint; nothing to say when the branch stayed.
-    let note = reassembly::analysis::branch_note(&m, &sig, &[true], true).expect("a note");
-    assert!(note.contains("no assembly on the original branch") && note.contains("S23"), "{note}");
-    assert_eq!(reassembly::analysis::branch_note(&m, &sig, &[false], true), None);
+    let note = reassembly::analysis::branch_note(&m, &sig, &[true]).expect("a note");
+    assert!(note.contains("another assembly mode") && note.contains("S23"), "{note}");
+    assert_eq!(reassembly::analysis::branch_note(&m, &sig, &[false]), None);
 }
 
 #[test]

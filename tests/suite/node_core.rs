@@ -273,6 +273,7 @@ fn analyze_reports_mobility_and_sensitivity_without_changing_the_design() {
         let analytic = s.values[row * 3 + 1];
         assert!((fd - analytic).abs() < 1e-5 * (1.0 + fd.abs()), "{}: {fd} vs {analytic}", s.unknowns[row]);
     }
+    assert!(!a.branch_changed && a.branch_note.is_empty());
     // Refusals say why and change nothing.
     for bad in [analyze(&["X99.q"], &[]), analyze(&[], &["S23.nothing"])] {
         let r = c.analyze(&bad);
@@ -308,4 +309,20 @@ fn markers_show_the_held_design() {
         assert_eq!((k.header.frame_id.as_str(), k.header.stamp, k.pose.orientation.w), ("ground", T1, 1.0));
         assert!(k.scale.x > 0.0 && k.color.a == 1.0);
     }
+}
+
+/// The other assembly mode of the same design (reached from other estimates of U12 and R43, as
+/// in the analysis tests) is reported by ~/analyze as a branch change, naming the loop.
+#[test]
+fn analyze_reports_another_assembly_mode() {
+    let mut c = core();
+    let q = c.model().nominal.q.clone();
+    let u12 = [300f64.to_radians(), q[2]];
+    let r43 = [250f64.to_radians()];
+    let (resp, _) = c.reassemble(&req(&[("R41.q", &q[..1]), ("U12.q", &u12), ("R43.q", &r43)], &["R41.q", "U12.q", "R43.q"]), T1);
+    assert!(resp.success, "{}", resp.message);
+    assert!(super::common::independent_violation(c.model(), c.design()) < 1e-9);
+    let a = c.analyze(&analyze(&[], &[]));
+    assert!(a.success && a.branch_changed, "{a:?}");
+    assert!(a.branch_note.contains("S23") && a.branch_note.contains("another assembly mode"), "{}", a.branch_note);
 }
