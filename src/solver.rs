@@ -10,7 +10,7 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{Cholesky, DMatrix, DVector};
 
 use crate::kinematics::{jacobian_into, residual, Workspace};
 use crate::model::{Design, Mechanism};
@@ -524,14 +524,13 @@ struct Block {
     /// Its unknowns: indices into the solve's unknowns, and the unknowns themselves.
     cols: Vec<usize>,
     unknowns: Vec<Unknown>,
-    /// `J^T` of the block (unknowns x equations), `J J^T`, the residual, three row vectors and
+    /// `J^T` of the block (unknowns x equations), `J J^T`, the residual, two row vectors and
     /// the step.
     jt: DMatrix<f64>,
     jjt: DMatrix<f64>,
     r: DVector<f64>,
     y: DVector<f64>,
     z: DVector<f64>,
-    inv: DVector<f64>,
     step: DVector<f64>,
 }
 
@@ -554,86 +553,39 @@ impl Block {
         self.step.copy_from(&step);
     }
 
-    /// The minimum-norm step `-J^T (J J^T)^-1 r` through the Cholesky factor of `J J^T`, when the
-    /// block is well enough conditioned (see [`CHOLESKY_CONDITION`]). Allocates nothing.
-    ///
-    /// Written out rather than through nalgebra's `Cholesky`: that one takes its matrix by value
-    /// (a failed factorisation loses the buffer) and its per-call cost on the 3x3 systems of a
-    /// loop was the larger part of a Newton step (measured in the issue note).
+    /// The minimum-norm step `-J^T (J J^T)^-1 r` through nalgebra's Cholesky factor of `J J^T`,
+    /// when the block is well enough conditioned (see [`CHOLESKY_CONDITION`]). Allocates nothing
+    /// when it succeeds (the factor is made in `jjt`'s memory and given back); a failed
+    /// factorisation loses that memory, but it leads to the SVD, which allocates anyway.
+    /// (A hand-written factorisation on slices was tried: no difference beyond the noise.)
     fn cholesky_step(&mut self) -> bool {
-        let m = self.rows;
-        let n = self.cols.len();
-        let jt = self.jt.as_slice(); // column e: the row of equation e, contiguous
-        let a = self.jjt.as_mut_slice(); // m x m, column-major; L in the lower triangle
-        for c in 0..m {
-            for r in c..m {
-                let (x, y) = (&jt[r * n..(r + 1) * n], &jt[c * n..(c + 1) * n]);
-                a[c * m + r] = x.iter().zip(y).map(|(u, v)| u * v).sum();
-            }
-        }
-        let trace: f64 = (0..m).map(|i| a[i * m + i]).sum();
-        let inv = self.inv.as_mut_slice(); // 1 / l_jj
-        // Cholesky, column by column: a[j][j] = l_jj, a[i][j] = l_ij below.
-        for j in 0..m {
-            let mut d = a[j * m + j];
-            for k in 0..j {
-                d -= a[k * m + j] * a[k * m + j];
-            }
-            if !(d > 0.0) {
-                return false;
-            }
-            let l = d.sqrt();
-            a[j * m + j] = l;
-            inv[j] = 1.0 / l;
-            for i in j + 1..m {
-                let mut v = a[j * m + i];
-                for k in 0..j {
-                    v -= a[k * m + i] * a[k * m + j];
-                }
-                a[j * m + i] = v * inv[j];
-            }
-        }
-        // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
-        let z = self.z.as_mut_slice();
-        let mut inverse_trace = 0.0;
-        for c in 0..m {
-            for i in 0..m {
-                let mut v = if i == c { 1.0 } else { 0.0 };
-                for k in c..i {
-                    v -= a[k * m + i] * z[k];
-                }
-                z[i] = if i < c { 0.0 } else { v * inv[i] };
-                inverse_trace += z[i] * z[i];
-            }
-        }
-        if !(trace * inverse_trace < CHOLESKY_CONDITION) {
+        self.jt.tr_mul_to(&self.jt, &mut self.jjt);
+        let trace = self.jjt.trace();
+        let a = std::mem::replace(&mut self.jjt, DMatrix::zeros(0, 0));
+        let Some(chol) = Cholesky::new(a) else {
+            self.jjt = DMatrix::zeros(self.rows, self.rows);
             return false;
-        }
-        // y = -(L L^T)^-1 r: forward, then back substitution.
-        let y = self.y.as_mut_slice();
-        for i in 0..m {
-            let mut v = -self.r[i];
-            for k in 0..i {
-                v -= a[k * m + i] * y[k];
+        };
+        // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
+        let mut inverse_trace = 0.0;
+        for i in 0..self.rows {
+            self.z.fill(0.0);
+            self.z[i] = 1.0;
+            if !chol.l_dirty().solve_lower_triangular_mut(&mut self.z) {
+                inverse_trace = f64::INFINITY;
+                break;
             }
-            y[i] = v * inv[i];
+            inverse_trace += self.z.norm_squared();
         }
-        for i in (0..m).rev() {
-            let mut v = y[i];
-            for k in i + 1..m {
-                v -= a[i * m + k] * y[k];
-            }
-            y[i] = v * inv[i];
+        let ok = trace * inverse_trace < CHOLESKY_CONDITION;
+        if ok {
+            self.y.copy_from(&self.r);
+            self.y.neg_mut();
+            chol.solve_mut(&mut self.y);
+            self.jt.mul_to(&self.y, &mut self.step);
         }
-        // step = J^T y
-        let step = self.step.as_mut_slice();
-        step.fill(0.0);
-        for (e, ye) in y.iter().enumerate() {
-            for (s, j) in step.iter_mut().zip(&jt[e * n..(e + 1) * n]) {
-                *s += j * ye;
-            }
-        }
-        true
+        self.jjt = chol.unpack();
+        ok
     }
 }
 
@@ -706,7 +658,6 @@ impl Blocks {
                     r: DVector::zeros(rows),
                     y: DVector::zeros(rows),
                     z: DVector::zeros(rows),
-                    inv: DVector::zeros(rows),
                     step: DVector::zeros(n),
                 }
             })
