@@ -354,6 +354,21 @@ impl Solver<'_> {
         // and return the closest configuration it finds.
         self.move_design(x, 1.0);
         self.least_squares(x);
+        // The path had no assembly but the new design may have one, and the least-squares
+        // iteration may have found it: finish with Newton there (to the step tolerance too).
+        if !self.timed_out && self.ws.residual.norm() <= self.opts.tolerance.max(1e-6) {
+            let mut trial = std::mem::take(&mut self.sc.trial);
+            trial.clone_from(x);
+            let stage = self.corrector(&mut trial, 1.0);
+            if matches!(stage, Stage::Converged) {
+                std::mem::swap(x, &mut trial);
+                self.sc.trial = trial;
+                self.fresh = true;
+                return (true, stages + 1, None);
+            }
+            self.sc.trial = trial;
+            self.homotopy_residual(x, 1.0);
+        }
         let why = if self.timed_out {
             Failure::TimedOut
         } else if self.iterations >= self.opts.max_iterations {

@@ -21,3 +21,15 @@ float64 residual_norm
 sensor_msgs/JointState joint_state
 # Every joint of the design reached (for a refused request: the held design).
 JointDesign[] design
+# Per cut joint, its name and the norm of its equations at the configuration reached: where a
+# change that does not assemble fails to close.
+string[] cut_joints
+float64[] cut_residuals
+# When the change converged: whether the result is in another assembly mode than the held design
+# it started from (mechanisms of up to 400 coordinates), and which loops, in words.
+bool branch_changed
+string branch_note
+# When the change did not assemble: the smallest change of the attachment vectors the request
+# did not set that makes the mechanism assemble from the closest configuration, as changes to
+# send (empty when it assembled, or when no such change was found).
+DesignChange[] nearest_feasible

@@ -238,8 +238,21 @@ impl NodeCore {
             Err(e) => return (self.refusal(&e, stamp), Outputs::default()),
         };
         let (request, opts) = parsed;
+        // The branch the held design is on, to tell whether the change left it.
+        let small = self.model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS;
+        let q = crate::params::group(&self.model, "q").unwrap_or_default();
+        let before = small.then(|| crate::analysis::branch_signature(&self.model, &mut self.ws, &self.design, &q, opts.rank_tolerance));
         let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
         let r = &o.report;
+        let (mut branch_changed, mut branch_note) = (false, String::new());
+        if let (Some(b), true) = (&before, r.converged) {
+            let changed = crate::analysis::branch_changed(&self.model, &mut self.ws, &o.design, &q, b);
+            branch_changed = changed.iter().any(|c| *c);
+            if let Some(n) = crate::analysis::branch_note(&self.model, b, &changed) {
+                branch_note = format!("no assembly on the original branch: {n} than the held design");
+            }
+        }
+        let nearest_feasible = if r.converged || r.timed_out { Vec::new() } else { self.nearest_feasible(&request, &o.design, &opts) };
         let (mut success, mut code) = match (r.converged, r.timed_out) {
             (true, _) => (true, status::CONVERGED),
             (false, true) => (false, status::TIMED_OUT),
@@ -274,8 +287,37 @@ impl NodeCore {
             residual_norm: r.residual_norm,
             joint_state: self.joint_state_of(&o.design, stamp),
             design: self.joint_designs(&o.design),
+            cut_joints: self.cut_names(),
+            cut_residuals: r.cut_residuals.clone(),
+            branch_changed,
+            branch_note,
+            nearest_feasible,
         };
         (resp, outputs)
+    }
+
+    fn cut_names(&self) -> Vec<String> {
+        self.model.cuts.iter().map(|c| self.model.joints[c.joint].name.clone()).collect()
+    }
+
+    /// The smallest change of the attachment vectors the request did not set that makes the
+    /// mechanism assemble from `closest`, as design changes (empty if none was found).
+    fn nearest_feasible(&mut self, request: &Request, closest: &Design, opts: &SolveOptions) -> Vec<DesignChange> {
+        let held: Vec<crate::params::Param> = request.changes.iter().map(|c| c.param).collect();
+        let Ok(s_free) = crate::params::free_params(&self.model, &["s".to_string()], &held) else { return Vec::new() };
+        let nf = crate::analysis::nearest_feasible(&self.model, &mut self.ws, closest, &s_free, opts);
+        if !nf.report.converged {
+            return Vec::new();
+        }
+        s_free
+            .iter()
+            .filter_map(|p| match (crate::params::get(&self.model, closest, *p), crate::params::get(&self.model, &nf.design, *p)) {
+                (crate::params::Value::Vector(a), crate::params::Value::Vector(b)) if (b - a).norm() > 1e-12 => {
+                    Some(DesignChange { parameter: p.display(&self.model).to_string(), value: b.iter().copied().collect() })
+                }
+                _ => None,
+            })
+            .collect()
     }
 
     /// The answer to an invalid request: the held design, unchanged.
@@ -288,6 +330,7 @@ impl NodeCore {
             residual_norm: self.residual_norm,
             joint_state: self.joint_state_of(&self.design, stamp),
             design: self.joint_designs(&self.design),
+            ..Default::default()
         }
     }
 

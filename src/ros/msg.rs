@@ -141,6 +141,11 @@ pub struct ReassembleResponse {
     pub residual_norm: f64,
     pub joint_state: JointState,
     pub design: Vec<JointDesign>,
+    pub cut_joints: Vec<String>,
+    pub cut_residuals: Vec<f64>,
+    pub branch_changed: bool,
+    pub branch_note: String,
+    pub nearest_feasible: Vec<DesignChange>,
 }
 
 /// A request with no fields (GetDesign, std_srvs/Trigger): the C generators add this member,

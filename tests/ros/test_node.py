@@ -213,6 +213,18 @@ def main():
         bad = h.call(analyze, Analyze.Request(free=["X99.q"]))
         assert not bad.success and bad.message.startswith("refused"), bad.message
 
+    @check("a change that cannot assemble says where and what to change; the suggestion assembles")
+    def nearest():
+        bad = [change("S23.s_parent", [0, -6, 0])]
+        r = h.call(reassemble, Reassemble.Request(changes=bad, free=["q"]))
+        assert not r.success and r.status == Reassemble.Response.STATUS_NOT_CONVERGED, r.message
+        assert list(r.cut_joints) == ["S23"] and abs(r.cut_residuals[0] - r.residual_norm) < 1e-12, r.cut_residuals
+        assert len(r.nearest_feasible) > 0, r.message
+        fixed = h.call(reassemble, Reassemble.Request(changes=bad + list(r.nearest_feasible), free=["q"]))
+        assert fixed.success, fixed.message
+        assert fixed.cut_residuals[0] < 1e-9 and len(fixed.nearest_feasible) == 0
+        assert h.call(reset, Trigger.Request()).success
+
     @check("remapped namespace and node name on another domain")
     def remapped():
         domain = args.domain + 1 if args.domain < 101 else args.domain - 1
@@ -255,7 +267,7 @@ def main():
 
     try:
         for t in (discovered, paper_change, joint_states, latched, markers, refused, parameters, tf,
-                  topic_request, reset_design, analysis, remapped, drive, shutdown):
+                  topic_request, reset_design, analysis, nearest, remapped, drive, shutdown):
             t()
     finally:
         cleanup(procs, node)

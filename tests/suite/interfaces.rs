@@ -219,7 +219,14 @@ fn sample_request() -> ReassembleRequest {
     }
 }
 fn sample_response() -> ReassembleResponse {
-    ReassembleResponse { joint_state: sample_joint_state(), design: vec![sample_joint_design()], ..Default::default() }
+    ReassembleResponse {
+        joint_state: sample_joint_state(),
+        design: vec![sample_joint_design()],
+        cut_joints: vec!["S23".into()],
+        cut_residuals: vec![0.0],
+        nearest_feasible: vec![DesignChange { parameter: "x".into(), value: vec![0.0] }],
+        ..Default::default()
+    }
 }
 
 fn sample_sensitivity() -> Sensitivity {

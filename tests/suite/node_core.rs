@@ -113,6 +113,19 @@ fn impossible_design_and_timeout_leave_the_design_unchanged() {
     assert!(resp.message.contains("unchanged"));
     assert_eq!(out, Default::default());
     assert_eq!(c.design(), &before);
+    // Where it fails to close, and what to change: the suggested attachment vectors, sent back
+    // with the same change, assemble (checked independently).
+    assert_eq!(resp.cut_joints, ["S23"]);
+    assert!((resp.cut_residuals[0] - resp.residual_norm).abs() < 1e-12);
+    assert!(!resp.nearest_feasible.is_empty() && !resp.branch_changed);
+    assert!(resp.nearest_feasible.iter().all(|d| d.parameter.ends_with(".s_parent") || d.parameter.ends_with(".s_child")));
+    let mut fix: Vec<(&str, &[f64])> = vec![("S23.s_parent", &[0.0, -6.0, 0.0])];
+    fix.extend(resp.nearest_feasible.iter().map(|d| (d.parameter.as_str(), d.value.as_slice())));
+    let (fixed, _) = c.reassemble(&req(&fix, &["q"]), T1);
+    assert!(fixed.success, "{}", fixed.message);
+    assert!(super::common::independent_violation(c.model(), c.design()) < 1e-9);
+    assert!(fixed.nearest_feasible.is_empty() && fixed.cut_residuals[0] < 1e-9);
+    c.reset(T1);
 
     let mut r = req(&[("R43.frame_parent", &[0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])], &["q"]);
     r.timeout = 1e-9;
