@@ -203,6 +203,11 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
     let spinner = node.spinner().map_err(|e| format!("spinner: {e:?}"))?;
     let spin = smol::spawn(spinner.spin());
 
+    // RustDDS keeps every sample a writer's matched readers have not all acknowledged, and with
+    // no reader matched that is up to 8 192 samples a writer, trimmed every 6 s: publishing to
+    // nobody costs memory (README, Performance). So the volatile topics are written only while
+    // someone subscribes (a volatile subscriber gets nothing older anyway). The latched ones are
+    // always written: a late subscriber must get the latest, not an older one from the history.
     let publish = |out: &Outputs| {
         if let Some(m) = &out.design {
             if let Err(e) = design.publish(m.clone()) {
@@ -210,10 +215,14 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
             }
         }
         if let Some(m) = &out.joint_state {
-            let _ = joint_states.publish(m.clone());
+            if joint_states.get_subscription_count(&node) > 0 {
+                let _ = joint_states.publish(m.clone());
+            }
         }
         if let Some(m) = &out.tf {
-            let _ = tf.publish(m.clone());
+            if tf.get_subscription_count(&node) > 0 {
+                let _ = tf.publish(m.clone());
+            }
         }
         if let Some(m) = &out.markers {
             let _ = markers.publish(m.clone());
@@ -294,7 +303,9 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
                         let (resp, out) = core.reassemble(&req, now(&node));
                         warn_if_refused(&resp);
                         publish(&out);
-                        let _ = result.publish(resp);
+                        if result.get_subscription_count(&node) > 0 {
+                            let _ = result.publish(resp);
+                        }
                     }
                     Err(e) => log::warn!("design_change: bad message: {e:?}"),
                 },
@@ -314,8 +325,12 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
             if rate > 0.0 && last_periodic.elapsed().as_secs_f64() >= 1.0 / rate {
                 last_periodic = Instant::now();
                 let stamp = now(&node);
-                let _ = joint_states.publish(core.joint_state(stamp));
-                let _ = tf.publish(core.tf(stamp));
+                if joint_states.get_subscription_count(&node) > 0 {
+                    let _ = joint_states.publish(core.joint_state(stamp));
+                }
+                if tf.get_subscription_count(&node) > 0 {
+                    let _ = tf.publish(core.tf(stamp));
+                }
             }
         }
     });
