@@ -14,9 +14,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPo
 from reassembly_interfaces.msg import DesignChange
 
 RESULTS = []
+# Every check defined, so that one defined but left out of a suite's run list fails the suite
+# instead of passing unseen.
+DEFINED = []
 
 
 def check(name):
+    DEFINED.append(name)
+
     def wrap(fn):
         def run(*a, **k):
             t0 = time.time()
@@ -109,6 +114,11 @@ def joint_dict(js):
 
 
 def summary():
+    ran = {n for n, _ in RESULTS}
+    for name in DEFINED:
+        if name not in ran:
+            RESULTS.append((name, RuntimeError("defined but not run")))
+            print(f"FAILED {name}: defined but not run", flush=True)
     failed = sum(1 for _, e in RESULTS if e is not None)
     passed = len(RESULTS) - failed
     print(f"{passed} passed, {failed} failed")
