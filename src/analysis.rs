@@ -192,9 +192,49 @@ pub fn branch_note(model: &Mechanism, reference: &[Branch], changed: &[bool]) ->
     (!loops.is_empty()).then(|| format!("the loop(s) closed by {} are in another assembly mode", loops.join(", ")))
 }
 
+/// The joint-coordinate branch signature of `design` (the reference the CLI and the node compare
+/// results with), for mechanisms small enough for the dense analysis: `None` above
+/// [`crate::report::MOBILITY_MAX_UNKNOWNS`] coordinates.
+pub fn coordinate_branch(model: &Mechanism, ws: &mut Workspace, design: &Design, rank_tolerance: f64) -> Option<Vec<Branch>> {
+    (model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS).then(|| {
+        let q = params::group(model, "q").unwrap_or_default();
+        branch_signature(model, ws, design, &q, rank_tolerance)
+    })
+}
+
+/// Whether `design` left the [`coordinate_branch`] `reference`, and the [`branch_note`] saying
+/// which loops did.
+pub fn left_branch(model: &Mechanism, ws: &mut Workspace, design: &Design, reference: &[Branch]) -> (bool, Option<String>) {
+    let q = params::group(model, "q").unwrap_or_default();
+    let changed = branch_changed(model, ws, design, &q, reference);
+    (changed.iter().any(|c| *c), branch_note(model, reference, &changed))
+}
+
 /// The smallest change of the design parameters `free` (usually the attachment vectors) that
 /// makes `closest` assemble: the minimum-norm Newton iteration on them alone, from the closest
 /// configuration a failed solve returned. The outcome's design is the suggested design.
 pub fn nearest_feasible(model: &Mechanism, ws: &mut Workspace, closest: &Design, free: &[Param], opts: &crate::SolveOptions) -> crate::Outcome {
     crate::solver::solve(model, ws, closest, &[], free, opts)
+}
+
+/// [`nearest_feasible`] over the attachment vectors a request did not set (`held` are the
+/// parameters it set), with the vectors it moved and their suggested values: what the CLI and
+/// the node tell the designer to change.
+pub fn nearest_feasible_attachments(
+    model: &Mechanism,
+    ws: &mut Workspace,
+    closest: &Design,
+    held: &[Param],
+    opts: &crate::SolveOptions,
+) -> crate::Result<(crate::Outcome, Vec<(Param, nalgebra::Vector3<f64>)>)> {
+    let free = params::free_params(model, &["s".to_string()], held)?;
+    let nf = nearest_feasible(model, ws, closest, &free, opts);
+    let moved = free
+        .iter()
+        .filter_map(|p| match (params::get(model, closest, *p), params::get(model, &nf.design, *p)) {
+            (params::Value::Vector(a), params::Value::Vector(b)) if (b - a).norm() > 1e-12 => Some((*p, b)),
+            _ => None,
+        })
+        .collect();
+    Ok((nf, moved))
 }

@@ -231,9 +231,8 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         Some(d) => solver::solve(&model, &mut ws, d, &[], &[], &opts),
         None => solver::assemble(&model, &mut ws, &opts),
     };
-    let small = model.nq <= report::MOBILITY_MAX_UNKNOWNS;
     let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
-    let branch = small.then(|| reassembly::analysis::branch_signature(&model, &mut ws, &initial.design, &q_group, opts.rank_tolerance));
+    let branch = reassembly::analysis::coordinate_branch(&model, &mut ws, &initial.design, opts.rank_tolerance);
     let result = if initial.report.converged {
         solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts)
     } else {
@@ -253,21 +252,19 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| e.to_string())?,
     };
-    let branch_changed = match (&branch, result.report.converged) {
-        (Some(b), true) => Some(reassembly::analysis::branch_changed(&model, &mut ws, &result.design, &q_group, b)),
+    let left = match (&branch, result.report.converged) {
+        (Some(b), true) => Some(reassembly::analysis::left_branch(&model, &mut ws, &result.design, b)),
         _ => None,
     };
-    let branch_note = match (&branch, &branch_changed) {
-        (Some(b), Some(changed)) => reassembly::analysis::branch_note(&model, b, changed).map(|note| {
-            let why = if opts.continuation {
-                "the continuation found none (it passed a singular configuration)"
-            } else {
-                "the plain Newton iteration jumped; try without --no-continuation"
-            };
-            format!("no assembly on the original branch: {note}; {why}")
-        }),
-        _ => None,
-    };
+    let branch_changed = left.as_ref().map(|(changed, _)| *changed);
+    let branch_note = left.and_then(|(_, note)| note).map(|note| {
+        let why = if opts.continuation {
+            "the continuation found none (it passed a singular configuration)"
+        } else {
+            "the plain Newton iteration jumped; try without --no-continuation"
+        };
+        format!("no assembly on the original branch: {note}; {why}")
+    });
     if let Some(note) = &branch_note {
         log::warn!("{note}");
     }
@@ -280,8 +277,8 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
             out[section]["mobility"] = report::mobility_json(&model, &mut ws, design, opts.rank_tolerance);
         }
-        if let Some(changed) = &branch_changed {
-            out["result"]["branch_changed"] = serde_json::json!(changed.iter().any(|c| *c));
+        if let Some(changed) = branch_changed {
+            out["result"]["branch_changed"] = serde_json::json!(changed);
             if let Some(note) = &branch_note {
                 out["result"]["branch_note"] = serde_json::json!(note);
             }
@@ -290,19 +287,10 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             // What to change so that it assembles: the smallest move of the attachment vectors
             // (those the request did not set) from the closest configuration.
             let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
-            let s_free = reassembly::params::free_params(&model, &["s".to_string()], &held).map_err(|e| e.to_string())?;
-            let nf = reassembly::analysis::nearest_feasible(&model, &mut ws, &result.design, &s_free, &opts);
-            let mut changes = serde_json::Map::new();
-            for p in &s_free {
-                let (reassembly::params::Value::Vector(a), reassembly::params::Value::Vector(b)) =
-                    (reassembly::params::get(&model, &result.design, *p), reassembly::params::get(&model, &nf.design, *p))
-                else {
-                    continue;
-                };
-                if (b - a).norm() > 1e-12 {
-                    changes.insert(p.display(&model).to_string(), serde_json::json!(b.as_slice()));
-                }
-            }
+            let (nf, moved) = reassembly::analysis::nearest_feasible_attachments(&model, &mut ws, &result.design, &held, &opts)
+                .map_err(|e| e.to_string())?;
+            let changes: serde_json::Map<String, serde_json::Value> =
+                moved.iter().map(|(p, v)| (p.display(&model).to_string(), serde_json::json!(v.as_slice()))).collect();
             out["result"]["nearest_feasible"] = serde_json::json!({
                 "free": "s",
                 "converged": nf.report.converged,

@@ -196,10 +196,7 @@ impl NodeCore {
                 (a.design.clone(), a.report.residual_norm)
             }
         };
-        let branch = (model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS).then(|| {
-            let q = crate::params::group(&model, "q").unwrap_or_default();
-            crate::analysis::branch_signature(&model, &mut ws, &a.design, &q, opts.rank_tolerance)
-        });
+        let branch = crate::analysis::coordinate_branch(&model, &mut ws, &a.design, opts.rank_tolerance);
         Ok(NodeCore {
             branch,
             assembled_residual: a.report.residual_norm,
@@ -239,16 +236,14 @@ impl NodeCore {
         };
         let (request, opts) = parsed;
         // The branch the held design is on, to tell whether the change left it.
-        let small = self.model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS;
-        let q = crate::params::group(&self.model, "q").unwrap_or_default();
-        let before = small.then(|| crate::analysis::branch_signature(&self.model, &mut self.ws, &self.design, &q, opts.rank_tolerance));
+        let before = crate::analysis::coordinate_branch(&self.model, &mut self.ws, &self.design, opts.rank_tolerance);
         let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
         let r = &o.report;
         let (mut branch_changed, mut branch_note) = (false, String::new());
         if let (Some(b), true) = (&before, r.converged) {
-            let changed = crate::analysis::branch_changed(&self.model, &mut self.ws, &o.design, &q, b);
-            branch_changed = changed.iter().any(|c| *c);
-            if let Some(n) = crate::analysis::branch_note(&self.model, b, &changed) {
+            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws, &o.design, b);
+            branch_changed = changed;
+            if let Some(n) = note {
                 branch_note = format!("no assembly on the original branch: {n} than the held design");
             }
         }
@@ -304,20 +299,13 @@ impl NodeCore {
     /// mechanism assemble from `closest`, as design changes (empty if none was found).
     fn nearest_feasible(&mut self, request: &Request, closest: &Design, opts: &SolveOptions) -> Vec<DesignChange> {
         let held: Vec<crate::params::Param> = request.changes.iter().map(|c| c.param).collect();
-        let Ok(s_free) = crate::params::free_params(&self.model, &["s".to_string()], &held) else { return Vec::new() };
-        let nf = crate::analysis::nearest_feasible(&self.model, &mut self.ws, closest, &s_free, opts);
-        if !nf.report.converged {
-            return Vec::new();
+        match crate::analysis::nearest_feasible_attachments(&self.model, &mut self.ws, closest, &held, opts) {
+            Ok((nf, moved)) if nf.report.converged => moved
+                .iter()
+                .map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.iter().copied().collect() })
+                .collect(),
+            _ => Vec::new(),
         }
-        s_free
-            .iter()
-            .filter_map(|p| match (crate::params::get(&self.model, closest, *p), crate::params::get(&self.model, &nf.design, *p)) {
-                (crate::params::Value::Vector(a), crate::params::Value::Vector(b)) if (b - a).norm() > 1e-12 => {
-                    Some(DesignChange { parameter: p.display(&self.model).to_string(), value: b.iter().copied().collect() })
-                }
-                _ => None,
-            })
-            .collect()
     }
 
     /// The answer to an invalid request: the held design, unchanged.
@@ -423,12 +411,9 @@ impl NodeCore {
             .collect();
         let (mut branch_changed, mut branch_note) = (false, String::new());
         if let Some(b) = &self.branch {
-            let q = crate::params::group(&self.model, "q").unwrap_or_default();
-            let changed = crate::analysis::branch_changed(&self.model, &mut self.ws, &self.design, &q, b);
-            branch_changed = changed.iter().any(|c| *c);
-            branch_note = crate::analysis::branch_note(&self.model, b, &changed)
-                .map(|n| format!("{n} than at start-up"))
-                .unwrap_or_default();
+            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws, &self.design, b);
+            branch_changed = changed;
+            branch_note = note.map(|n| format!("{n} than at start-up")).unwrap_or_default();
         }
         AnalyzeResponse {
             branch_changed,
