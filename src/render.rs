@@ -23,6 +23,15 @@ pub struct Layer {
     pub joints: Vec<(String, Vector3<f64>, Vector3<f64>)>,
 }
 
+impl Layer {
+    /// The corners of the box around every joint point (both ends), `None` without joints.
+    pub fn bounds(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let mut points = self.joints.iter().flat_map(|(_, a, b)| [a, b]);
+        let first = *points.next()?;
+        Some(points.fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
+    }
+}
+
 /// The views: name and the two global axes shown (horizontal, vertical).
 pub const VIEWS: [(&str, usize, usize); 3] = [("front", 0, 2), ("side", 1, 2), ("top", 0, 1)];
 const AXES: [&str; 3] = ["x", "y", "z"];
@@ -58,15 +67,13 @@ pub struct Projection {
 
 impl Projection {
     pub fn fit(layers: &[Layer]) -> Projection {
-        let mut lo = Vector3::repeat(f64::INFINITY);
-        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-        for p in layers.iter().flat_map(|l| l.joints.iter().flat_map(|(_, a, b)| [a, b])) {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
-        }
-        if !lo.x.is_finite() {
+        let Some((lo, hi)) = layers
+            .iter()
+            .filter_map(Layer::bounds)
+            .reduce(|(lo, hi), (l, h)| (lo.inf(&l), hi.sup(&h)))
+        else {
             return Projection { scale: 1.0, mid: Vector3::zeros() };
-        }
+        };
         let extent = (hi - lo).max().max(1e-9);
         Projection { scale: (PANEL - 2.0 * MARGIN) / extent, mid: (lo + hi) / 2.0 }
     }

@@ -468,13 +468,8 @@ impl NodeCore {
     pub fn markers(&mut self, stamp: Time) -> MarkerArray {
         let layer = crate::render::layer(&self.model, &mut self.ws, &self.design, "");
         let point = |p: &nalgebra::Vector3<f64>| Point { x: p.x, y: p.y, z: p.z };
-        let mut lo = nalgebra::Vector3::repeat(f64::INFINITY);
-        let mut hi = nalgebra::Vector3::repeat(f64::NEG_INFINITY);
-        for (_, p, _) in &layer.joints {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
-        }
-        let extent = if lo.x.is_finite() { (hi - lo).max() } else { 0.0 };
+        // The held design is assembled: both ends of every joint coincide.
+        let extent = layer.bounds().map_or(0.0, |(lo, hi)| (hi - lo).max());
         let extent = if extent > 0.0 { extent } else { 1.0 };
         let header = Header { stamp, frame_id: self.frame(self.model.ground) };
         let identity = Pose { position: Point::default(), orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 } };
