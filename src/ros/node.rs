@@ -7,6 +7,7 @@
 //! the Spinner, only check and copy values (the solver runs on the main loop, never in the
 //! Spinner); ROS_DOMAIN_ID is read here (Context::new() ignores it).
 
+use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -15,7 +16,7 @@ use futures::{FutureExt, StreamExt};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, ContextOptions, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    QosProfile, ServiceMapping, ServiceTypeName,
+    Publisher, QosProfile, ServiceMapping, ServiceTypeName,
 };
 
 use super::args::RosArgs;
@@ -67,6 +68,14 @@ fn reliable(depth: usize, durability: Durability) -> QosProfile {
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(durability)
         .history(History::KeepLast { depth })
+}
+
+/// Whether anyone subscribes to `publisher` now. `seen` says whether it has ever had a
+/// subscriber: before its first match ros2-client 0.12 does not know the publisher in its match
+/// table and logs an error on every `get_subscription_count` (returning 0), so it is asked only
+/// after `Publisher::wait_for_subscription` has resolved once (the table entry then stays).
+fn subscribed<M: Message>(publisher: &Publisher<M>, node: &Node, seen: &Cell<bool>) -> bool {
+    seen.get() && publisher.get_subscription_count(node) > 0
 }
 
 fn domain_id() -> Result<u16, String> {
@@ -208,6 +217,8 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
     // nobody costs memory (README, Performance). So the volatile topics are written only while
     // someone subscribes (a volatile subscriber gets nothing older anyway). The latched ones are
     // always written: a late subscriber must get the latest, not an older one from the history.
+    let seen = [Cell::new(false), Cell::new(false), Cell::new(false)];
+    let [joint_states_seen, tf_seen, result_seen] = &seen;
     let publish = |out: &Outputs| {
         if let Some(m) = &out.design {
             if let Err(e) = design.publish(m.clone()) {
@@ -215,12 +226,12 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
             }
         }
         if let Some(m) = &out.joint_state {
-            if joint_states.get_subscription_count(&node) > 0 {
+            if subscribed(&joint_states, &node, joint_states_seen) {
                 let _ = joint_states.publish(m.clone());
             }
         }
         if let Some(m) = &out.tf {
-            if tf.get_subscription_count(&node) > 0 {
+            if subscribed(&tf, &node, tf_seen) {
                 let _ = tf.publish(m.clone());
             }
         }
@@ -249,7 +260,20 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         let mut change_messages = Box::pin(changes.async_stream());
         let mut drive_messages = Box::pin(drive.async_stream());
         let mut last_periodic = Instant::now();
+        // Marks each gated topic at its first subscriber (see `subscribed`). It is a select
+        // branch, so that it drains its graph events as they come (ros2-client's event channels
+        // hold 8), and it is also polled before each event is handled, so that a match and a
+        // request arriving together are taken in that order.
+        let first_matches = async {
+            futures::join!(
+                async { joint_states.wait_for_subscription(&node).await; joint_states_seen.set(true) },
+                async { tf.wait_for_subscription(&node).await; tf_seen.set(true) },
+                async { result.wait_for_subscription(&node).await; result_seen.set(true) },
+            )
+        };
+        let mut first_matches = Box::pin(first_matches.fuse());
         loop {
+            let _ = (&mut first_matches).now_or_never();
             if stop.load(Ordering::Relaxed) {
                 break;
             }
@@ -303,7 +327,7 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
                         let (resp, out) = core.reassemble(&req, now(&node));
                         warn_if_refused(&resp);
                         publish(&out);
-                        if result.get_subscription_count(&node) > 0 {
+                        if subscribed(&result, &node, result_seen) {
                             let _ = result.publish(resp);
                         }
                     }
@@ -319,16 +343,17 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
                     }
                     Err(e) => log::warn!("drive: bad message: {e:?}"),
                 },
+                _ = first_matches => {}
                 _ = tick => {}
             }
             let rate = core.settings.publish_rate;
             if rate > 0.0 && last_periodic.elapsed().as_secs_f64() >= 1.0 / rate {
                 last_periodic = Instant::now();
                 let stamp = now(&node);
-                if joint_states.get_subscription_count(&node) > 0 {
+                if subscribed(&joint_states, &node, joint_states_seen) {
                     let _ = joint_states.publish(core.joint_state(stamp));
                 }
-                if tf.get_subscription_count(&node) > 0 {
+                if subscribed(&tf, &node, tf_seen) {
                     let _ = tf.publish(core.tf(stamp));
                 }
             }
