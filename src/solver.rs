@@ -10,7 +10,7 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::{Cholesky, DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 use crate::kinematics::{jacobian_into, residual, Workspace};
 use crate::model::{Design, Mechanism};
@@ -184,16 +184,13 @@ pub fn solve_in_place(
             sc.path.push(Leg { param: c.param, from: params::snapshot(model, design, c.param), change: i });
         }
     }
-    residual(model, design, ws);
-    sc.phi0.copy_from(&ws.residual);
-    let homotopy = sc.phi0.norm() > opts.tolerance;
     let mut s = Solver {
         model,
         ws,
         changes,
         opts,
         sc,
-        homotopy,
+        homotopy: None,
         iterations: 0,
         started: opts.timeout.map(|_| Instant::now()),
         timed_out: false,
@@ -282,8 +279,10 @@ struct Solver<'a> {
     changes: &'a [Change],
     opts: &'a SolveOptions,
     sc: Scratch,
-    /// Whether the start's residual is subtracted (`Phi_0` of the homotopy is not zero).
-    homotopy: bool,
+    /// Whether the start's residual is subtracted (`Phi_0` of the homotopy is not zero); `None`
+    /// until a stage short of the new design needs it (the first stage goes all the way, where
+    /// `Phi_0` drops out, so a change reached at once never evaluates the start).
+    homotopy: Option<bool>,
     iterations: usize,
     started: Option<Instant>,
     timed_out: bool,
@@ -311,6 +310,12 @@ impl Solver<'_> {
         let mut result = None;
         while t < 1.0 {
             let target = if self.opts.continuation { (t + dt).min(1.0) } else { 1.0 };
+            if target < 1.0 && self.homotopy.is_none() {
+                // Only failed stages came before (they all aim at t = 1), so `x` is the start.
+                residual(self.model, x, self.ws);
+                self.sc.phi0.copy_from(&self.ws.residual);
+                self.homotopy = Some(self.sc.phi0.norm() > self.opts.tolerance);
+            }
             trial.clone_from(x);
             self.move_design(&mut trial, target);
             match self.corrector(&mut trial, target) {
@@ -394,7 +399,7 @@ impl Solver<'_> {
     /// `H(x, t)` into `ws.residual`; returns its norm.
     fn homotopy_residual(&mut self, x: &Design, t: f64) -> f64 {
         residual(self.model, x, self.ws);
-        if self.homotopy {
+        if self.homotopy == Some(true) && t < 1.0 {
             self.ws.residual.axpy(-(1.0 - t), &self.sc.phi0, 1.0);
         }
         self.ws.residual.norm()
@@ -558,7 +563,17 @@ impl Block {
         }
         let step = match method {
             Method::MinimumNorm(tol) => {
-                if self.cholesky_step() {
+                let (jt, r, step) = (self.jt.as_slice(), self.r.as_slice(), self.step.as_mut_slice());
+                let done = match self.rows {
+                    1 => small_cholesky_step::<1>(jt, r, step),
+                    2 => small_cholesky_step::<2>(jt, r, step),
+                    3 => small_cholesky_step::<3>(jt, r, step),
+                    4 => small_cholesky_step::<4>(jt, r, step),
+                    5 => small_cholesky_step::<5>(jt, r, step),
+                    6 => small_cholesky_step::<6>(jt, r, step),
+                    _ => self.cholesky_step(),
+                };
+                if done {
                     return;
                 }
                 min_norm_step(&self.jt.transpose(), &self.r, tol)
@@ -568,39 +583,120 @@ impl Block {
         self.step.copy_from(&step);
     }
 
-    /// The minimum-norm step `-J^T (J J^T)^-1 r` through nalgebra's Cholesky factor of `J J^T`,
-    /// when the block is well enough conditioned (see [`CHOLESKY_CONDITION`]). Allocates nothing
-    /// when it succeeds (the factor is made in `jjt`'s memory and given back); a failed
-    /// factorisation loses that memory, but it leads to the SVD, which allocates anyway.
-    /// (A hand-written factorisation on slices was tried: no difference beyond the noise.)
+    /// The minimum-norm step `-J^T (J J^T)^-1 r` through the Cholesky factor `L L^T = J J^T`,
+    /// when the block is well enough conditioned (see [`CHOLESKY_CONDITION`]); allocates
+    /// nothing. Written out on the blocks' own column-major memory rather than with nalgebra's
+    /// `Cholesky`: that one takes the matrix by value and its generic dynamic-size loops cost
+    /// about six times the instructions of the factorisation itself on a four-bar's 3 x 3
+    /// (callgrind; README, Performance).
     fn cholesky_step(&mut self) -> bool {
-        self.jt.tr_mul_to(&self.jt, &mut self.jjt);
-        let trace = self.jjt.trace();
-        let a = std::mem::replace(&mut self.jjt, DMatrix::zeros(0, 0));
-        let Some(chol) = Cholesky::new(a) else {
-            self.jjt = DMatrix::zeros(self.rows, self.rows);
-            return false;
-        };
+        let (n, m) = (self.cols.len(), self.rows);
+        let jt = self.jt.as_slice();
+        let l = self.jjt.as_mut_slice();
+        let (y, z) = (self.y.as_mut_slice(), self.z.as_mut_slice());
+        // Rows a, b of J are columns a, b of J^T: A[a][b] = J_a . J_b, lower triangle.
+        let row = |a: usize| &jt[a * n..(a + 1) * n];
+        let mut trace = 0.0;
+        for b in 0..m {
+            for a in b..m {
+                l[a + b * m] = dot(row(a), row(b));
+            }
+            trace += l[b + b * m];
+        }
+        // L in place of A's lower triangle, column by column.
+        for b in 0..m {
+            let mut d = l[b + b * m];
+            for k in 0..b {
+                d -= l[b + k * m] * l[b + k * m];
+            }
+            if !(d > 0.0) {
+                return false;
+            }
+            let d = d.sqrt();
+            l[b + b * m] = d;
+            for a in b + 1..m {
+                let mut v = l[a + b * m];
+                for k in 0..b {
+                    v -= l[a + k * m] * l[b + k * m];
+                }
+                l[a + b * m] = v / d;
+            }
+        }
         // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
         let mut inverse_trace = 0.0;
-        for i in 0..self.rows {
-            self.z.fill(0.0);
-            self.z[i] = 1.0;
-            if !chol.l_dirty().solve_lower_triangular_mut(&mut self.z) {
-                inverse_trace = f64::INFINITY;
-                break;
+        for i in 0..m {
+            z.fill(0.0);
+            z[i] = 1.0;
+            forward_substitute(l, m, z, i);
+            inverse_trace += z[i..].iter().map(|v| v * v).sum::<f64>();
+        }
+        if !(trace * inverse_trace < CHOLESKY_CONDITION) {
+            return false;
+        }
+        // y = -(L L^T)^-1 r, then the step J^T y.
+        for (yi, ri) in y.iter_mut().zip(self.r.iter()) {
+            *yi = -ri;
+        }
+        forward_substitute(l, m, y, 0);
+        for b in (0..m).rev() {
+            let mut v = y[b];
+            for a in b + 1..m {
+                v -= l[a + b * m] * y[a];
             }
-            inverse_trace += self.z.norm_squared();
+            y[b] = v / l[b + b * m];
         }
-        let ok = trace * inverse_trace < CHOLESKY_CONDITION;
-        if ok {
-            self.y.copy_from(&self.r);
-            self.y.neg_mut();
-            chol.solve_mut(&mut self.y);
-            self.jt.mul_to(&self.y, &mut self.step);
+        let step = self.step.as_mut_slice();
+        step.fill(0.0);
+        for (a, &ya) in y.iter().enumerate() {
+            for (s, &j) in step.iter_mut().zip(row(a)) {
+                *s += j * ya;
+            }
         }
-        self.jjt = chol.unpack();
-        ok
+        true
+    }
+}
+
+/// [`Block::cholesky_step`] for a block of `M` equations (one cut joint has at most six), on
+/// the stack with nalgebra's fixed-size types, whose loops the compiler unrolls: `jt` is `J^T`
+/// (column-major, `M` columns), `r` the residual, `step` gets the step.
+fn small_cholesky_step<const M: usize>(jt: &[f64], r: &[f64], step: &mut [f64]) -> bool {
+    let n = step.len();
+    let mut a = SMatrix::<f64, M, M>::zeros();
+    // A = sum over the unknowns c of J[:, c] J[:, c]^T.
+    for c in 0..n {
+        let v = SVector::<f64, M>::from_fn(|e, _| jt[c + e * n]);
+        a.syger(1.0, &v, &v, 1.0);
+    }
+    a.fill_upper_triangle_with_lower_triangle();
+    let trace = a.trace();
+    let Some(chol) = a.cholesky() else { return false };
+    let l_inv = match chol.l().try_inverse() {
+        Some(m) => m,
+        None => return false,
+    };
+    if !(trace * l_inv.norm_squared() < CHOLESKY_CONDITION) {
+        return false;
+    }
+    let y = -chol.solve(&SVector::<f64, M>::from_column_slice(r));
+    for (c, s) in step.iter_mut().enumerate() {
+        *s = (0..M).map(|e| jt[c + e * n] * y[e]).sum();
+    }
+    true
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Solves `L x = b` in place (`b` into `x`) for the lower-triangular `L` in the first `m` x `m`
+/// of column-major `l`, given that `b` is zero above row `from`.
+fn forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: usize) {
+    for b in from..m {
+        let v = x[b] / l[b + b * m];
+        x[b] = v;
+        for a in b + 1..m {
+            x[a] -= l[a + b * m] * v;
+        }
     }
 }
 
