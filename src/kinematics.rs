@@ -69,51 +69,67 @@ impl Workspace {
 /// attachment vectors, common in mechanism files, are skipped: the results are the same to the
 /// last bit (a product with the identity is exact), and a residual costs less.
 pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
-    ws.body_rot[model.ground] = Matrix3::identity();
-    ws.body_pos[model.ground] = Vector3::zeros();
+    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, q_sin_cos, .. } = ws;
+    body_rot[model.ground] = Matrix3::identity();
+    body_pos[model.ground] = Vector3::zeros();
     for &k in &model.tree {
         let j = &model.joints[k];
         let p = &design.joints[k];
-        let q = model.q_of(design, k);
-        let sc = &mut ws.q_sin_cos[j.q_offset..j.q_offset + q.len()];
+        let n = j.kind.nq();
+        let q = &design.q[j.q_offset..j.q_offset + n];
+        let sc = &mut q_sin_cos[j.q_offset..j.q_offset + n];
         j.kind.sin_cos(q, sc);
         let (o, f) = if j.parent == model.ground {
             (p.s_parent, p.frame_parent)
         } else {
-            let (ai, ri) = (&ws.body_rot[j.parent], &ws.body_pos[j.parent]);
+            let (ai, ri) = (&body_rot[j.parent], &body_pos[j.parent]);
             (ri + ai * p.s_parent, ai * p.frame_parent)
         };
         // A_j C_ji = A_i C_ij A''(q)
         let (fa, fd) = j.kind.pose_in(&f, q, sc);
-        let aj = times_transpose(&fa, &p.frame_child);
         let point = o + fd;
-        ws.body_rot[j.child] = aj;
-        ws.body_pos[j.child] = if p.s_child == Vector3::zeros() { point } else { point - aj * p.s_child };
-        ws.origin_parent[k] = o;
-        ws.frame_parent[k] = f;
-        ws.origin_child[k] = point;
-        ws.frame_child[k] = fa;
+        let aj = times_transpose(&fa, &p.frame_child);
+        body_pos[j.child] = if is_zero(&p.s_child) { point } else { point - aj * p.s_child };
+        body_rot[j.child] = aj;
+        origin_parent[k] = o;
+        frame_parent[k] = f;
+        origin_child[k] = point;
+        frame_child[k] = fa;
     }
     for c in &model.cuts {
         let k = c.joint;
         let j = &model.joints[k];
         let p = &design.joints[k];
-        let (aa, ab) = (ws.body_rot[j.parent], ws.body_rot[j.child]);
-        ws.origin_parent[k] = ws.body_pos[j.parent] + aa * p.s_parent;
-        ws.frame_parent[k] = times(&aa, &p.frame_parent);
-        ws.origin_child[k] = ws.body_pos[j.child] + ab * p.s_child;
-        ws.frame_child[k] = times(&ab, &p.frame_child);
+        let (aa, ab) = (&body_rot[j.parent], &body_rot[j.child]);
+        origin_parent[k] = body_pos[j.parent] + aa * p.s_parent;
+        frame_parent[k] = times(aa, &p.frame_parent);
+        origin_child[k] = body_pos[j.child] + ab * p.s_child;
+        frame_child[k] = times(ab, &p.frame_child);
     }
 }
 
+/// Whether `m` is the identity (a comparison of the nine entries as one array, which the
+/// compiler unrolls; nalgebra's `==` goes through iterators).
+#[inline]
+fn is_identity(m: &Matrix3<f64>) -> bool {
+    m.data.0 == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+}
+
+#[inline]
+fn is_zero(v: &Vector3<f64>) -> bool {
+    v.data.0 == [[0.0; 3]]
+}
+
 /// `a b`, without the product when `b` is the identity.
+#[inline]
 fn times(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
-    if *b == Matrix3::identity() { *a } else { a * b }
+    if is_identity(b) { *a } else { a * b }
 }
 
 /// `a b^T`, without the product when `b` is the identity.
+#[inline]
 fn times_transpose(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
-    if *b == Matrix3::identity() { *a } else { a * b.transpose() }
+    if is_identity(b) { *a } else { a * b.transpose() }
 }
 
 fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
@@ -123,24 +139,28 @@ fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
 /// The value of one cut equation from the geometry in the workspace. Point equations are
 /// resolved in the frame of the loop's junction body (rotation `junction`), which a motion common
 /// to both chains does not change.
-fn equation_value(eq: Equation, ws: &Workspace, k: usize, junction: &Matrix3<f64>) -> f64 {
-    let d = ws.origin_child[k] - ws.origin_parent[k];
+fn equation_value(eq: Equation, ws: &Workspace, k: usize, d: &Vector3<f64>, junction: &Matrix3<f64>) -> f64 {
     match eq {
-        Equation::Point(i) => junction.column(i).dot(&d),
-        Equation::AxisPoint(a) => axis(&ws.frame_parent[k], a).dot(&d),
-        Equation::Dot(a, b) => axis(&ws.frame_parent[k], a).dot(&axis(&ws.frame_child[k], b)),
+        Equation::Point(i) => junction.column(i).dot(d),
+        Equation::AxisPoint(a) => ws.frame_parent[k].column(a as usize).dot(d),
+        Equation::Dot(a, b) => ws.frame_parent[k].column(a as usize).dot(&ws.frame_child[k].column(b as usize)),
     }
 }
 
 /// Forward kinematics and the residual `Phi` of every cut equation, into `ws.residual`.
 pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     forward(model, design, ws);
+    let mut out = std::mem::replace(&mut ws.residual, DVector::zeros(0));
     for c in &model.cuts {
-        let junction = ws.body_rot[c.junction];
-        for (e, eq) in c.equations.iter().enumerate() {
-            ws.residual[c.row + e] = equation_value(*eq, ws, c.joint, &junction);
+        let k = c.joint;
+        let d = ws.origin_child[k] - ws.origin_parent[k];
+        let junction = &ws.body_rot[c.junction];
+        let rows = &mut out.as_mut_slice()[c.row..c.row + c.equations.len()];
+        for (v, eq) in rows.iter_mut().zip(c.equations) {
+            *v = equation_value(*eq, ws, k, &d, junction);
         }
     }
+    ws.residual = out;
 }
 
 /// A first-order variation of the geometry of one cut joint: how its two points move and how its

@@ -73,6 +73,7 @@ impl JointKind {
     }
 
     /// Number of relative coordinates when the joint is in the tree.
+    #[inline]
     pub fn nq(self) -> usize {
         match self {
             JointKind::Fixed => 0,
@@ -83,6 +84,7 @@ impl JointKind {
     }
 
     /// Whether coordinate `k` is an angle (radians) rather than a length.
+    #[inline]
     pub fn is_angle(self, k: usize) -> bool {
         !matches!((self, k), (JointKind::Prismatic, 0) | (JointKind::Cylindrical, 1))
     }
@@ -116,6 +118,7 @@ impl JointKind {
     /// `(F A''(q), F d''(q))` for a frame `F`: the relative pose seen from `F`, computed by
     /// turning `F`'s columns (cheaper than building `A''` and multiplying). `sc[k]` is
     /// `q[k].sin_cos()` for the angles among the coordinates.
+    #[inline]
     pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], sc: &[(f64, f64)]) -> (Matrix3<f64>, Vector3<f64>) {
         let mut m = *f;
         let mut d = Vector3::zeros();
@@ -147,14 +150,21 @@ impl JointKind {
     }
 
     /// The sines and cosines [`JointKind::pose_in`] and [`JointKind::motion`] take.
+    #[inline]
     pub fn sin_cos(self, q: &[f64], out: &mut [(f64, f64)]) {
-        for (k, (v, o)) in q.iter().zip(out.iter_mut()).enumerate() {
-            *o = if self.is_angle(k) { v.sin_cos() } else { (0.0, 1.0) };
+        match self {
+            JointKind::Fixed => {}
+            JointKind::Revolute => out[0] = q[0].sin_cos(),
+            JointKind::Prismatic => out[0] = (0.0, 1.0),
+            JointKind::Cylindrical => out[..2].copy_from_slice(&[q[0].sin_cos(), (0.0, 1.0)]),
+            JointKind::Universal => out[..2].copy_from_slice(&[q[0].sin_cos(), q[1].sin_cos()]),
+            JointKind::Spherical => out[..3].copy_from_slice(&[q[0].sin_cos(), q[1].sin_cos(), q[2].sin_cos()]),
         }
     }
 
     /// The motion of coordinate `k` at the coordinates whose [`JointKind::sin_cos`] is `sc`, in
     /// the parent-side joint frame (a column of `H_j` or `dd/dq` of Eqs. 27 and 35).
+    #[inline]
     pub fn motion(self, sc: &[(f64, f64)], k: usize) -> Motion {
         let z = Vector3::z();
         match (self, k) {
