@@ -18,7 +18,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use crate::model::{Axis, Design, Equation, Mechanism, Motion, Side};
+use crate::model::{Axis, Cut, Design, Equation, Mechanism, Motion, Side};
 use crate::params::{Field, Unknown};
 
 /// Scratch memory for one mechanism: poses, joint geometry, residual, Jacobian.
@@ -147,6 +147,9 @@ fn equation_value(eq: Equation, ws: &Workspace, k: usize, d: &Vector3<f64>, junc
     }
 }
 
+/// The equations of a cut spherical joint, taken in one product where they are evaluated.
+const SPHERICAL: &[Equation] = &[Equation::Point(0), Equation::Point(1), Equation::Point(2)];
+
 /// Forward kinematics and the residual `Phi` of every cut equation, into `ws.residual`.
 pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     forward(model, design, ws);
@@ -156,6 +159,10 @@ pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
         let d = ws.origin_child[k] - ws.origin_parent[k];
         let junction = &ws.body_rot[c.junction];
         let rows = &mut out.as_mut_slice()[c.row..c.row + c.equations.len()];
+        if c.equations == SPHERICAL {
+            rows.copy_from_slice(junction.tr_mul(&d).as_slice());
+            continue;
+        }
         for (v, eq) in rows.iter_mut().zip(c.equations) {
             *v = equation_value(*eq, ws, k, &d, junction);
         }
@@ -173,22 +180,36 @@ struct Variation {
     rot_child_frame: Vector3<f64>,
 }
 
-/// The linearised cut equation: the row of the Cartesian constraint Jacobian applied to a
-/// variation.
-fn equation_variation(eq: Equation, ws: &Workspace, k: usize, junction: &Matrix3<f64>, v: &Variation) -> f64 {
+/// The linearised equations of cut `c` (the rows of the Cartesian constraint Jacobian applied to
+/// a variation), given to `put(row offset, value)`.
+#[inline]
+fn cut_variation(c: &Cut, ws: &Workspace, v: &Variation, mut put: impl FnMut(usize, f64)) {
+    let k = c.joint;
     let dd = v.d_child_point - v.d_parent_point;
-    match eq {
-        Equation::Point(i) => junction.column(i).dot(&dd),
-        Equation::AxisPoint(a) => {
-            let u = axis(&ws.frame_parent[k], a);
-            let d = ws.origin_child[k] - ws.origin_parent[k];
-            v.rot_parent_frame.cross(&u).dot(&d) + u.dot(&dd)
+    let junction = &ws.body_rot[c.junction];
+    if c.equations == SPHERICAL {
+        // The common cut (the paper's): the three point equations at once.
+        let rows = junction.tr_mul(&dd);
+        for e in 0..3 {
+            put(e, rows[e]);
         }
-        Equation::Dot(a, b) => {
-            let u = axis(&ws.frame_parent[k], a);
-            let w = axis(&ws.frame_child[k], b);
-            v.rot_parent_frame.cross(&u).dot(&w) + u.dot(&v.rot_child_frame.cross(&w))
-        }
+        return;
+    }
+    for (e, eq) in c.equations.iter().enumerate() {
+        let value = match *eq {
+            Equation::Point(i) => junction.column(i).dot(&dd),
+            Equation::AxisPoint(a) => {
+                let u = axis(&ws.frame_parent[k], a);
+                let d = ws.origin_child[k] - ws.origin_parent[k];
+                v.rot_parent_frame.cross(&u).dot(&d) + u.dot(&dd)
+            }
+            Equation::Dot(a, b) => {
+                let u = axis(&ws.frame_parent[k], a);
+                let w = axis(&ws.frame_child[k], b);
+                v.rot_parent_frame.cross(&u).dot(&w) + u.dot(&v.rot_child_frame.cross(&w))
+            }
+        };
+        put(e, value);
     }
 }
 
@@ -228,7 +249,7 @@ pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
     } else {
         j.fill(0.0);
     }
-    jacobian_into(model, ws, unknowns, &|c| Some(model.cuts[c].row), &mut |r, c, v| j[(r, c)] = v);
+    jacobian_into(model, ws, unknowns, |c| Some(model.cuts[c].row), |r, c, v| j[(r, c)] = v);
     ws.jacobian = j;
 }
 
@@ -240,8 +261,8 @@ pub fn jacobian_into(
     model: &Mechanism,
     ws: &Workspace,
     unknowns: &[Unknown],
-    first_row: &dyn Fn(usize) -> Option<usize>,
-    put: &mut dyn FnMut(usize, usize, f64),
+    first_row: impl Fn(usize) -> Option<usize>,
+    mut put: impl FnMut(usize, usize, f64),
 ) {
     for (col, u) in unknowns.iter().enumerate() {
         let joint = &model.joints[u.joint];
@@ -260,10 +281,7 @@ pub fn jacobian_into(
                 Field::FrameChild => v.rot_child_frame = ab.column(l).into_owned(),
                 Field::Q => unreachable!("cut joints have no coordinates"),
             }
-            let junction = ws.body_rot[c.junction];
-            for (e, eq) in c.equations.iter().enumerate() {
-                put(row + e, col, equation_variation(*eq, ws, c.joint, &junction, &v));
-            }
+            cut_variation(c, ws, &v, |e, value| put(row + e, col, value));
             continue;
         }
         if model.effects[u.joint].is_empty() {
@@ -274,6 +292,18 @@ pub fn jacobian_into(
             let Some(row) = first_row(ci) else { continue };
             let c = &model.cuts[ci];
             let k = c.joint;
+            if c.equations == SPHERICAL {
+                // Only the cut point of `side` moves: `d = P_j - P_i` changes by +-(lin + ang x P).
+                let (point, sign) = match side {
+                    Side::Parent => (&ws.origin_parent[k], -1.0),
+                    Side::Child => (&ws.origin_child[k], 1.0),
+                };
+                let rows = ws.body_rot[c.junction].tr_mul(&(lin + ang.cross(point)));
+                for e in 0..3 {
+                    put(row + e, col, sign * rows[e]);
+                }
+                continue;
+            }
             let mut v = Variation::default();
             match side {
                 Side::Parent => {
@@ -285,10 +315,7 @@ pub fn jacobian_into(
                     v.rot_child_frame = ang;
                 }
             }
-            let junction = ws.body_rot[c.junction];
-            for (e, eq) in c.equations.iter().enumerate() {
-                put(row + e, col, equation_variation(*eq, ws, k, &junction, &v));
-            }
+            cut_variation(c, ws, &v, |e, value| put(row + e, col, value));
         }
     }
 }

@@ -801,7 +801,7 @@ impl Blocks {
             blk.jt.fill(0.0);
             let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
             let jt = &mut blk.jt;
-            jacobian_into(model, ws, &blk.unknowns, &first_row, &mut |r, c, v| jt[(c, r)] = v);
+            jacobian_into(model, ws, &blk.unknowns, first_row, |r, c, v| jt[(c, r)] = v);
             for &(c, row) in &blk.cuts {
                 let cut = &model.cuts[c];
                 blk.r.rows_mut(row, cut.equations.len()).copy_from(&ws.residual.rows(cut.row, cut.equations.len()));
