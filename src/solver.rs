@@ -207,6 +207,22 @@ pub fn solve_in_place(
     Summary { converged, iterations, residual_norm: ws.residual.norm(), stages, failure }
 }
 
+/// One Newton iteration of the `free` parameters at `design`, for a caller that runs its own
+/// loop (one step per control cycle, say): the residual there, the minimum-norm step (Eqs. 46-47,
+/// block by block, as [`solve`] takes it) and the step applied to `design`. Returns `||Phi||` at
+/// `design` before the step and the largest change of an unknown; no continuation, no
+/// convergence test. Allocates nothing once the workspace has solved or stepped for `free`
+/// (with the exceptions of [`solve_in_place`]).
+pub fn newton_step(model: &Mechanism, ws: &mut Workspace, design: &mut Design, free: &[Param], opts: &SolveOptions) -> (f64, f64) {
+    let mut sc = std::mem::take(&mut ws.solver);
+    sc.prepare(model, free);
+    residual(model, design, ws);
+    let norm = ws.residual.norm();
+    let largest = sc.step(model, ws, design, Method::MinimumNorm(opts.rank_tolerance));
+    ws.solver = sc;
+    (norm, largest)
+}
+
 /// A changed parameter the solve holds: it moves from `from` to the value of `changes[change]`.
 #[derive(Clone, Copy, Debug)]
 struct Leg {
@@ -253,6 +269,15 @@ impl Scratch {
         // A request sets each parameter once at most: five fields a joint.
         s.path.reserve(5 * model.joints.len());
         s
+    }
+
+    /// One step of the prepared free list from the residual in `ws`, applied to `x`. Returns
+    /// the largest change of an unknown.
+    fn step(&mut self, model: &Mechanism, ws: &Workspace, x: &mut Design, method: Method) -> f64 {
+        let Scratch { plan, dx, .. } = self;
+        plan.blocks.solve(model, ws, method, dx);
+        params::apply_step(model, x, &plan.unknowns, dx);
+        dx.iter().fold(0.0, |m, v| m.max(v.abs()))
     }
 
     fn prepare(&mut self, model: &Mechanism, free: &[Param]) {
@@ -417,10 +442,7 @@ impl Solver<'_> {
     /// One step from the residual in the workspace, applied to `x`: `dx = -J+ H` (or the damped
     /// step). Returns the largest change of an unknown.
     fn step(&mut self, x: &mut Design, method: Method) -> f64 {
-        let Scratch { plan, dx, .. } = &mut self.sc;
-        plan.blocks.solve(self.model, self.ws, method, dx);
-        params::apply_step(self.model, x, &plan.unknowns, dx);
-        dx.iter().fold(0.0, |m, v| m.max(v.abs()))
+        self.sc.step(self.model, self.ws, x, method)
     }
 
     /// Newton's iteration at stage `t`. Intermediate stages stop at a looser tolerance; the

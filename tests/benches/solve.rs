@@ -5,7 +5,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use reassembly::generate::{design_change, fourbars, Kind};
 use reassembly::params::Request;
-use reassembly::solver::{assemble, solve, solve_in_place, SolveOptions};
+use reassembly::solver::{assemble, newton_step, solve, solve_in_place, SolveOptions};
 use reassembly::{Mechanism, Workspace};
 
 fn request(m: &Mechanism, sets: &[(String, Vec<f64>)], free: &[&str]) -> Request {
@@ -41,12 +41,15 @@ fn paper(c: &mut Criterion) {
     let r = request(&m, &t2, &["q"]);
     // The same through `solve`, which also copies the design and writes the report's message.
     c.bench_function("table2/q with report", |b| b.iter(|| solve(&m, &mut ws, &start, &r.changes, &r.free, &opts)));
-    let one = SolveOptions { max_iterations: 1, continuation: false, ..opts.clone() };
-    let mut design = start.clone();
+    // One Newton iteration (`newton_step`: residual, Jacobian, step, applied) at the changed
+    // design, reset to it each time (the reset, a copy into the same memory, is included).
+    let mut moved = start.clone();
+    reassembly::params::set(&m, &mut moved, r.changes[0].param, &r.changes[0].value);
+    let mut design = moved.clone();
     c.bench_function("one_iteration/table2 q", |b| {
         b.iter(|| {
-            design.clone_from(&start);
-            solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &one)
+            design.clone_from(&moved);
+            newton_step(&m, &mut ws, &mut design, &r.free, &opts)
         })
     });
     // The two primitives of a Newton step.

@@ -7,7 +7,7 @@ use std::cell::Cell;
 
 use reassembly::generate::{design_change, fourbars, Kind};
 use reassembly::params::Request;
-use reassembly::solver::{assemble, solve, solve_in_place, SolveOptions};
+use reassembly::solver::{assemble, newton_step, solve, solve_in_place, SolveOptions};
 use reassembly::{Mechanism, Workspace};
 
 use super::common::fourbar;
@@ -110,4 +110,25 @@ fn a_chain_of_100_loops_allocates_nothing() {
     let (summary, n) = allocations(|| solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts));
     assert_eq!(n, 0);
     assert!(summary.converged, "{summary:?}");
+}
+
+/// A step taken by hand (`newton_step`) allocates nothing either, in a new workspace (free q)
+/// and, for another free list, after its first step.
+#[test]
+fn newton_steps_allocate_nothing() {
+    let m = fourbar();
+    let opts = SolveOptions::default();
+    let start = assemble(&m, &mut Workspace::new(&m), &opts).design;
+    for free in [&["q"][..], &["q", "s"]] {
+        let r = request(&m, &[("S23.s_parent", vec![0.0, -10.0, 0.0])], free);
+        let mut design = start.clone();
+        reassembly::params::set(&m, &mut design, r.changes[0].param, &r.changes[0].value);
+        let mut ws = Workspace::new(&m);
+        if free.len() > 1 {
+            newton_step(&m, &mut ws, &mut design.clone(), &r.free, &opts);
+        }
+        let ((norm, step), n) = allocations(|| newton_step(&m, &mut ws, &mut design, &r.free, &opts));
+        assert_eq!(n, 0, "{free:?}");
+        assert!(norm > 1.0 && step > 0.0, "{norm} {step}");
+    }
 }

@@ -1,7 +1,8 @@
 //! The paper's worked example: Table 2 values, Table 3 convergence, the impossible design.
 
 use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE3_MATRIX};
-use reassembly::solver::{assemble, SolveOptions};
+use reassembly::params::{self as params, Change};
+use reassembly::solver::{assemble, newton_step, SolveOptions};
 use reassembly::{Design, Workspace};
 
 use super::common::{fourbar, independent_violation};
@@ -45,6 +46,36 @@ fn table2_column4_q_only() {
     assert!((q[2] - 227.6).abs() < 1e-9, "q3 is idle and must not move");
     assert_eq!(s[3], [0.0, -10.0, 0.0]);
     assert!(independent_violation(&m, &o.design) < 1e-9);
+}
+
+/// `newton_step` driven by hand: the residual norms it reports fall quadratically (each at most
+/// a constant times the square of the last, once small), and the loop ends at the paper's
+/// column 4 and closed under the independent 4x4 evaluation.
+#[test]
+fn newton_steps_by_hand_reach_table2_column4_quadratically() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, mut d) = assembled(&opts);
+    let (change, _) = Change::parse(&m, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).unwrap();
+    params::set(&m, &mut d, change.param, &change.value);
+    let free = params::group(&m, "q").unwrap();
+    let mut norms = Vec::new();
+    for _ in 0..8 {
+        let (norm, _) = newton_step(&m, &mut ws, &mut d, &free, &opts);
+        norms.push(norm);
+    }
+    assert!(norms[0] > 0.1, "the change opens the loop: {norms:?}");
+    // (Below 1e-13 the rounding of the residual itself is reached.)
+    let checked: Vec<&[f64]> = norms.windows(2).filter(|w| w[0] < 0.5 && w[1] > 1e-13).collect();
+    assert!(checked.len() >= 2, "{norms:?}");
+    for w in checked {
+        assert!(w[1] <= 10.0 * w[0] * w[0], "not quadratic: {norms:?}");
+    }
+    assert!(*norms.last().unwrap() < 1e-12, "{norms:?}");
+    let (q, _, _) = paper::variables(&m, &d);
+    for i in [0, 1, 3] {
+        assert!((q[i] - TABLE2[0].q_deg[i]).abs() < 0.005, "q{}: {} vs paper {}", i + 1, q[i], TABLE2[0].q_deg[i]);
+    }
+    assert!(independent_violation(&m, &d) < 1e-9);
 }
 
 #[test]
