@@ -860,3 +860,69 @@ pub fn assemble(model: &Mechanism, ws: &mut Workspace, opts: &SolveOptions) -> O
     let free = params::group(model, "q").unwrap_or_default();
     solve(model, ws, &model.nominal, &[], &free, opts)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A block with a given `J` (m x n) and residual, as `Blocks::new` would lay it out.
+    fn block(j: &DMatrix<f64>, r: &DVector<f64>) -> Block {
+        let (m, n) = j.shape();
+        Block {
+            cuts: Vec::new(),
+            rows: m,
+            cols: (0..n).collect(),
+            unknowns: Vec::new(),
+            jt: j.transpose(),
+            jjt: DMatrix::zeros(m, m),
+            r: r.clone(),
+            y: DVector::zeros(m),
+            z: DVector::zeros(m),
+            step: DVector::zeros(n),
+        }
+    }
+
+    /// The Cholesky steps (the fixed-size one up to six rows, the general one at every size)
+    /// against the SVD's minimum-norm step, on pseudo-random full-rank blocks; and both refuse a
+    /// rank-deficient block (which then takes the SVD).
+    #[test]
+    fn cholesky_steps_are_the_svd_minimum_norm_step() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for m in 1..=9 {
+            for extra in [0, 1, 4] {
+                let n = m + extra;
+                let j = DMatrix::from_fn(m, n, |_, _| next());
+                let r = DVector::from_fn(m, |_, _| next());
+                let expected = min_norm_step(&j, &r, 1e-12);
+                let scale = expected.norm().max(1.0);
+                let mut general = block(&j, &r);
+                assert!(general.cholesky_step(), "m {m}, n {n}");
+                assert!((&general.step - &expected).norm() < 1e-9 * scale, "general, m {m}, n {n}");
+                let mut any = block(&j, &r);
+                any.step(Method::MinimumNorm(1e-12));
+                assert!((&any.step - &expected).norm() < 1e-9 * scale, "m {m}, n {n}");
+                // Two equal rows: rank m - 1.
+                if m >= 2 {
+                    let mut jd = j.clone();
+                    let row = jd.row(0).into_owned();
+                    jd.set_row(1, &row);
+                    let mut b = block(&jd, &r);
+                    assert!(!b.cholesky_step(), "rank-deficient, m {m}");
+                    let mut fixed = block(&jd, &r);
+                    let done = match m {
+                        2 => small_cholesky_step::<2>(fixed.jt.as_slice(), fixed.r.as_slice(), fixed.step.as_mut_slice()),
+                        6 => small_cholesky_step::<6>(fixed.jt.as_slice(), fixed.r.as_slice(), fixed.step.as_mut_slice()),
+                        _ => false,
+                    };
+                    assert!(!done, "rank-deficient, fixed size, m {m}");
+                }
+            }
+        }
+    }
+}
