@@ -148,6 +148,9 @@ pub struct NodeCore {
     /// The branch (assembly mode) of `assembled`, joint coordinates free (small mechanisms).
     branch: Option<Vec<crate::analysis::Branch>>,
     design: Design,
+    /// The branch of `design` and the rank tolerance it was found with: found at the first
+    /// request after the held design changes (a dense SVD), kept until it changes again.
+    held_branch: Option<(f64, Option<Vec<crate::analysis::Branch>>)>,
     residual_norm: f64,
     accepted_at: Time,
     pub settings: Settings,
@@ -202,6 +205,7 @@ impl NodeCore {
             assembled_residual: a.report.residual_norm,
             assembled: a.design,
             design,
+            held_branch: None,
             residual_norm,
             accepted_at: stamp,
             settings,
@@ -217,6 +221,12 @@ impl NodeCore {
             Some(p) => crate::state::save(&self.model, design, p).map_err(|e| e.to_string()),
             None => Ok(()),
         }
+    }
+
+    /// Holds `design` from now on (its branch is found again when a request needs it).
+    fn set_design(&mut self, design: Design) {
+        self.design = design;
+        self.held_branch = None;
     }
 
     pub fn model(&self) -> &Mechanism {
@@ -236,7 +246,10 @@ impl NodeCore {
         };
         let (request, opts) = parsed;
         // The branch the held design is on, to tell whether the change left it.
-        let before = crate::analysis::coordinate_branch(&self.model, &mut self.ws, &self.design, opts.rank_tolerance);
+        let before = match self.held_branch.take() {
+            Some((tol, b)) if tol == opts.rank_tolerance => b,
+            _ => crate::analysis::coordinate_branch(&self.model, &mut self.ws, &self.design, opts.rank_tolerance),
+        };
         let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
         let r = &o.report;
         let (mut branch_changed, mut branch_note) = (false, String::new());
@@ -247,6 +260,7 @@ impl NodeCore {
                 branch_note = format!("no assembly on the original branch: {n} than the held design");
             }
         }
+        self.held_branch = Some((opts.rank_tolerance, before));
         let nearest_feasible = if r.converged || r.timed_out { Vec::new() } else { self.nearest_feasible(&request, &o.design, &opts) };
         let (mut success, mut code) = match (r.converged, r.timed_out) {
             (true, _) => (true, status::CONVERGED),
@@ -267,7 +281,7 @@ impl NodeCore {
         } else if success && req.dry_run {
             message.push_str("; dry run: not applied");
         } else if success {
-            self.design = o.design.clone();
+            self.set_design(o.design.clone());
             self.residual_norm = r.residual_norm;
             self.accepted_at = stamp;
             outputs = self.outputs(stamp);
@@ -443,7 +457,7 @@ impl NodeCore {
         if let Err(e) = self.persist(&self.assembled) {
             return (TriggerResponse { success: false, message: format!("not reset: {e}") }, Outputs::default());
         }
-        self.design = self.assembled.clone();
+        self.set_design(self.assembled.clone());
         self.residual_norm = self.assembled_residual;
         self.accepted_at = stamp;
         (

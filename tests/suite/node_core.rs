@@ -325,15 +325,29 @@ fn markers_show_the_held_design() {
 }
 
 /// The other assembly mode of the same design (reached from other estimates of U12 and R43, as
-/// in the analysis tests) is reported by ~/analyze as a branch change, naming the loop.
+/// in the analysis tests) is reported by ~/reassemble and ~/analyze as a branch change, naming
+/// the loop; a later change is compared with the branch of the design then held (the node keeps
+/// the held design's branch between requests and must drop it when the design changes).
 #[test]
 fn analyze_reports_another_assembly_mode() {
     let mut c = core();
+    let small = || {
+        let mut r = req(&[("S23.s_parent", &[0.0, -12.0, 0.0])], &["q"]);
+        r.dry_run = true;
+        r
+    };
+    // A small change stays on the held design's branch (and the node now knows that branch).
+    let (first, _) = c.reassemble(&small(), T1);
+    assert!(first.success && !first.branch_changed, "{}", first.branch_note);
     let q = c.model().nominal.q.clone();
     let u12 = [300f64.to_radians(), q[2]];
     let r43 = [250f64.to_radians()];
     let (resp, _) = c.reassemble(&req(&[("R41.q", &q[..1]), ("U12.q", &u12), ("R43.q", &r43)], &["R41.q", "U12.q", "R43.q"]), T1);
     assert!(resp.success, "{}", resp.message);
+    assert!(resp.branch_changed && resp.branch_note.contains("S23"), "{}", resp.branch_note);
+    // Against the design now held, the same small change stays on its (new) branch.
+    let (again, _) = c.reassemble(&small(), T1);
+    assert!(again.success && !again.branch_changed, "{}", again.branch_note);
     assert!(super::common::independent_violation(c.model(), c.design()) < 1e-9);
     let a = c.analyze(&analyze(&[], &[]));
     assert!(a.success && a.branch_changed, "{a:?}");
