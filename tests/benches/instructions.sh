@@ -3,30 +3,34 @@
 # same on every run of the same binary, whatever else the machine does): each case runs
 # `reassembly solve ... --repeat N` twice, with N = A and N = B, and the difference divided by
 # B - A is one solve without the process start-up. Usage: bash tests/benches/instructions.sh
-# (needs valgrind; builds the release binary).
+# (needs valgrind; builds the release binary). callgrind's files stay in target/callgrind/, one
+# per case and N (`callgrind_annotate target/callgrind/table2_q.6000` splits a count by function).
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/../.." && pwd)
 cargo build --release --locked --bin reassembly --manifest-path "$repo/Cargo.toml" >&2
 bin="$repo/target/release/reassembly"
+out="$repo/target/callgrind"
+mkdir -p "$out"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$bin" generate --loops 1000 --kind chain > "$tmp/chain1000.yaml"
 chain_sets=()
 for k in $(seq 1 1000); do chain_sets+=(--set "S23_$k.s_parent=0,-10,0"); done
 
-count() { # repeats, then the solve arguments
-  local n=$1
-  shift
-  valgrind --tool=callgrind --callgrind-out-file="$tmp/out" "$bin" solve --json --repeat "$n" "$@" 2>&1 >/dev/null \
+count() { # file name, repeats, then the solve arguments
+  local name=$1 n=$2
+  shift 2
+  valgrind --tool=callgrind --callgrind-out-file="$out/$name.$n" "$bin" solve --json --repeat "$n" "$@" 2>&1 >/dev/null \
     | awk '/Collected/ {print $4}'
 }
 
 per_solve() { # name, A, B, then the solve arguments
   local name=$1 a=$2 b=$3
   shift 3
-  local ia ib
-  ia=$(count "$a" "$@")
-  ib=$(count "$b" "$@")
+  local ia ib file
+  file=$(echo "$name" | sed 's/ (.*//; s/[^A-Za-z0-9,]/_/g')
+  ia=$(count "$file" "$a" "$@")
+  ib=$(count "$file" "$b" "$@")
   printf '%-40s %10d\n' "$name" $(( (ib - ia) / (b - a) ))
 }
 
