@@ -825,8 +825,8 @@ impl Blocks {
             let jt = &mut blk.jt;
             jacobian_into(model, ws, &blk.unknowns, first_row, |r, c, v| jt[(c, r)] = v);
             for &(c, row) in &blk.cuts {
-                let cut = &model.cuts[c];
-                blk.r.rows_mut(row, cut.equations.len()).copy_from(&ws.residual.rows(cut.row, cut.equations.len()));
+                let (from, n) = (model.cuts[c].row, model.cuts[c].equations.len());
+                blk.r.as_mut_slice()[row..row + n].copy_from_slice(&ws.residual.as_slice()[from..from + n]);
             }
             blk.step(method);
             for (k, &i) in blk.cols.iter().enumerate() {
