@@ -215,6 +215,7 @@ fn cut_variation(c: &Cut, ws: &Workspace, v: &Variation, mut put: impl FnMut(usi
 
 /// The state variation `dz~ = (v, omega)` that a unit change of a tree joint's unknown gives the
 /// bodies beyond it: a column of B (Eq. 35), M (Eq. 36) or N (Eq. 37).
+#[inline]
 fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown) -> (Vector3<f64>, Vector3<f64>) {
     let k = u.joint;
     let j = &model.joints[k];
@@ -304,18 +305,32 @@ pub fn jacobian_into(
                 }
                 continue;
             }
-            let mut v = Variation::default();
-            match side {
-                Side::Parent => {
-                    v.d_parent_point = lin + ang.cross(&ws.origin_parent[k]);
-                    v.rot_parent_frame = ang;
-                }
-                Side::Child => {
-                    v.d_child_point = lin + ang.cross(&ws.origin_child[k]);
-                    v.rot_child_frame = ang;
-                }
+            let mut rows = [0.0; 6];
+            let n = tree_effect(c, ws, side, &lin, &ang, &mut rows);
+            for (e, value) in rows[..n].iter().enumerate() {
+                put(row + e, col, *value);
             }
-            cut_variation(c, ws, &v, |e, value| put(row + e, col, value));
         }
     }
+}
+
+/// The rows of cut `c` for the state variation `(lin, ang)` of the bodies on its `side`, into
+/// `rows`; returns how many. Kept out of line: the common spherical cut does not need it, and
+/// inlined, its set-up would be paid by every column.
+#[inline(never)]
+fn tree_effect(c: &Cut, ws: &Workspace, side: Side, lin: &Vector3<f64>, ang: &Vector3<f64>, rows: &mut [f64; 6]) -> usize {
+    let k = c.joint;
+    let mut v = Variation::default();
+    match side {
+        Side::Parent => {
+            v.d_parent_point = lin + ang.cross(&ws.origin_parent[k]);
+            v.rot_parent_frame = *ang;
+        }
+        Side::Child => {
+            v.d_child_point = lin + ang.cross(&ws.origin_child[k]);
+            v.rot_child_frame = *ang;
+        }
+    }
+    cut_variation(c, ws, &v, |e, value| rows[e] = value);
+    c.equations.len()
 }

@@ -822,8 +822,9 @@ impl Blocks {
             }
             blk.jt.fill(0.0);
             let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
-            let jt = &mut blk.jt;
-            jacobian_into(model, ws, &blk.unknowns, first_row, |r, c, v| jt[(c, r)] = v);
+            let n = blk.cols.len();
+            let jt = blk.jt.as_mut_slice();
+            jacobian_into(model, ws, &blk.unknowns, first_row, |r, c, v| jt[c + r * n] = v);
             for &(c, row) in &blk.cuts {
                 let (from, n) = (model.cuts[c].row, model.cuts[c].equations.len());
                 blk.r.as_mut_slice()[row..row + n].copy_from_slice(&ws.residual.as_slice()[from..from + n]);
