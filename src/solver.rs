@@ -607,10 +607,10 @@ impl Block {
 
     /// The minimum-norm step `-J^T (J J^T)^-1 r` through the Cholesky factor `L L^T = J J^T`,
     /// when the block is well enough conditioned (see [`CHOLESKY_CONDITION`]); allocates
-    /// nothing. Written out on the blocks' own column-major memory rather than with nalgebra's
-    /// `Cholesky`: that one takes the matrix by value and its generic dynamic-size loops cost
-    /// about six times the instructions of the factorisation itself on a four-bar's 3 x 3
-    /// (callgrind; README, Performance).
+    /// nothing, not even when it fails. Written out on the block's own column-major memory
+    /// (nalgebra's dynamic `Cholesky` takes the matrix by value and keeps it on failure). Blocks
+    /// of up to six rows take [`small_cholesky_step`] instead: on a four-bar's 3 x 3 this one
+    /// costs as many instructions as nalgebra's did, the fixed-size one a fifth fewer a solve.
     fn cholesky_step(&mut self) -> bool {
         let (n, m) = (self.cols.len(), self.rows);
         let jt = self.jt.as_slice();
