@@ -108,8 +108,7 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     }
 }
 
-/// Whether `m` is the identity (a comparison of the nine entries as one array, which the
-/// compiler unrolls; nalgebra's `==` goes through iterators).
+/// Whether `m` is exactly the identity (its nine entries compared as one array).
 #[inline]
 fn is_identity(m: &Matrix3<f64>) -> bool {
     m.data.0 == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
