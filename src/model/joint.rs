@@ -152,13 +152,8 @@ impl JointKind {
     /// The sines and cosines [`JointKind::pose_in`] and [`JointKind::motion`] take.
     #[inline]
     pub fn sin_cos(self, q: &[f64], out: &mut [(f64, f64)]) {
-        match self {
-            JointKind::Fixed => {}
-            JointKind::Revolute => out[0] = q[0].sin_cos(),
-            JointKind::Prismatic => out[0] = (0.0, 1.0),
-            JointKind::Cylindrical => out[..2].copy_from_slice(&[q[0].sin_cos(), (0.0, 1.0)]),
-            JointKind::Universal => out[..2].copy_from_slice(&[q[0].sin_cos(), q[1].sin_cos()]),
-            JointKind::Spherical => out[..3].copy_from_slice(&[q[0].sin_cos(), q[1].sin_cos(), q[2].sin_cos()]),
+        for (k, (v, o)) in q.iter().zip(out.iter_mut()).enumerate() {
+            *o = if self.is_angle(k) { v.sin_cos() } else { (0.0, 1.0) };
         }
     }
 
