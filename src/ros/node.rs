@@ -217,8 +217,10 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
     // nobody costs memory (README, Performance). So the volatile topics are written only while
     // someone subscribes (a volatile subscriber gets nothing older anyway). The latched ones are
     // always written: a late subscriber must get the latest, not an older one from the history.
-    let seen = [Cell::new(false), Cell::new(false), Cell::new(false)];
-    let [joint_states_seen, tf_seen, result_seen] = &seen;
+    // Whether each gated topic has had a subscriber yet (see `subscribed`).
+    let joint_states_seen = &Cell::new(false);
+    let tf_seen = &Cell::new(false);
+    let result_seen = &Cell::new(false);
     let publish = |out: &Outputs| {
         if let Some(m) = &out.design {
             if let Err(e) = design.publish(m.clone()) {
