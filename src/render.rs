@@ -24,6 +24,16 @@ pub struct Layer {
 }
 
 impl Layer {
+    /// Each link's outline: its joint points in order, closed back to the first when there are
+    /// more than two (links of fewer than two points have none). Drawn as a polyline here and
+    /// as line segments in the node's markers.
+    pub fn outlines(&self) -> impl Iterator<Item = Vec<&Vector3<f64>>> + '_ {
+        self.links
+            .iter()
+            .filter(|l| l.len() >= 2)
+            .map(|l| l.iter().chain(if l.len() > 2 { l.first() } else { None }).collect())
+    }
+
     /// The corners of the box around every joint point (both ends), `None` without joints.
     pub fn bounds(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
         let mut points = self.joints.iter().flat_map(|(_, a, b)| [a, b]);
@@ -107,12 +117,12 @@ pub fn svg(title: &str, layers: &[Layer]) -> String {
             AXES[*b]
         );
         for (i, layer) in layers.iter().enumerate() {
-            let (colour, dash) = if i == 0 && layers.len() > 1 { ("#999", r#" stroke-dasharray="5 3""#) } else { (PALETTE[i % PALETTE.len()], "") };
+            let colour = colour(i, layers.len());
+            let dash = if before(i, layers.len()) { r#" stroke-dasharray="5 3""# } else { "" };
             let _ = writeln!(s, r#"<g data-view="{name}" data-layer="{}">"#, escape(&layer.label));
-            for link in layer.links.iter().filter(|l| l.len() >= 2) {
-                let pts: Vec<String> = link
-                    .iter()
-                    .chain(if link.len() > 2 { link.first() } else { None })
+            for outline in layer.outlines() {
+                let pts: Vec<String> = outline
+                    .into_iter()
                     .map(|p| {
                         let (x, y) = pr.at(v, p);
                         format!("{x:.2},{y:.2}")
@@ -141,7 +151,7 @@ pub fn svg(title: &str, layers: &[Layer]) -> String {
         }
     }
     for (i, layer) in layers.iter().enumerate() {
-        let colour = if i == 0 && layers.len() > 1 { "#999" } else { PALETTE[i % PALETTE.len()] };
+        let colour = colour(i, layers.len());
         let _ = writeln!(s, r#"<text x="12" y="{}" fill="{colour}">{}</text>"#, TOP + 16.0 + 14.0 * i as f64, escape(&layer.label));
     }
     s.push_str("</svg>\n");
@@ -149,6 +159,15 @@ pub fn svg(title: &str, layers: &[Layer]) -> String {
 }
 
 const PALETTE: [&str; 4] = ["#c0392b", "#c0392b", "#2471a3", "#1e8449"];
+
+/// Whether layer `i` of `n` is the "before" one (grey, dashed): the first, when there are more.
+fn before(i: usize, n: usize) -> bool {
+    i == 0 && n > 1
+}
+
+fn colour(i: usize, n: usize) -> &'static str {
+    if before(i, n) { "#999" } else { PALETTE[i % PALETTE.len()] }
+}
 
 fn escape(t: &str) -> String {
     t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")

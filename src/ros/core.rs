@@ -499,12 +499,9 @@ impl NodeCore {
             ..Default::default()
         };
         let mut lines = base("links", 0, marker::LINE_LIST, extent / 120.0, ColorRgba { r: 0.75, g: 0.22, b: 0.17, a: 1.0 });
-        for link in layer.links.iter().filter(|l| l.len() >= 2) {
-            let closed = link.len() > 2;
-            let n = if closed { link.len() } else { 1 };
-            for i in 0..n {
-                lines.points.push(point(&link[i]));
-                lines.points.push(point(&link[(i + 1) % link.len()]));
+        for outline in layer.outlines() {
+            for segment in outline.windows(2) {
+                lines.points.extend([point(segment[0]), point(segment[1])]);
             }
         }
         let mut spheres = base("joints", 0, marker::SPHERE_LIST, extent / 25.0, ColorRgba { r: 0.14, g: 0.44, b: 0.64, a: 1.0 });
