@@ -18,7 +18,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use crate::model::{Axis, Cut, Design, Equation, Mechanism, Motion, Side};
+use crate::model::{Axis, Cut, Design, Equation, Mechanism, Side};
 use crate::params::{Field, Unknown};
 
 /// Scratch memory for one mechanism: poses, joint geometry, residual, Jacobian.
@@ -38,6 +38,9 @@ pub struct Workspace {
     pub frame_child: Vec<Matrix3<f64>>,
     /// `sin_cos` of every joint coordinate (angles; lengths get (0, 1)), at [`Joint::q_offset`].
     pub q_sin_cos: Vec<(f64, f64)>,
+    /// The global axis of every joint coordinate's motion (a rotation's, through the child-side
+    /// joint origin, or a translation's), at [`Joint::q_offset`]: the columns of `H` (Eq. 35).
+    pub axes: Vec<Vector3<f64>>,
     pub residual: DVector<f64>,
     pub jacobian: DMatrix<f64>,
     /// The solver's memory (its unknowns, blocks and scratch designs), kept between solves so
@@ -56,6 +59,7 @@ impl Workspace {
             origin_child: vec![Vector3::zeros(); nj],
             frame_child: vec![Matrix3::identity(); nj],
             q_sin_cos: vec![(0.0, 1.0); model.nq],
+            axes: vec![Vector3::zeros(); model.nq],
             residual: DVector::zeros(model.nrows),
             jacobian: DMatrix::zeros(model.nrows, 0),
             solver: crate::solver::Scratch::for_joint_coordinates(model),
@@ -69,7 +73,7 @@ impl Workspace {
 /// attachment vectors, common in mechanism files, are skipped: the results are the same to the
 /// last bit (a product with the identity is exact), and a residual costs less.
 pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
-    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, q_sin_cos, .. } = ws;
+    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, q_sin_cos, axes, .. } = ws;
     body_rot[model.ground] = Matrix3::identity();
     body_pos[model.ground] = Vector3::zeros();
     for &k in &model.tree {
@@ -86,7 +90,7 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
             (ri + ai * p.s_parent, ai * p.frame_parent)
         };
         // A_j C_ji = A_i C_ij A''(q)
-        let (fa, fd) = j.kind.pose_in(&f, q, sc);
+        let (fa, fd) = j.kind.pose_in(&f, q, sc, &mut axes[j.q_offset..j.q_offset + n]);
         let point = o + fd;
         let aj = times_transpose(&fa, &p.frame_child);
         body_pos[j.child] = if is_zero(&p.s_child) { point } else { point - aj * p.s_child };
@@ -108,15 +112,25 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     }
 }
 
-/// Whether `m` is exactly the identity (its nine entries compared as one array).
+/// Whether `a` and `b` hold the same bits: the differences are or-ed, one test in all instead
+/// of a compare and branch per entry.
+#[inline]
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0, |d, (x, y)| d | (x.to_bits() ^ y.to_bits())) == 0
+}
+
+const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+
+/// Whether `m` is exactly the identity (a -0.0 entry does not count: the product is taken, which
+/// gives the same result).
 #[inline]
 fn is_identity(m: &Matrix3<f64>) -> bool {
-    m.data.0 == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    same_bits(m.as_slice(), &IDENTITY)
 }
 
 #[inline]
 fn is_zero(v: &Vector3<f64>) -> bool {
-    v.data.0 == [[0.0; 3]]
+    same_bits(v.as_slice(), &[0.0; 3])
 }
 
 /// `a b`, without the product when `b` is the identity.
@@ -146,9 +160,6 @@ fn equation_value(eq: Equation, ws: &Workspace, k: usize, d: &Vector3<f64>, junc
     }
 }
 
-/// The equations of a cut spherical joint, taken in one product where they are evaluated.
-const SPHERICAL: &[Equation] = &[Equation::Point(0), Equation::Point(1), Equation::Point(2)];
-
 /// Forward kinematics and the residual `Phi` of every cut equation, into `ws.residual`.
 pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     forward(model, design, ws);
@@ -158,7 +169,7 @@ pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
         let d = ws.origin_child[k] - ws.origin_parent[k];
         let junction = &ws.body_rot[c.junction];
         let rows = &mut out.as_mut_slice()[c.row..c.row + c.equations.len()];
-        if c.equations == SPHERICAL {
+        if c.spherical {
             rows.copy_from_slice(junction.tr_mul(&d).as_slice());
             continue;
         }
@@ -186,7 +197,7 @@ fn cut_variation(c: &Cut, ws: &Workspace, v: &Variation, mut put: impl FnMut(usi
     let k = c.joint;
     let dd = v.d_child_point - v.d_parent_point;
     let junction = &ws.body_rot[c.junction];
-    if c.equations == SPHERICAL {
+    if c.spherical {
         // The common cut (the paper's): the three point equations at once.
         let rows = junction.tr_mul(&dd);
         for e in 0..3 {
@@ -222,11 +233,8 @@ fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown) -> (Vector3<f64>,
     let rotation_about = |point: Vector3<f64>, axis: Vector3<f64>| (point.cross(&axis), axis);
     match u.field {
         Field::Q => {
-            let sc = &ws.q_sin_cos[j.q_offset..j.q_offset + j.nq()];
-            match j.kind.motion(sc, l) {
-                Motion::Rotation(a) => rotation_about(ws.origin_child[k], ws.frame_parent[k] * a),
-                Motion::Translation(a) => (ws.frame_parent[k] * a, Vector3::zeros()),
-            }
+            let a = ws.axes[j.q_offset + l];
+            if j.kind.is_angle(l) { rotation_about(ws.origin_child[k], a) } else { (a, Vector3::zeros()) }
         }
         Field::SParent => (ws.body_rot[j.parent].column(l).into_owned(), Vector3::zeros()),
         Field::SChild => (-ws.body_rot[j.child].column(l).into_owned(), Vector3::zeros()),
@@ -241,7 +249,9 @@ fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown) -> (Vector3<f64>,
 
 /// The joint-space Jacobian of every cut equation with respect to `unknowns`, into
 /// `ws.jacobian` (rows: cut equations in order; columns: unknowns in order), at the design
-/// [`residual`] (or [`forward`]) last ran on.
+/// [`residual`] (or [`forward`]) last ran on. Prepares its [`Columns`] on every call; a caller
+/// that evaluates the same unknowns again and again prepares them once and calls
+/// [`jacobian_into`].
 pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
     let mut j = std::mem::replace(&mut ws.jacobian, DMatrix::zeros(0, 0));
     if j.ncols() != unknowns.len() || j.nrows() != model.nrows {
@@ -249,28 +259,81 @@ pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
     } else {
         j.fill(0.0);
     }
-    jacobian_into(model, ws, unknowns, |c| Some(model.cuts[c].row), |r, c, v| j[(r, c)] = v);
+    let columns = Columns::new(model, unknowns, |c| Some(model.cuts[c].row));
+    jacobian_into(model, ws, &columns, |r, c, v| j[(r, c)] = v);
     ws.jacobian = j;
 }
 
-/// The non-zero entries of the Jacobian of some cuts' equations with respect to `unknowns`,
-/// given to `put(row, column, value)` (the caller zeroes its matrix): `first_row(cut)` gives the
-/// row of a cut's first equation, or `None` for a cut left out. Lets a solver assemble one block
-/// of a block-diagonal Jacobian alone, in the layout it wants.
-pub fn jacobian_into(
-    model: &Mechanism,
-    ws: &Workspace,
-    unknowns: &[Unknown],
-    first_row: impl Fn(usize) -> Option<usize>,
-    mut put: impl FnMut(usize, usize, f64),
-) {
-    for (col, u) in unknowns.iter().enumerate() {
+/// The columns of a Jacobian, prepared once for a list of unknowns: each unknown with the cut
+/// equations it moves (which cut, on which side, and the row where the caller wants the cut's
+/// first equation). Lets a solver assemble one block of a block-diagonal Jacobian alone, in the
+/// layout it wants, without looking the structure up at every evaluation.
+#[derive(Clone, Debug, Default)]
+pub struct Columns {
+    unknowns: Vec<Unknown>,
+    /// Column `i`'s effects are `effects[ends[i - 1]..ends[i]]` (from 0 for the first).
+    ends: Vec<usize>,
+    effects: Vec<Effect>,
+}
+
+/// One cut that a column's unknown moves.
+#[derive(Clone, Copy, Debug)]
+struct Effect {
+    cut: usize,
+    /// The side a tree joint moves; `None` for a design parameter of the cut joint itself.
+    side: Option<Side>,
+    row: usize,
+}
+
+impl Columns {
+    /// The columns of `unknowns` for the cuts whose first row `first_row(cut)` gives (`None`:
+    /// the cut is left out).
+    pub fn new(model: &Mechanism, unknowns: &[Unknown], first_row: impl Fn(usize) -> Option<usize>) -> Columns {
+        let mut effects = Vec::new();
+        let mut ends = Vec::with_capacity(unknowns.len());
+        for u in unknowns {
+            if model.joints[u.joint].cut {
+                let cut = model.cut_index(u.joint);
+                if let Some(row) = first_row(cut) {
+                    effects.push(Effect { cut, side: None, row });
+                }
+            } else {
+                for &(cut, side) in &model.effects[u.joint] {
+                    if let Some(row) = first_row(cut) {
+                        effects.push(Effect { cut, side: Some(side), row });
+                    }
+                }
+            }
+            ends.push(effects.len());
+        }
+        Columns { unknowns: unknowns.to_vec(), ends, effects }
+    }
+
+    pub fn len(&self) -> usize {
+        self.unknowns.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.unknowns.is_empty()
+    }
+
+    pub fn unknowns(&self) -> &[Unknown] {
+        &self.unknowns
+    }
+}
+
+/// The non-zero entries of the Jacobian columns `columns`, given to `put(row, column, value)`
+/// (the caller zeroes its matrix), at the design [`residual`] (or [`forward`]) last ran on.
+pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, f64)) {
+    let mut start = 0;
+    for (col, (u, &end)) in columns.unknowns.iter().zip(&columns.ends).enumerate() {
+        let effects = &columns.effects[start..end];
+        start = end;
+        let Some(first) = effects.first() else { continue };
         let joint = &model.joints[u.joint];
-        if joint.cut {
+        if first.side.is_none() {
             // A design parameter of the cut joint itself: Phi_s and Phi_xi of Eqs. 20-21.
-            let ci = model.cut_index(u.joint);
-            let Some(row) = first_row(ci) else { continue };
-            let c = &model.cuts[ci];
+            let c = &model.cuts[first.cut];
             let l = u.component;
             let (aa, ab) = (ws.body_rot[joint.parent], ws.body_rot[joint.child]);
             let mut v = Variation::default();
@@ -281,33 +344,32 @@ pub fn jacobian_into(
                 Field::FrameChild => v.rot_child_frame = ab.column(l).into_owned(),
                 Field::Q => unreachable!("cut joints have no coordinates"),
             }
-            cut_variation(c, ws, &v, |e, value| put(row + e, col, value));
-            continue;
-        }
-        if model.effects[u.joint].is_empty() {
+            cut_variation(c, ws, &v, |e, value| put(first.row + e, col, value));
             continue;
         }
         let (lin, ang) = tree_column(model, ws, u);
-        for &(ci, side) in &model.effects[u.joint] {
-            let Some(row) = first_row(ci) else { continue };
-            let c = &model.cuts[ci];
-            let k = c.joint;
-            if c.equations == SPHERICAL {
-                // Only the cut point of `side` moves: `d = P_j - P_i` changes by +-(lin + ang x P).
+        for e in effects {
+            let c = &model.cuts[e.cut];
+            let Some(side) = e.side else { continue };
+            if c.spherical {
+                // Only the cut point of `side` moves: `d = P_j - P_i` changes by +-(lin + ang x P),
+                // resolved in the junction's frame (the identity when it is the ground).
+                let k = c.joint;
                 let (point, sign) = match side {
                     Side::Parent => (&ws.origin_parent[k], -1.0),
                     Side::Child => (&ws.origin_child[k], 1.0),
                 };
-                let rows = ws.body_rot[c.junction].tr_mul(&(lin + ang.cross(point)));
-                for e in 0..3 {
-                    put(row + e, col, sign * rows[e]);
+                let v = lin + ang.cross(point);
+                let rows = if c.junction == model.ground { v } else { ws.body_rot[c.junction].tr_mul(&v) };
+                for i in 0..3 {
+                    put(e.row + i, col, sign * rows[i]);
                 }
                 continue;
             }
             let mut rows = [0.0; 6];
             let n = tree_effect(c, ws, side, &lin, &ang, &mut rows);
-            for (e, value) in rows[..n].iter().enumerate() {
-                put(row + e, col, *value);
+            for (i, value) in rows[..n].iter().enumerate() {
+                put(e.row + i, col, *value);
             }
         }
     }

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
-use crate::kinematics::{jacobian_into, residual, Workspace};
+use crate::kinematics::{jacobian_into, residual, Columns, Workspace};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Param, Snapshot, Unknown};
 
@@ -563,9 +563,9 @@ struct Block {
     /// Its cuts, each with its first row in the block.
     cuts: Vec<(usize, usize)>,
     rows: usize,
-    /// Its unknowns: indices into the solve's unknowns, and the unknowns themselves.
+    /// Its unknowns: indices into the solve's unknowns, and the block's Jacobian columns.
     cols: Vec<usize>,
-    unknowns: Vec<Unknown>,
+    columns: Columns,
     /// `J^T` of the block (unknowns x equations), `J J^T`, the residual, two row vectors and
     /// the step.
     jt: DMatrix<f64>,
@@ -728,8 +728,6 @@ fn forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: usize) {
 #[derive(Clone, Debug, Default)]
 pub struct Blocks {
     blocks: Vec<Block>,
-    /// For each cut: its block and its first row there.
-    place: Vec<(usize, usize)>,
 }
 
 impl Blocks {
@@ -759,6 +757,7 @@ impl Blocks {
         }
         let mut block_of_root = vec![usize::MAX; nc];
         let mut groups: Vec<(Vec<(usize, usize)>, usize, Vec<usize>)> = Vec::new();
+        // For each cut: its block and its first row there.
         let mut place = vec![(0, 0); nc];
         for c in 0..nc {
             let r = find(&mut root, c);
@@ -779,12 +778,15 @@ impl Blocks {
         }
         let blocks = groups
             .into_iter()
-            .map(|(cuts, rows, cols)| {
+            .enumerate()
+            .map(|(b, (cuts, rows, cols))| {
                 let n = cols.len();
+                let own: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
+                let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
                 Block {
                     cuts,
                     rows,
-                    unknowns: cols.iter().map(|&i| unknowns[i]).collect(),
+                    columns: Columns::new(model, &own, first_row),
                     cols,
                     jt: DMatrix::zeros(n, rows),
                     jjt: DMatrix::zeros(rows, rows),
@@ -795,7 +797,7 @@ impl Blocks {
                 }
             })
             .collect();
-        Blocks { blocks, place }
+        Blocks { blocks }
     }
 
     pub fn len(&self) -> usize {
@@ -815,16 +817,14 @@ impl Blocks {
     /// is in the workspace.
     fn solve(&mut self, model: &Mechanism, ws: &Workspace, method: Method, dx: &mut [f64]) {
         dx.fill(0.0);
-        let place = &self.place;
-        for (b, blk) in self.blocks.iter_mut().enumerate() {
+        for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {
                 continue;
             }
             blk.jt.fill(0.0);
-            let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
             let n = blk.cols.len();
             let jt = blk.jt.as_mut_slice();
-            jacobian_into(model, ws, &blk.unknowns, first_row, |r, c, v| jt[c + r * n] = v);
+            jacobian_into(model, ws, &blk.columns, |r, c, v| jt[c + r * n] = v);
             for &(c, row) in &blk.cuts {
                 let (from, n) = (model.cuts[c].row, model.cuts[c].equations.len());
                 blk.r.as_mut_slice()[row..row + n].copy_from_slice(&ws.residual.as_slice()[from..from + n]);
@@ -873,7 +873,7 @@ mod tests {
             cuts: Vec::new(),
             rows: m,
             cols: (0..n).collect(),
-            unknowns: Vec::new(),
+            columns: Columns::default(),
             jt: j.transpose(),
             jjt: DMatrix::zeros(m, m),
             r: r.clone(),

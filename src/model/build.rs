@@ -244,6 +244,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
             joint: k,
             row,
             equations,
+            spherical: j.kind == JointKind::Spherical,
             junction: a,
             parent_chain: chain_a,
             child_chain: chain_b,

@@ -17,15 +17,6 @@ pub enum JointKind {
     Spherical,
 }
 
-/// One motion of a tree joint, in the parent-side joint frame.
-#[derive(Clone, Copy, Debug)]
-pub enum Motion {
-    /// Rotation about this unit axis, through the child-side joint origin.
-    Rotation(Vector3<f64>),
-    /// Translation along this unit axis.
-    Translation(Vector3<f64>),
-}
-
 /// A unit axis of a joint frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Axis {
@@ -117,9 +108,13 @@ impl JointKind {
 
     /// `(F A''(q), F d''(q))` for a frame `F`: the relative pose seen from `F`, computed by
     /// turning `F`'s columns (cheaper than building `A''` and multiplying). `sc[k]` is
-    /// `q[k].sin_cos()` for the angles among the coordinates.
+    /// `q[k].sin_cos()` for the angles among the coordinates. `axes[k]` gets the motion of
+    /// coordinate `k` in `F`'s terms (a column of `F H_j`, Eqs. 27 and 35): the unit axis of a
+    /// rotation (through the child-side joint origin) or of a translation. Each is a column of
+    /// the frame as turned by the coordinates before it: z, then the turned y, then the twice
+    /// turned x.
     #[inline]
-    pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], sc: &[(f64, f64)]) -> (Matrix3<f64>, Vector3<f64>) {
+    pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], sc: &[(f64, f64)], axes: &mut [Vector3<f64>]) -> (Matrix3<f64>, Vector3<f64>) {
         let mut m = *f;
         let mut d = Vector3::zeros();
         // Turning by Rz, Ry, Rx on the right: two columns mix.
@@ -128,47 +123,45 @@ impl JointKind {
             m.set_column(a, &(x * c + y * s));
             m.set_column(b, &(y * c - x * s));
         };
+        let z = f.column(2).into_owned();
         match self {
             JointKind::Fixed => {}
-            JointKind::Revolute => turn(&mut m, 0, 1, sc[0]),
-            JointKind::Prismatic => d = f.column(2) * q[0],
-            JointKind::Cylindrical => {
+            JointKind::Revolute => {
+                axes[0] = z;
                 turn(&mut m, 0, 1, sc[0]);
-                d = f.column(2) * q[1];
+            }
+            JointKind::Prismatic => {
+                axes[0] = z;
+                d = z * q[0];
+            }
+            JointKind::Cylindrical => {
+                (axes[0], axes[1]) = (z, z);
+                turn(&mut m, 0, 1, sc[0]);
+                d = z * q[1];
             }
             JointKind::Universal => {
+                axes[0] = z;
                 turn(&mut m, 0, 1, sc[0]);
+                axes[1] = m.column(1).into_owned();
                 turn(&mut m, 2, 0, sc[1]);
             }
             JointKind::Spherical => {
+                axes[0] = z;
                 turn(&mut m, 0, 1, sc[0]);
+                axes[1] = m.column(1).into_owned();
                 turn(&mut m, 2, 0, sc[1]);
+                axes[2] = m.column(0).into_owned();
                 turn(&mut m, 1, 2, sc[2]);
             }
         }
         (m, d)
     }
 
-    /// The sines and cosines [`JointKind::pose_in`] and [`JointKind::motion`] take.
+    /// The sines and cosines [`JointKind::pose_in`] takes.
     #[inline]
     pub fn sin_cos(self, q: &[f64], out: &mut [(f64, f64)]) {
         for (k, (v, o)) in q.iter().zip(out.iter_mut()).enumerate() {
             *o = if self.is_angle(k) { v.sin_cos() } else { (0.0, 1.0) };
-        }
-    }
-
-    /// The motion of coordinate `k` at the coordinates whose [`JointKind::sin_cos`] is `sc`, in
-    /// the parent-side joint frame (a column of `H_j` or `dd/dq` of Eqs. 27 and 35).
-    #[inline]
-    pub fn motion(self, sc: &[(f64, f64)], k: usize) -> Motion {
-        let z = Vector3::z();
-        match (self, k) {
-            (JointKind::Prismatic, _) | (JointKind::Cylindrical, 1) => Motion::Translation(z),
-            (_, 0) => Motion::Rotation(z),
-            // Rz(q0) y
-            (_, 1) => Motion::Rotation(Vector3::new(-sc[0].0, sc[0].1, 0.0)),
-            // Rz(q0) Ry(q1) x
-            _ => Motion::Rotation(Vector3::new(sc[0].1 * sc[1].1, sc[0].0 * sc[1].1, -sc[1].0)),
         }
     }
 
@@ -193,7 +186,8 @@ impl JointKind {
 mod tests {
     use super::*;
 
-    /// The motions are the derivatives of the relative pose: checked by finite differences.
+    /// The motion axes of `pose_in` are the derivatives of the relative pose, and its pose is
+    /// `F` times the relative pose: checked by finite differences.
     #[test]
     fn motions_are_derivatives_of_relative_pose() {
         let q = [0.4, -0.7, 1.1];
@@ -202,27 +196,23 @@ mod tests {
             let n = kind.nq();
             let mut sc = [(0.0, 1.0); 3];
             kind.sin_cos(&q[..n], &mut sc[..n]);
-            let m: Vec<Motion> = (0..n).map(|k| kind.motion(&sc[..n], k)).collect();
             let (a0, d0) = kind.relative_pose(&q[..n]);
-            // pose_in is F times the relative pose.
             let f = crate::rotation::exp(&Vector3::new(0.3, -0.5, 0.8));
-            let (fa, fd) = kind.pose_in(&f, &q[..n], &sc[..n]);
+            let mut axes = [Vector3::zeros(); 3];
+            let (fa, fd) = kind.pose_in(&f, &q[..n], &sc[..n], &mut axes[..n]);
             assert!((fa - f * a0).norm() < 1e-14 && (fd - f * d0).norm() < 1e-14, "{kind:?}");
             for k in 0..n {
                 let mut qp = q;
                 qp[k] += h;
                 let (a1, d1) = kind.relative_pose(&qp[..n]);
-                let w = crate::rotation::log(&(a1 * a0.transpose())) / h;
-                let dd = (d1 - d0) / h;
-                match m[k] {
-                    Motion::Rotation(axis) => {
-                        assert!((w - axis).norm() < 1e-6, "{kind:?} q{k}");
-                        assert!(dd.norm() < 1e-6);
-                    }
-                    Motion::Translation(axis) => {
-                        assert!(w.norm() < 1e-6);
-                        assert!((dd - axis).norm() < 1e-6, "{kind:?} q{k}");
-                    }
+                let w = f * crate::rotation::log(&(a1 * a0.transpose())) / h;
+                let dd = f * (d1 - d0) / h;
+                if kind.is_angle(k) {
+                    assert!((w - axes[k]).norm() < 1e-6, "{kind:?} q{k}");
+                    assert!(dd.norm() < 1e-6);
+                } else {
+                    assert!(w.norm() < 1e-6);
+                    assert!((dd - axes[k]).norm() < 1e-6, "{kind:?} q{k}");
                 }
             }
         }

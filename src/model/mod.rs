@@ -9,7 +9,7 @@ pub mod joint;
 
 pub use build::{MAX_BODIES, MAX_JOINTS};
 pub use file::{Frame, JointFile, MechanismFile};
-pub use joint::{Axis, Equation, JointKind, Motion};
+pub use joint::{Axis, Equation, JointKind};
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -52,6 +52,9 @@ pub struct Cut {
     /// First row of this cut's equations in the residual.
     pub row: usize,
     pub equations: &'static [Equation],
+    /// Whether the cut joint is spherical: its equations are the three point equations, which
+    /// the residual and the Jacobian take in one product.
+    pub spherical: bool,
     /// The junction body: the last body common to the chains to the two cut bodies.
     pub junction: usize,
     /// Tree joints from the junction to the cut joint's parent body.
