@@ -52,6 +52,14 @@ pub const MAX_ITERATIONS: usize = 100_000;
 
 /// Newton steps one continuation stage may take before it counts as failed.
 const STAGE_ITERATIONS: usize = 8;
+/// A Newton step that divides `||H||` by at least 1 / this is deep in the quadratic regime, where
+/// the Jacobian hardly changes over the steps left: the next step then uses the last Jacobian
+/// and its factor again (a chord step: a residual and two triangular solves instead of a
+/// Jacobian and a factorisation), and so on while steps keep contracting that much. A chord step
+/// that does not reduce `||H||` is taken back and replaced by a Newton step. The design reached
+/// differs from the all-Newton one only by the rounding of the last steps (about 1e-15 of the
+/// coordinates on the paper's changes).
+pub const REUSE_CONTRACTION: f64 = 1e-3;
 /// The smallest continuation increment tried before giving up.
 const MIN_STAGE: f64 = 1.0 / 1024.0;
 
@@ -105,6 +113,9 @@ impl Failure {
 pub struct Summary {
     pub converged: bool,
     pub iterations: usize,
+    /// Of the iterations, the chord steps: those that used the last Jacobian again (see
+    /// [`REUSE_CONTRACTION`]).
+    pub chord_steps: usize,
     pub residual_norm: f64,
     pub stages: usize,
     pub failure: Option<Failure>,
@@ -192,19 +203,20 @@ pub fn solve_in_place(
         sc,
         homotopy: None,
         iterations: 0,
+        chord_steps: 0,
         started: opts.timeout.map(|_| Instant::now()),
         timed_out: false,
         fresh: false,
     };
     let (converged, stages, failure) = s.run(design);
-    let iterations = s.iterations;
+    let (iterations, chord_steps) = (s.iterations, s.chord_steps);
     let fresh = s.fresh;
     let (ws, sc) = (s.ws, s.sc);
     ws.solver = sc;
     if !fresh {
         residual(model, design, ws);
     }
-    Summary { converged, iterations, residual_norm: ws.residual.norm(), stages, failure }
+    Summary { converged, iterations, chord_steps, residual_norm: ws.residual.norm(), stages, failure }
 }
 
 /// One Newton iteration of the `free` parameters at `design`, for a caller that runs its own
@@ -280,6 +292,17 @@ impl Scratch {
         dx.iter().fold(0.0, |m, v| m.max(v.abs()))
     }
 
+    /// A chord step ([`Blocks::chord`]) applied to `x`, or `None` (and `x` as it was) when a
+    /// block has no factor. Returns the largest change of an unknown.
+    fn chord_step(&mut self, model: &Mechanism, ws: &Workspace, x: &mut Design) -> Option<f64> {
+        let Scratch { plan, dx, .. } = self;
+        if !plan.blocks.chord(model, ws, dx) {
+            return None;
+        }
+        params::apply_step(model, x, &plan.unknowns, dx);
+        Some(dx.iter().fold(0.0, |m, v| m.max(v.abs())))
+    }
+
     fn prepare(&mut self, model: &Mechanism, free: &[Param]) {
         if self.phi0.len() != model.nrows {
             self.phi0 = DVector::zeros(model.nrows);
@@ -309,6 +332,7 @@ struct Solver<'a> {
     /// `Phi_0` drops out, so a change reached at once never evaluates the start).
     homotopy: Option<bool>,
     iterations: usize,
+    chord_steps: usize,
     started: Option<Instant>,
     timed_out: bool,
     /// Whether `ws.residual` is the residual of the design returned, at the new design.
@@ -454,6 +478,8 @@ impl Solver<'_> {
         // No step taken yet: a start that already satisfies the tolerance is converged.
         let mut last_step = 0.0;
         let mut taken = 0;
+        // Whether the next step may use the last Jacobian again (see [`REUSE_CONTRACTION`]).
+        let mut reuse = false;
         loop {
             if !norm.is_finite() {
                 return Stage::Failed;
@@ -470,13 +496,34 @@ impl Solver<'_> {
             if taken >= STAGE_ITERATIONS && self.opts.continuation {
                 return Stage::Failed;
             }
-            last_step = self.step(x, Method::MinimumNorm(self.opts.rank_tolerance));
+            let chord = if reuse {
+                self.sc.base.clone_from(x);
+                self.sc.chord_step(self.model, self.ws, x)
+            } else {
+                None
+            };
+            last_step = match chord {
+                Some(step) => {
+                    self.chord_steps += 1;
+                    step
+                }
+                None => self.step(x, Method::MinimumNorm(self.opts.rank_tolerance)),
+            };
             self.iterations += 1;
             taken += 1;
             let new = self.homotopy_residual(x, t);
             if !(new < norm || new <= tol) {
+                if chord.is_some() {
+                    // The kept Jacobian no longer carries the iteration: back to where this step
+                    // started (its residual into the workspace again), for a Newton step.
+                    x.clone_from(&self.sc.base);
+                    self.homotopy_residual(x, t);
+                    reuse = false;
+                    continue;
+                }
                 return Stage::Failed;
             }
+            reuse = new <= REUSE_CONTRACTION * norm;
             norm = new;
         }
     }
@@ -570,6 +617,9 @@ struct Block {
     /// the step.
     jt: DMatrix<f64>,
     jjt: DMatrix<f64>,
+    /// Whether `jjt` holds the Cholesky factor `L` of the `J J^T` of `jt` (the last step of
+    /// this block went through the normal equations), which a chord step can use again.
+    factored: bool,
     r: DVector<f64>,
     y: DVector<f64>,
     z: DVector<f64>,
@@ -579,23 +629,26 @@ struct Block {
 impl Block {
     /// The step of this block's unknowns into `self.step`, from `jt` and `r`.
     fn step(&mut self, method: Method) {
+        self.factored = false;
         if self.rows == 0 || self.cols.is_empty() {
             self.step.fill(0.0);
             return;
         }
         let step = match method {
             Method::MinimumNorm(tol) => {
-                let (jt, r, step) = (self.jt.as_slice(), self.r.as_slice(), self.step.as_mut_slice());
+                let (jt, l) = (self.jt.as_slice(), self.jjt.as_mut_slice());
                 let done = match self.rows {
-                    1 => small_cholesky_step::<1>(jt, r, step),
-                    2 => small_cholesky_step::<2>(jt, r, step),
-                    3 => small_cholesky_step::<3>(jt, r, step),
-                    4 => small_cholesky_step::<4>(jt, r, step),
-                    5 => small_cholesky_step::<5>(jt, r, step),
-                    6 => small_cholesky_step::<6>(jt, r, step),
-                    _ => self.cholesky_step(),
+                    1 => small_cholesky::<1>(jt, l),
+                    2 => small_cholesky::<2>(jt, l),
+                    3 => small_cholesky::<3>(jt, l),
+                    4 => small_cholesky::<4>(jt, l),
+                    5 => small_cholesky::<5>(jt, l),
+                    6 => small_cholesky::<6>(jt, l),
+                    _ => self.cholesky(),
                 };
                 if done {
+                    self.factored = true;
+                    self.factored_step();
                     return;
                 }
                 min_norm_step(&self.jt.transpose(), &self.r, tol)
@@ -605,17 +658,58 @@ impl Block {
         self.step.copy_from(&step);
     }
 
-    /// The minimum-norm step `-J^T (J J^T)^-1 r` through the Cholesky factor `L L^T = J J^T`,
-    /// when the block is well enough conditioned (see [`CHOLESKY_CONDITION`]); allocates
+    /// The chord step: the minimum-norm step of the last factored `J` for the residual now in
+    /// `r`. False (and nothing done) when the last step was not factored.
+    fn chord_step(&mut self) -> bool {
+        if self.rows == 0 || self.cols.is_empty() {
+            self.step.fill(0.0);
+            return true;
+        }
+        if self.factored {
+            self.factored_step();
+        }
+        self.factored
+    }
+
+    /// `step = -J^T (L L^T)^-1 r` with the factor `L` in `jjt`.
+    fn factored_step(&mut self) {
+        let (l, jt, r, step) = (self.jjt.as_slice(), self.jt.as_slice(), self.r.as_slice(), self.step.as_mut_slice());
+        match self.rows {
+            1 => small_factored_step::<1>(l, jt, r, step),
+            2 => small_factored_step::<2>(l, jt, r, step),
+            3 => small_factored_step::<3>(l, jt, r, step),
+            4 => small_factored_step::<4>(l, jt, r, step),
+            5 => small_factored_step::<5>(l, jt, r, step),
+            6 => small_factored_step::<6>(l, jt, r, step),
+            m => {
+                let y = self.y.as_mut_slice();
+                for (yi, ri) in y.iter_mut().zip(r) {
+                    *yi = -ri;
+                }
+                forward_substitute(l, m, y, 0);
+                for b in (0..m).rev() {
+                    let mut v = y[b];
+                    for a in b + 1..m {
+                        v -= l[a + b * m] * y[a];
+                    }
+                    y[b] = v / l[b + b * m];
+                }
+                transpose_times(jt, y, step);
+            }
+        }
+    }
+
+    /// The Cholesky factor `L L^T = J J^T` into `jjt`, when the block is well enough
+    /// conditioned for the minimum-norm step through it (see [`CHOLESKY_CONDITION`]); allocates
     /// nothing, not even when it fails. Written out on the block's own column-major memory
     /// (nalgebra's dynamic `Cholesky` takes the matrix by value and keeps it on failure). Blocks
-    /// of up to six rows take [`small_cholesky_step`] instead: on a four-bar's 3 x 3 this one
-    /// costs as many instructions as nalgebra's did, the fixed-size one a fifth fewer a solve.
-    fn cholesky_step(&mut self) -> bool {
+    /// of up to six rows take [`small_cholesky`] instead: on a four-bar's 3 x 3 this one costs
+    /// as many instructions as nalgebra's did, the fixed-size one a fifth fewer a solve.
+    fn cholesky(&mut self) -> bool {
         let (n, m) = (self.cols.len(), self.rows);
         let jt = self.jt.as_slice();
         let l = self.jjt.as_mut_slice();
-        let (y, z) = (self.y.as_mut_slice(), self.z.as_mut_slice());
+        let z = self.z.as_mut_slice();
         // Rows a, b of J are columns a, b of J^T: A[a][b] = J_a . J_b, lower triangle.
         let row = |a: usize| &jt[a * n..(a + 1) * n];
         let mut trace = 0.0;
@@ -652,37 +746,15 @@ impl Block {
             forward_substitute(l, m, z, i);
             inverse_trace += z[i..].iter().map(|v| v * v).sum::<f64>();
         }
-        if !(trace * inverse_trace < CHOLESKY_CONDITION) {
-            return false;
-        }
-        // y = -(L L^T)^-1 r, then the step J^T y.
-        for (yi, ri) in y.iter_mut().zip(self.r.iter()) {
-            *yi = -ri;
-        }
-        forward_substitute(l, m, y, 0);
-        for b in (0..m).rev() {
-            let mut v = y[b];
-            for a in b + 1..m {
-                v -= l[a + b * m] * y[a];
-            }
-            y[b] = v / l[b + b * m];
-        }
-        let step = self.step.as_mut_slice();
-        step.fill(0.0);
-        for (a, &ya) in y.iter().enumerate() {
-            for (s, &j) in step.iter_mut().zip(row(a)) {
-                *s += j * ya;
-            }
-        }
-        true
+        trace * inverse_trace < CHOLESKY_CONDITION
     }
 }
 
-/// [`Block::cholesky_step`] for a block of `M` equations (one cut joint has at most six), on
-/// the stack with nalgebra's fixed-size types, whose loops the compiler unrolls: `jt` is `J^T`
-/// (column-major, `M` columns), `r` the residual, `step` gets the step.
-fn small_cholesky_step<const M: usize>(jt: &[f64], r: &[f64], step: &mut [f64]) -> bool {
-    let n = step.len();
+/// [`Block::cholesky`] for a block of `M` equations (one cut joint has at most six), on the
+/// stack with nalgebra's fixed-size types, whose loops the compiler unrolls: `jt` is `J^T`
+/// (column-major, `M` columns); `l` (column-major, `M` x `M`) gets the factor.
+fn small_cholesky<const M: usize>(jt: &[f64], l: &mut [f64]) -> bool {
+    let n = jt.len() / M;
     let mut a = SMatrix::<f64, M, M>::zeros();
     // A = sum over the unknowns c of J[:, c] J[:, c]^T.
     for c in 0..n {
@@ -692,18 +764,33 @@ fn small_cholesky_step<const M: usize>(jt: &[f64], r: &[f64], step: &mut [f64]) 
     a.fill_upper_triangle_with_lower_triangle();
     let trace = a.trace();
     let Some(chol) = a.cholesky() else { return false };
-    let l_inv = match chol.l().try_inverse() {
-        Some(m) => m,
-        None => return false,
-    };
+    let factor = chol.l();
+    let Some(l_inv) = factor.try_inverse() else { return false };
     if !(trace * l_inv.norm_squared() < CHOLESKY_CONDITION) {
         return false;
     }
-    let y = -chol.solve(&SVector::<f64, M>::from_column_slice(r));
-    for (c, s) in step.iter_mut().enumerate() {
-        *s = (0..M).map(|e| jt[c + e * n] * y[e]).sum();
-    }
+    l.copy_from_slice(factor.as_slice());
     true
+}
+
+/// [`Block::factored_step`] for a block of `M` equations, with nalgebra's fixed-size triangular
+/// solves: `l` the factor (column-major), `jt` `J^T` (column-major, `M` columns), `r` the
+/// residual.
+fn small_factored_step<const M: usize>(l: &[f64], jt: &[f64], r: &[f64], step: &mut [f64]) {
+    let l = SMatrix::<f64, M, M>::from_column_slice(l);
+    let mut y = -SVector::<f64, M>::from_column_slice(r);
+    l.solve_lower_triangular_unchecked_mut(&mut y);
+    l.tr_solve_lower_triangular_unchecked_mut(&mut y);
+    transpose_times(jt, y.as_slice(), step);
+}
+
+/// `step = J^T y` from `jt` (`J^T`, column-major, `y.len()` columns).
+#[inline]
+fn transpose_times(jt: &[f64], y: &[f64], step: &mut [f64]) {
+    let n = step.len();
+    for (c, s) in step.iter_mut().enumerate() {
+        *s = y.iter().enumerate().map(|(e, ye)| jt[c + e * n] * ye).sum();
+    }
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -790,6 +877,7 @@ impl Blocks {
                     cols,
                     jt: DMatrix::zeros(n, rows),
                     jjt: DMatrix::zeros(rows, rows),
+                    factored: false,
                     r: DVector::zeros(rows),
                     y: DVector::zeros(rows),
                     z: DVector::zeros(rows),
@@ -825,14 +913,43 @@ impl Blocks {
             let n = blk.cols.len();
             let jt = blk.jt.as_mut_slice();
             jacobian_into(model, ws, &blk.columns, |r, c, v| jt[c + r * n] = v);
-            for &(c, row) in &blk.cuts {
-                let (from, n) = (model.cuts[c].row, model.cuts[c].equations.len());
-                blk.r.as_mut_slice()[row..row + n].copy_from_slice(&ws.residual.as_slice()[from..from + n]);
-            }
+            blk.load_residual(model, ws);
             blk.step(method);
-            for (k, &i) in blk.cols.iter().enumerate() {
-                dx[i] = blk.step[k];
+            blk.store_step(dx);
+        }
+    }
+
+    /// The chord step of every block into `dx`: each block's last factored Jacobian with the
+    /// residual in the workspace. False when a block has no factor (its last step took the SVD).
+    fn chord(&mut self, model: &Mechanism, ws: &Workspace, dx: &mut [f64]) -> bool {
+        dx.fill(0.0);
+        for blk in self.blocks.iter_mut() {
+            if blk.cols.is_empty() {
+                continue;
             }
+            blk.load_residual(model, ws);
+            if !blk.chord_step() {
+                return false;
+            }
+            blk.store_step(dx);
+        }
+        true
+    }
+}
+
+impl Block {
+    /// The block's rows of the residual in the workspace into `r`.
+    fn load_residual(&mut self, model: &Mechanism, ws: &Workspace) {
+        for &(c, row) in &self.cuts {
+            let (from, n) = (model.cuts[c].row, model.cuts[c].equations.len());
+            self.r.as_mut_slice()[row..row + n].copy_from_slice(&ws.residual.as_slice()[from..from + n]);
+        }
+    }
+
+    /// The block's step into the solve's step `dx`.
+    fn store_step(&self, dx: &mut [f64]) {
+        for (k, &i) in self.cols.iter().enumerate() {
+            dx[i] = self.step[k];
         }
     }
 }
@@ -876,6 +993,7 @@ mod tests {
             columns: Columns::default(),
             jt: j.transpose(),
             jjt: DMatrix::zeros(m, m),
+            factored: false,
             r: r.clone(),
             y: DVector::zeros(m),
             z: DVector::zeros(m),
@@ -903,25 +1021,35 @@ mod tests {
                 let expected = min_norm_step(&j, &r, 1e-12);
                 let scale = expected.norm().max(1.0);
                 let mut general = block(&j, &r);
-                assert!(general.cholesky_step(), "m {m}, n {n}");
+                assert!(general.cholesky(), "m {m}, n {n}");
+                general.factored_step();
                 assert!((&general.step - &expected).norm() < 1e-9 * scale, "general, m {m}, n {n}");
                 let mut any = block(&j, &r);
                 any.step(Method::MinimumNorm(1e-12));
                 assert!((&any.step - &expected).norm() < 1e-9 * scale, "m {m}, n {n}");
+                // The chord step: the same J, another residual.
+                let r2 = DVector::from_fn(m, |_, _| next());
+                any.r.copy_from(&r2);
+                assert!(any.chord_step(), "m {m}, n {n}");
+                let expected2 = min_norm_step(&j, &r2, 1e-12);
+                assert!((&any.step - &expected2).norm() < 1e-9 * expected2.norm().max(1.0), "chord, m {m}, n {n}");
                 // Two equal rows: rank m - 1.
                 if m >= 2 {
                     let mut jd = j.clone();
                     let row = jd.row(0).into_owned();
                     jd.set_row(1, &row);
                     let mut b = block(&jd, &r);
-                    assert!(!b.cholesky_step(), "rank-deficient, m {m}");
+                    assert!(!b.cholesky(), "rank-deficient, m {m}");
                     let mut fixed = block(&jd, &r);
                     let done = match m {
-                        2 => small_cholesky_step::<2>(fixed.jt.as_slice(), fixed.r.as_slice(), fixed.step.as_mut_slice()),
-                        6 => small_cholesky_step::<6>(fixed.jt.as_slice(), fixed.r.as_slice(), fixed.step.as_mut_slice()),
+                        2 => small_cholesky::<2>(fixed.jt.as_slice(), fixed.jjt.as_mut_slice()),
+                        6 => small_cholesky::<6>(fixed.jt.as_slice(), fixed.jjt.as_mut_slice()),
                         _ => false,
                     };
                     assert!(!done, "rank-deficient, fixed size, m {m}");
+                    // The SVD's step leaves no factor for a chord step.
+                    fixed.step(Method::MinimumNorm(1e-12));
+                    assert!(!fixed.chord_step(), "rank-deficient chord, m {m}");
                 }
             }
         }

@@ -2,7 +2,7 @@
 
 use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE3_MATRIX};
 use reassembly::params::{self as params, Change};
-use reassembly::solver::{assemble, newton_step, SolveOptions};
+use reassembly::solver::{assemble, newton_step, solve_in_place, SolveOptions};
 use reassembly::{Design, Workspace};
 
 use super::common::{fourbar, independent_violation};
@@ -76,6 +76,49 @@ fn newton_steps_by_hand_reach_table2_column4_quadratically() {
         assert!((q[i] - TABLE2[0].q_deg[i]).abs() < 0.005, "q{}: {} vs paper {}", i + 1, q[i], TABLE2[0].q_deg[i]);
     }
     assert!(independent_violation(&m, &d) < 1e-9);
+}
+
+/// The solver's last steps reuse the Jacobian (chord steps) once Newton's steps contract by
+/// 1 / REUSE_CONTRACTION: the design it reaches is the one Newton's steps reach, to the rounding
+/// of the last steps, in as many iterations (a chord step taken back would add one).
+#[test]
+fn chord_steps_end_where_newton_steps_end() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, start) = assembled(&opts);
+    let (change, _) = Change::parse(&m, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).unwrap();
+    for group in ["q", "s", "q,s"] {
+        let list: Vec<String> = group.split(',').map(String::from).collect();
+        let free = params::free_params(&m, &list, &[]).unwrap();
+        let mut newton = start.clone();
+        params::set(&m, &mut newton, change.param, &change.value);
+        // Newton's steps until the solver's test holds: `||Phi||` within tolerance after a
+        // step no larger than the step tolerance.
+        let (mut steps, mut last) = (0, f64::INFINITY);
+        loop {
+            let before = newton.clone();
+            let (norm, largest) = newton_step(&m, &mut ws, &mut newton, &free, &opts);
+            if norm <= opts.tolerance && last <= opts.step_tolerance {
+                newton = before;
+                break;
+            }
+            (steps, last) = (steps + 1, largest);
+            assert!(steps < 20, "{group}: Newton does not converge");
+        }
+        let mut design = start.clone();
+        let s = solve_in_place(&m, &mut ws, &mut design, std::slice::from_ref(&change), &free, &opts);
+        assert!(s.converged, "{group}: {s:?}");
+        assert!(s.chord_steps >= 1 && s.chord_steps < s.iterations, "{group}: {s:?}");
+        assert_eq!(s.iterations, steps, "{group}: {s:?}");
+        for (a, b) in design.q.iter().zip(&newton.q) {
+            assert!((a - b).abs() < 1e-12, "{group}: q {a} vs Newton {b}");
+        }
+        let (_, sa, _) = paper::variables(&m, &design);
+        let (_, sb, _) = paper::variables(&m, &newton);
+        for (a, b) in sa.iter().flatten().zip(sb.iter().flatten()) {
+            assert!((a - b).abs() < 1e-12, "{group}: s {a} vs Newton {b}");
+        }
+        assert!(independent_violation(&m, &design) < 1e-9);
+    }
 }
 
 #[test]
