@@ -45,7 +45,7 @@ pub struct Workspace {
     pub jacobian: DMatrix<f64>,
     /// The solver's memory (its unknowns, blocks and scratch designs), kept between solves so
     /// that a solve allocates nothing once the workspace exists.
-    pub(crate) solver: crate::solver::Scratch,
+    pub(crate) solver: Option<Box<crate::solver::Scratch>>,
 }
 
 impl Workspace {
@@ -62,7 +62,7 @@ impl Workspace {
             axes: vec![Vector3::zeros(); model.nq],
             residual: DVector::zeros(model.nrows),
             jacobian: DMatrix::zeros(model.nrows, 0),
-            solver: crate::solver::Scratch::for_joint_coordinates(model),
+            solver: Some(Box::new(crate::solver::Scratch::for_joint_coordinates(model))),
         }
     }
 }

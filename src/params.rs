@@ -283,12 +283,11 @@ pub fn set_between(model: &Mechanism, design: &mut Design, p: Param, from: &Snap
 pub fn apply_step(model: &Mechanism, design: &mut Design, unknowns: &[Unknown], step: &[f64]) {
     let mut i = 0;
     while i < unknowns.len() {
-        let u = unknowns[i];
-        let jp = &mut design.joints[u.joint];
+        let (u, v) = (unknowns[i], step[i]);
         match u.field {
-            Field::Q => design.q[model.joints[u.joint].q_offset + u.component] += step[i],
-            Field::SParent => jp.s_parent[u.component] += step[i],
-            Field::SChild => jp.s_child[u.component] += step[i],
+            Field::Q => design.q[model.joints[u.joint].q_offset + u.component] += v,
+            Field::SParent => design.joints[u.joint].s_parent[u.component] += v,
+            Field::SChild => design.joints[u.joint].s_child[u.component] += v,
             Field::FrameParent | Field::FrameChild => {
                 // The three components of one frame are consecutive (see `unknowns`).
                 let mut w = Vector3::zeros();
@@ -297,6 +296,7 @@ pub fn apply_step(model: &Mechanism, design: &mut Design, unknowns: &[Unknown], 
                     w[unknowns[i + n].component] = step[i + n];
                     n += 1;
                 }
+                let jp = &mut design.joints[u.joint];
                 let m = if u.field == Field::FrameParent { &mut jp.frame_parent } else { &mut jp.frame_child };
                 *m = exp(&w) * *m;
                 i += n;

@@ -185,7 +185,7 @@ pub fn solve_in_place(
     free: &[Param],
     opts: &SolveOptions,
 ) -> Summary {
-    let mut sc = std::mem::take(&mut ws.solver);
+    let mut sc = take_scratch(ws);
     sc.prepare(model, free);
     sc.path.clear();
     for (i, c) in changes.iter().enumerate() {
@@ -212,7 +212,7 @@ pub fn solve_in_place(
     let (iterations, chord_steps) = (s.iterations, s.chord_steps);
     let fresh = s.fresh;
     let (ws, sc) = (s.ws, s.sc);
-    ws.solver = sc;
+    ws.solver = Some(sc);
     if !fresh {
         residual(model, design, ws);
     }
@@ -226,13 +226,19 @@ pub fn solve_in_place(
 /// convergence test. Allocates nothing once the workspace has solved or stepped for `free`
 /// (with the exceptions of [`solve_in_place`]).
 pub fn newton_step(model: &Mechanism, ws: &mut Workspace, design: &mut Design, free: &[Param], opts: &SolveOptions) -> (f64, f64) {
-    let mut sc = std::mem::take(&mut ws.solver);
+    let mut sc = take_scratch(ws);
     sc.prepare(model, free);
     residual(model, design, ws);
     let norm = ws.residual.norm();
     let largest = sc.step(model, ws, design, Method::MinimumNorm(opts.rank_tolerance));
-    ws.solver = sc;
+    ws.solver = Some(sc);
     (norm, largest)
+}
+
+/// The solver's memory, out of the workspace while a solve uses both (a pointer moved, not the
+/// memory; a workspace is never without it between solves).
+fn take_scratch(ws: &mut Workspace) -> Box<Scratch> {
+    ws.solver.take().unwrap_or_default()
 }
 
 /// A changed parameter the solve holds: it moves from `from` to the value of `changes[change]`.
@@ -326,7 +332,7 @@ struct Solver<'a> {
     ws: &'a mut Workspace,
     changes: &'a [Change],
     opts: &'a SolveOptions,
-    sc: Scratch,
+    sc: Box<Scratch>,
     /// Whether the start's residual is subtracted (`Phi_0` of the homotopy is not zero); `None`
     /// until a stage short of the new design needs it (the first stage goes all the way, where
     /// `Phi_0` drops out, so a change reached at once never evaluates the start).
