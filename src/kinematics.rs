@@ -225,7 +225,7 @@ fn cut_variation(c: &Cut, ws: &Workspace, v: &Variation, mut put: impl FnMut(usi
 
 /// The state variation `dz~ = (v, omega)` that a unit change of a tree joint's unknown gives the
 /// bodies beyond it: a column of B (Eq. 35), M (Eq. 36) or N (Eq. 37).
-#[inline]
+#[inline(always)]
 fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown) -> (Vector3<f64>, Vector3<f64>) {
     let k = u.joint;
     let j = &model.joints[k];
