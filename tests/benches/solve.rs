@@ -4,6 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use reassembly::generate::{design_change, fourbars, Kind};
+use reassembly::kinematics::{jacobian_into, Columns};
 use reassembly::params::Request;
 use reassembly::solver::{assemble, newton_step, solve, solve_in_place, SolveOptions};
 use reassembly::{Mechanism, Workspace};
@@ -52,10 +53,13 @@ fn paper(c: &mut Criterion) {
             newton_step(&m, &mut ws, &mut design, &r.free, &opts)
         })
     });
-    // The two primitives of a Newton step.
+    // The two primitives of a Newton step (the Jacobian's columns prepared once, as the solver
+    // prepares them for a free list).
     let q = reassembly::params::unknowns(&m, &r.free);
     c.bench_function("residual/four-bar", |b| b.iter(|| reassembly::kinematics::residual(&m, &start, &mut ws)));
-    c.bench_function("jacobian/four-bar q", |b| b.iter(|| reassembly::kinematics::jacobian(&m, &mut ws, &q)));
+    let columns = Columns::new(&m, &q, |cut| Some(m.cuts[cut].row));
+    let mut j = nalgebra::DMatrix::zeros(m.nrows, q.len());
+    c.bench_function("jacobian/four-bar q", |b| b.iter(|| jacobian_into(&m, &ws, &columns, |r, c, v| j[(r, c)] = v)));
     c.bench_function("initial_assembly", |b| b.iter(|| assemble(&m, &mut ws, &opts)));
     c.bench_function("workspace_new", |b| b.iter(|| Workspace::new(&m)));
 }
