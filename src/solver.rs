@@ -619,8 +619,8 @@ struct Block {
     /// Its unknowns: indices into the solve's unknowns, and the block's Jacobian columns.
     cols: Vec<usize>,
     columns: Columns,
-    /// `J^T` of the block (unknowns x equations), `J J^T`, the residual, two row vectors and
-    /// the step.
+    /// `J^T` of the block (unknowns x equations), `J J^T` (or its Cholesky factor, in the lower
+    /// triangle), the residual, two row vectors and the step.
     jt: DMatrix<f64>,
     jjt: DMatrix<f64>,
     /// Whether `jjt` holds the Cholesky factor `L` of the `J J^T` of `jt` (the last step of
@@ -770,24 +770,50 @@ fn small_cholesky<const M: usize>(jt: &[f64], l: &mut [f64]) -> bool {
     a.fill_upper_triangle_with_lower_triangle();
     let trace = a.trace();
     let Some(chol) = a.cholesky() else { return false };
-    let factor = chol.l();
-    let Some(l_inv) = factor.try_inverse() else { return false };
-    if !(trace * l_inv.norm_squared() < CHOLESKY_CONDITION) {
+    let factor = chol.l_dirty();
+    // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time (L's diagonal is positive).
+    let mut inverse_trace = 0.0;
+    for i in 0..M {
+        let mut z = [0.0; M];
+        z[i] = 1.0 / factor[(i, i)];
+        for a in i + 1..M {
+            let mut v = 0.0;
+            for k in i..a {
+                v -= factor[(a, k)] * z[k];
+            }
+            z[a] = v / factor[(a, a)];
+        }
+        inverse_trace += z.iter().map(|v| v * v).sum::<f64>();
+    }
+    if !(trace * inverse_trace < CHOLESKY_CONDITION) {
         return false;
     }
     l.copy_from_slice(factor.as_slice());
     true
 }
 
-/// [`Block::factored_step`] for a block of `M` equations, with nalgebra's fixed-size triangular
-/// solves: `l` the factor (column-major), `jt` `J^T` (column-major, `M` columns), `r` the
-/// residual.
+/// [`Block::factored_step`] for a block of `M` equations, on arrays whose loops the compiler
+/// unrolls (nalgebra's fixed-size triangular solves, which go through views of run-time size,
+/// measured 230 instructions on 3 x 3, these about 110): `l` the factor (column-major), `jt` `J^T`
+/// (column-major, `M` columns), `r` the residual.
 fn small_factored_step<const M: usize>(l: &[f64], jt: &[f64], r: &[f64], step: &mut [f64]) {
-    let l = SMatrix::<f64, M, M>::from_column_slice(l);
-    let mut y = -SVector::<f64, M>::from_column_slice(r);
-    l.solve_lower_triangular_unchecked_mut(&mut y);
-    l.tr_solve_lower_triangular_unchecked_mut(&mut y);
-    transpose_times(jt, y.as_slice(), step);
+    let (l, r) = (&l[..M * M], &r[..M]);
+    let mut y = [0.0; M];
+    for a in 0..M {
+        let mut v = -r[a];
+        for k in 0..a {
+            v -= l[a + k * M] * y[k];
+        }
+        y[a] = v / l[a + a * M];
+    }
+    for a in (0..M).rev() {
+        let mut v = y[a];
+        for k in a + 1..M {
+            v -= l[k + a * M] * y[k];
+        }
+        y[a] = v / l[a + a * M];
+    }
+    transpose_times(jt, &y, step);
 }
 
 /// `step = J^T y` from `jt` (`J^T`, column-major, `y.len()` columns).
