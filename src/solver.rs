@@ -941,7 +941,7 @@ impl Blocks {
             if blk.cols.is_empty() {
                 continue;
             }
-            blk.jt.fill(0.0);
+            blk.jt.as_mut_slice().fill(0.0);
             let n = blk.cols.len();
             let jt = blk.jt.as_mut_slice();
             jacobian_into(model, ws, &blk.columns, |r, c, v| jt[c + r * n] = v);
