@@ -157,11 +157,11 @@ impl JointKind {
         (m, d)
     }
 
-    /// The sines and cosines [`JointKind::pose_in`] takes.
+    /// The sines and cosines [`JointKind::pose_in`] takes (the `libm` crate's, see Cargo.toml).
     #[inline]
     pub fn sin_cos(self, q: &[f64], out: &mut [(f64, f64)]) {
         for (k, (v, o)) in q.iter().zip(out.iter_mut()).enumerate() {
-            *o = if self.is_angle(k) { v.sin_cos() } else { (0.0, 1.0) };
+            *o = if self.is_angle(k) { libm::sincos(*v) } else { (0.0, 1.0) };
         }
     }
 
