@@ -167,17 +167,24 @@ pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     for c in &model.cuts {
         let k = c.joint;
         let d = ws.origin_child[k] - ws.origin_parent[k];
-        let junction = &ws.body_rot[c.junction];
         let rows = &mut out.as_mut_slice()[c.row..c.row + c.equations.len()];
         if c.spherical {
-            rows.copy_from_slice(junction.tr_mul(&d).as_slice());
+            rows.copy_from_slice(in_junction(model, ws, c, &d).as_slice());
             continue;
         }
+        let junction = &ws.body_rot[c.junction];
         for (v, eq) in rows.iter_mut().zip(c.equations) {
             *v = equation_value(*eq, ws, k, &d, junction);
         }
     }
     ws.residual = out;
+}
+
+/// A global vector `v` in the frame of cut `c`'s junction body (`v` itself when the junction is
+/// the ground, whose rotation is the identity: the product would give the same bits).
+#[inline]
+fn in_junction(model: &Mechanism, ws: &Workspace, c: &Cut, v: &Vector3<f64>) -> Vector3<f64> {
+    if c.junction == model.ground { *v } else { ws.body_rot[c.junction].tr_mul(v) }
 }
 
 /// A first-order variation of the geometry of one cut joint: how its two points move and how its
@@ -193,18 +200,18 @@ struct Variation {
 /// The linearised equations of cut `c` (the rows of the Cartesian constraint Jacobian applied to
 /// a variation), given to `put(row offset, value)`.
 #[inline]
-fn cut_variation(c: &Cut, ws: &Workspace, v: &Variation, mut put: impl FnMut(usize, f64)) {
+fn cut_variation(model: &Mechanism, c: &Cut, ws: &Workspace, v: &Variation, mut put: impl FnMut(usize, f64)) {
     let k = c.joint;
     let dd = v.d_child_point - v.d_parent_point;
-    let junction = &ws.body_rot[c.junction];
     if c.spherical {
         // The common cut (the paper's): the three point equations at once.
-        let rows = junction.tr_mul(&dd);
+        let rows = in_junction(model, ws, c, &dd);
         for e in 0..3 {
             put(e, rows[e]);
         }
         return;
     }
+    let junction = &ws.body_rot[c.junction];
     for (e, eq) in c.equations.iter().enumerate() {
         let value = match *eq {
             Equation::Point(i) => junction.column(i).dot(&dd),
@@ -344,7 +351,7 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
                 Field::FrameChild => v.rot_child_frame = ab.column(l).into_owned(),
                 Field::Q => unreachable!("cut joints have no coordinates"),
             }
-            cut_variation(c, ws, &v, |e, value| put(first.row + e, col, value));
+            cut_variation(model, c, ws, &v, |e, value| put(first.row + e, col, value));
             continue;
         }
         let (lin, ang) = tree_column(model, ws, u);
@@ -359,15 +366,14 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
                     Side::Parent => (&ws.origin_parent[k], -1.0),
                     Side::Child => (&ws.origin_child[k], 1.0),
                 };
-                let v = lin + ang.cross(point);
-                let rows = if c.junction == model.ground { v } else { ws.body_rot[c.junction].tr_mul(&v) };
+                let rows = in_junction(model, ws, c, &(lin + ang.cross(point)));
                 for i in 0..3 {
                     put(e.row + i, col, sign * rows[i]);
                 }
                 continue;
             }
             let mut rows = [0.0; 6];
-            let n = tree_effect(c, ws, side, &lin, &ang, &mut rows);
+            let n = tree_effect(model, c, ws, side, &lin, &ang, &mut rows);
             for (i, value) in rows[..n].iter().enumerate() {
                 put(e.row + i, col, *value);
             }
@@ -379,7 +385,7 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
 /// `rows`; returns how many. Kept out of line: the common spherical cut does not need it, and
 /// inlined, its set-up would be paid by every column.
 #[inline(never)]
-fn tree_effect(c: &Cut, ws: &Workspace, side: Side, lin: &Vector3<f64>, ang: &Vector3<f64>, rows: &mut [f64; 6]) -> usize {
+fn tree_effect(model: &Mechanism, c: &Cut, ws: &Workspace, side: Side, lin: &Vector3<f64>, ang: &Vector3<f64>, rows: &mut [f64; 6]) -> usize {
     let k = c.joint;
     let mut v = Variation::default();
     match side {
@@ -392,6 +398,6 @@ fn tree_effect(c: &Cut, ws: &Workspace, side: Side, lin: &Vector3<f64>, ang: &Ve
             v.rot_child_frame = *ang;
         }
     }
-    cut_variation(c, ws, &v, |e, value| rows[e] = value);
+    cut_variation(model, c, ws, &v, |e, value| rows[e] = value);
     c.equations.len()
 }
