@@ -689,17 +689,7 @@ impl Block {
             6 => small_factored_step::<6>(l, jt, r, step),
             m => {
                 let y = self.y.as_mut_slice();
-                for (yi, ri) in y.iter_mut().zip(r) {
-                    *yi = -ri;
-                }
-                forward_substitute(l, m, y, 0);
-                for b in (0..m).rev() {
-                    let mut v = y[b];
-                    for a in b + 1..m {
-                        v -= l[a + b * m] * y[a];
-                    }
-                    y[b] = v / l[b + b * m];
-                }
+                normal_solve(l, m, r, y);
                 transpose_times(jt, y, step);
             }
         }
@@ -770,25 +760,19 @@ fn small_cholesky<const M: usize>(jt: &[f64], l: &mut [f64]) -> bool {
     a.fill_upper_triangle_with_lower_triangle();
     let trace = a.trace();
     let Some(chol) = a.cholesky() else { return false };
-    let factor = chol.l_dirty();
-    // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time (L's diagonal is positive).
+    let factor = chol.l_dirty().as_slice();
+    // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
     let mut inverse_trace = 0.0;
     for i in 0..M {
         let mut z = [0.0; M];
-        z[i] = 1.0 / factor[(i, i)];
-        for a in i + 1..M {
-            let mut v = 0.0;
-            for k in i..a {
-                v -= factor[(a, k)] * z[k];
-            }
-            z[a] = v / factor[(a, a)];
-        }
-        inverse_trace += z.iter().map(|v| v * v).sum::<f64>();
+        z[i] = 1.0;
+        forward_substitute(factor, M, &mut z, i);
+        inverse_trace += z[i..].iter().map(|v| v * v).sum::<f64>();
     }
     if !(trace * inverse_trace < CHOLESKY_CONDITION) {
         return false;
     }
-    l.copy_from_slice(factor.as_slice());
+    l.copy_from_slice(factor);
     true
 }
 
@@ -797,23 +781,29 @@ fn small_cholesky<const M: usize>(jt: &[f64], l: &mut [f64]) -> bool {
 /// measured 230 instructions on 3 x 3, these about 110): `l` the factor (column-major), `jt` `J^T`
 /// (column-major, `M` columns), `r` the residual.
 fn small_factored_step<const M: usize>(l: &[f64], jt: &[f64], r: &[f64], step: &mut [f64]) {
-    let (l, r) = (&l[..M * M], &r[..M]);
     let mut y = [0.0; M];
-    for a in 0..M {
+    normal_solve(&l[..M * M], M, &r[..M], &mut y);
+    transpose_times(jt, &y, step);
+}
+
+/// `y = -(L L^T)^-1 r` for the lower-triangular `L` in the first `m` x `m` of column-major `l`
+/// (inlined, so that a constant `m` unrolls its loops).
+#[inline(always)]
+fn normal_solve(l: &[f64], m: usize, r: &[f64], y: &mut [f64]) {
+    for a in 0..m {
         let mut v = -r[a];
         for k in 0..a {
-            v -= l[a + k * M] * y[k];
+            v -= l[a + k * m] * y[k];
         }
-        y[a] = v / l[a + a * M];
+        y[a] = v / l[a + a * m];
     }
-    for a in (0..M).rev() {
+    for a in (0..m).rev() {
         let mut v = y[a];
-        for k in a + 1..M {
-            v -= l[k + a * M] * y[k];
+        for k in a + 1..m {
+            v -= l[k + a * m] * y[k];
         }
-        y[a] = v / l[a + a * M];
+        y[a] = v / l[a + a * m];
     }
-    transpose_times(jt, &y, step);
 }
 
 /// `step = J^T y` from `jt` (`J^T`, column-major, `y.len()` columns).
@@ -830,7 +820,9 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Solves `L x = b` in place (`b` into `x`) for the lower-triangular `L` in the first `m` x `m`
-/// of column-major `l`, given that `b` is zero above row `from`.
+/// of column-major `l`, given that `b` is zero above row `from` (inlined, so that a constant `m`
+/// unrolls its loops).
+#[inline(always)]
 fn forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: usize) {
     for b in from..m {
         let v = x[b] / l[b + b * m];
