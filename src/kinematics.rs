@@ -315,18 +315,6 @@ impl Columns {
         }
         Columns { unknowns: unknowns.to_vec(), ends, effects }
     }
-
-    pub fn len(&self) -> usize {
-        self.unknowns.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.unknowns.is_empty()
-    }
-
-    pub fn unknowns(&self) -> &[Unknown] {
-        &self.unknowns
-    }
 }
 
 /// The non-zero entries of the Jacobian columns `columns`, given to `put(row, column, value)`
@@ -337,9 +325,9 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
         let effects = &columns.effects[start..end];
         start = end;
         let Some(first) = effects.first() else { continue };
-        let joint = &model.joints[u.joint];
         if first.side.is_none() {
             // A design parameter of the cut joint itself: Phi_s and Phi_xi of Eqs. 20-21.
+            let joint = &model.joints[u.joint];
             let c = &model.cuts[first.cut];
             let l = u.component;
             let (aa, ab) = (ws.body_rot[joint.parent], ws.body_rot[joint.child]);

@@ -235,6 +235,12 @@ pub fn newton_step(model: &Mechanism, ws: &mut Workspace, design: &mut Design, f
     (norm, largest)
 }
 
+/// `x` moved by the step `dx` of `unknowns`; returns the largest change of an unknown.
+fn apply(model: &Mechanism, x: &mut Design, unknowns: &[Unknown], dx: &[f64]) -> f64 {
+    params::apply_step(model, x, unknowns, dx);
+    dx.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
 /// The solver's memory, out of the workspace while a solve uses both (a pointer moved, not the
 /// memory; a workspace is never without it between solves).
 fn take_scratch(ws: &mut Workspace) -> Box<Scratch> {
@@ -294,8 +300,7 @@ impl Scratch {
     fn step(&mut self, model: &Mechanism, ws: &Workspace, x: &mut Design, method: Method) -> f64 {
         let Scratch { plan, dx, .. } = self;
         plan.blocks.solve(model, ws, method, dx);
-        params::apply_step(model, x, &plan.unknowns, dx);
-        dx.iter().fold(0.0, |m, v| m.max(v.abs()))
+        apply(model, x, &plan.unknowns, dx)
     }
 
     /// A chord step ([`Blocks::chord`]) applied to `x`, or `None` (and `x` as it was) when a
@@ -305,8 +310,7 @@ impl Scratch {
         if !plan.blocks.chord(model, ws, dx) {
             return None;
         }
-        params::apply_step(model, x, &plan.unknowns, dx);
-        Some(dx.iter().fold(0.0, |m, v| m.max(v.abs())))
+        Some(apply(model, x, &plan.unknowns, dx))
     }
 
     fn prepare(&mut self, model: &Mechanism, free: &[Param]) {
@@ -734,15 +738,7 @@ impl Block {
                 l[a + b * m] = v / d;
             }
         }
-        // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
-        let mut inverse_trace = 0.0;
-        for i in 0..m {
-            z.fill(0.0);
-            z[i] = 1.0;
-            forward_substitute(l, m, z, i);
-            inverse_trace += z[i..].iter().map(|v| v * v).sum::<f64>();
-        }
-        trace * inverse_trace < CHOLESKY_CONDITION
+        trace * inverse_trace(l, m, z) < CHOLESKY_CONDITION
     }
 }
 
@@ -761,15 +757,7 @@ fn small_cholesky<const M: usize>(jt: &[f64], l: &mut [f64]) -> bool {
     let trace = a.trace();
     let Some(chol) = a.cholesky() else { return false };
     let factor = chol.l_dirty().as_slice();
-    // trace((L L^T)^-1) = ||L^-1||_F^2, a column of L^-1 at a time.
-    let mut inverse_trace = 0.0;
-    for i in 0..M {
-        let mut z = [0.0; M];
-        z[i] = 1.0;
-        forward_substitute(factor, M, &mut z, i);
-        inverse_trace += z[i..].iter().map(|v| v * v).sum::<f64>();
-    }
-    if !(trace * inverse_trace < CHOLESKY_CONDITION) {
+    if !(trace * inverse_trace(factor, M, &mut [0.0; M]) < CHOLESKY_CONDITION) {
         return false;
     }
     l.copy_from_slice(factor);
@@ -817,6 +805,21 @@ fn transpose_times(jt: &[f64], y: &[f64], step: &mut [f64]) {
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// `trace((L L^T)^-1) = ||L^-1||_F^2` for the lower-triangular `L` in the first `m` x `m` of
+/// column-major `l`, a column of `L^-1` at a time in `z` (`m` long; inlined, so that a constant
+/// `m` unrolls its loops).
+#[inline(always)]
+fn inverse_trace(l: &[f64], m: usize, z: &mut [f64]) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..m {
+        z.fill(0.0);
+        z[i] = 1.0;
+        forward_substitute(l, m, z, i);
+        sum += z[i..].iter().map(|v| v * v).sum::<f64>();
+    }
+    sum
 }
 
 /// Solves `L x = b` in place (`b` into `x`) for the lower-triangular `L` in the first `m` x `m`
