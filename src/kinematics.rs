@@ -30,14 +30,14 @@ pub struct Workspace {
     pub body_pos: Vec<Vector3<f64>>,
     /// Parent-side joint origin `r_i + A_i s'_ij`, per joint (for a cut joint: P_i).
     pub origin_parent: Vec<Vector3<f64>>,
-    /// Parent-side joint frame `A_i C_ij`, per joint.
-    pub frame_parent: Vec<Matrix3<f64>>,
+    /// Parent-side joint frame `A_i C_ij`, per joint, written only for the cut joints whose
+    /// equations use it (not spherical ones): the tree joints' Jacobian columns take their axes
+    /// from [`Workspace::axes`]. Other entries are stale.
+    pub(crate) frame_parent: Vec<Matrix3<f64>>,
     /// Child-side joint origin `r_j + A_j s'_ji`, per joint (for a cut joint: P_j).
     pub origin_child: Vec<Vector3<f64>>,
-    /// Child-side joint frame `A_j C_ji`, per joint.
-    pub frame_child: Vec<Matrix3<f64>>,
-    /// `sin_cos` of every joint coordinate (angles; lengths get (0, 1)), at [`Joint::q_offset`].
-    pub q_sin_cos: Vec<(f64, f64)>,
+    /// Child-side joint frame `A_j C_ji`, per joint, written as [`Workspace::frame_parent`].
+    pub(crate) frame_child: Vec<Matrix3<f64>>,
     /// The global axis of every joint coordinate's motion (a rotation's, through the child-side
     /// joint origin, or a translation's), at [`Joint::q_offset`]: the columns of `H` (Eq. 35).
     pub axes: Vec<Vector3<f64>>,
@@ -58,7 +58,6 @@ impl Workspace {
             frame_parent: vec![Matrix3::identity(); nj],
             origin_child: vec![Vector3::zeros(); nj],
             frame_child: vec![Matrix3::identity(); nj],
-            q_sin_cos: vec![(0.0, 1.0); model.nq],
             axes: vec![Vector3::zeros(); model.nq],
             residual: DVector::zeros(model.nrows),
             jacobian: DMatrix::zeros(model.nrows, 0),
@@ -73,7 +72,7 @@ impl Workspace {
 /// attachment vectors, common in mechanism files, are skipped: the results are the same to the
 /// last bit (a product with the identity is exact), and a residual costs less.
 pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
-    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, q_sin_cos, axes, .. } = ws;
+    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, .. } = ws;
     body_rot[model.ground] = Matrix3::identity();
     body_pos[model.ground] = Vector3::zeros();
     for &k in &model.tree {
@@ -81,8 +80,8 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
         let p = &design.joints[k];
         let n = j.kind.nq();
         let q = &design.q[j.q_offset..j.q_offset + n];
-        let sc = &mut q_sin_cos[j.q_offset..j.q_offset + n];
-        j.kind.sin_cos(q, sc);
+        let mut sc = [(0.0, 1.0); 3];
+        j.kind.sin_cos(q, &mut sc);
         let (o, f) = if j.parent == model.ground {
             (p.s_parent, p.frame_parent)
         } else {
@@ -90,15 +89,13 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
             (ri + ai * p.s_parent, ai * p.frame_parent)
         };
         // A_j C_ji = A_i C_ij A''(q)
-        let (fa, fd) = j.kind.pose_in(&f, q, sc, &mut axes[j.q_offset..j.q_offset + n]);
+        let (fa, fd) = j.kind.pose_in(&f, q, &sc, &mut axes[j.q_offset..j.q_offset + n]);
         let point = o + fd;
         let aj = times_transpose(&fa, &p.frame_child);
         body_pos[j.child] = if is_zero(&p.s_child) { point } else { point - aj * p.s_child };
         body_rot[j.child] = aj;
         origin_parent[k] = o;
-        frame_parent[k] = f;
         origin_child[k] = point;
-        frame_child[k] = fa;
     }
     for c in &model.cuts {
         let k = c.joint;
@@ -106,9 +103,11 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
         let p = &design.joints[k];
         let (aa, ab) = (&body_rot[j.parent], &body_rot[j.child]);
         origin_parent[k] = body_pos[j.parent] + aa * p.s_parent;
-        frame_parent[k] = times(aa, &p.frame_parent);
         origin_child[k] = body_pos[j.child] + ab * p.s_child;
-        frame_child[k] = times(ab, &p.frame_child);
+        if !c.spherical {
+            frame_parent[k] = times(aa, &p.frame_parent);
+            frame_child[k] = times(ab, &p.frame_child);
+        }
     }
 }
 
@@ -233,16 +232,18 @@ fn cut_variation(model: &Mechanism, c: &Cut, ws: &Workspace, v: &Variation, mut 
 /// The state variation `dz~ = (v, omega)` that a unit change of a tree joint's unknown gives the
 /// bodies beyond it: a column of B (Eq. 35), M (Eq. 36) or N (Eq. 37).
 #[inline(always)]
-fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown) -> (Vector3<f64>, Vector3<f64>) {
+fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown, source: Source) -> (Vector3<f64>, Vector3<f64>) {
+    let rotation_about = |point: Vector3<f64>, axis: Vector3<f64>| (point.cross(&axis), axis);
+    match source {
+        Source::Rotation { axis, joint } => return rotation_about(ws.origin_child[joint], ws.axes[axis]),
+        Source::Translation { axis } => return (ws.axes[axis], Vector3::zeros()),
+        Source::Design => {}
+    }
     let k = u.joint;
     let j = &model.joints[k];
     let l = u.component;
-    let rotation_about = |point: Vector3<f64>, axis: Vector3<f64>| (point.cross(&axis), axis);
     match u.field {
-        Field::Q => {
-            let a = ws.axes[j.q_offset + l];
-            if j.kind.is_angle(l) { rotation_about(ws.origin_child[k], a) } else { (a, Vector3::zeros()) }
-        }
+        Field::Q => unreachable!("joint coordinates have their source"),
         Field::SParent => (ws.body_rot[j.parent].column(l).into_owned(), Vector3::zeros()),
         Field::SChild => (-ws.body_rot[j.child].column(l).into_owned(), Vector3::zeros()),
         Field::FrameParent => {
@@ -250,6 +251,29 @@ fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown) -> (Vector3<f64>,
         }
         Field::FrameChild => {
             rotation_about(ws.origin_child[k], -ws.body_rot[j.child].column(l).into_owned())
+        }
+    }
+}
+
+/// How a tree joint's unknown moves the bodies beyond it, resolved once for a column.
+#[derive(Clone, Copy, Debug)]
+enum Source {
+    /// A rotation coordinate: about `Workspace::axes[axis]` through the child-side origin of
+    /// `joint`.
+    Rotation { axis: usize, joint: usize },
+    /// A translation coordinate: along `Workspace::axes[axis]`.
+    Translation { axis: usize },
+    /// A design parameter (attachment vector or joint frame).
+    Design,
+}
+
+impl Source {
+    fn of(model: &Mechanism, u: &Unknown) -> Source {
+        let j = &model.joints[u.joint];
+        match u.field {
+            Field::Q if j.kind.is_angle(u.component) => Source::Rotation { axis: j.q_offset + u.component, joint: u.joint },
+            Field::Q => Source::Translation { axis: j.q_offset + u.component },
+            _ => Source::Design,
         }
     }
 }
@@ -278,6 +302,7 @@ pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
 #[derive(Clone, Debug, Default)]
 pub struct Columns {
     unknowns: Vec<Unknown>,
+    sources: Vec<Source>,
     /// Column `i`'s effects are `effects[ends[i - 1]..ends[i]]` (from 0 for the first).
     ends: Vec<usize>,
     effects: Vec<Effect>,
@@ -313,7 +338,8 @@ impl Columns {
             }
             ends.push(effects.len());
         }
-        Columns { unknowns: unknowns.to_vec(), ends, effects }
+        let sources = unknowns.iter().map(|u| Source::of(model, u)).collect();
+        Columns { unknowns: unknowns.to_vec(), sources, ends, effects }
     }
 }
 
@@ -321,7 +347,7 @@ impl Columns {
 /// (the caller zeroes its matrix), at the design [`residual`] (or [`forward`]) last ran on.
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, f64)) {
     let mut start = 0;
-    for (col, (u, &end)) in columns.unknowns.iter().zip(&columns.ends).enumerate() {
+    for (col, ((u, &end), &source)) in columns.unknowns.iter().zip(&columns.ends).zip(&columns.sources).enumerate() {
         let effects = &columns.effects[start..end];
         start = end;
         let Some(first) = effects.first() else { continue };
@@ -342,7 +368,7 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
             cut_variation(model, c, ws, &v, |e, value| put(first.row + e, col, value));
             continue;
         }
-        let (lin, ang) = tree_column(model, ws, u);
+        let (lin, ang) = tree_column(model, ws, u, source);
         for e in effects {
             let c = &model.cuts[e.cut];
             let Some(side) = e.side else { continue };

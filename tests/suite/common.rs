@@ -150,7 +150,8 @@ pub fn close_at(mut file: MechanismFile, q: &[f64]) -> MechanismFile {
         let j = &model.joints[c.joint];
         let (ab, rb) = (ws.body_rot[j.child], ws.body_pos[j.child]);
         let s_child = ab.transpose() * (ws.origin_parent[c.joint] - rb);
-        let frame_child = ab.transpose() * ws.frame_parent[c.joint];
+        let frame_parent = ws.body_rot[j.parent] * design.joints[c.joint].frame_parent;
+        let frame_child = ab.transpose() * frame_parent;
         let jf = &mut file.joints[c.joint];
         jf.s_child = Some(s_child.iter().copied().collect());
         jf.frame_child = Some(euler(&frame_child));
