@@ -80,8 +80,6 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
         let p = &design.joints[k];
         let n = j.kind.nq();
         let q = &design.q[j.q_offset..j.q_offset + n];
-        let mut sc = [(0.0, 1.0); 3];
-        j.kind.sin_cos(q, &mut sc);
         let (o, f) = if j.parent == model.ground {
             (p.s_parent, p.frame_parent)
         } else {
@@ -89,7 +87,7 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
             (ri + ai * p.s_parent, ai * p.frame_parent)
         };
         // A_j C_ji = A_i C_ij A''(q)
-        let (fa, fd) = j.kind.pose_in(&f, q, &sc, &mut axes[j.q_offset..j.q_offset + n]);
+        let (fa, fd) = j.kind.pose_in(&f, q, &mut axes[j.q_offset..j.q_offset + n]);
         let point = o + fd;
         let aj = times_transpose(&fa, &p.frame_child);
         body_pos[j.child] = if is_zero(&p.s_child) { point } else { point - aj * p.s_child };

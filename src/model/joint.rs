@@ -107,18 +107,18 @@ impl JointKind {
     }
 
     /// `(F A''(q), F d''(q))` for a frame `F`: the relative pose seen from `F`, computed by
-    /// turning `F`'s columns (cheaper than building `A''` and multiplying). `sc[k]` is
-    /// `q[k].sin_cos()` for the angles among the coordinates. `axes[k]` gets the motion of
-    /// coordinate `k` in `F`'s terms (a column of `F H_j`, Eqs. 27 and 35): the unit axis of a
-    /// rotation (through the child-side joint origin) or of a translation. Each is a column of
-    /// the frame as turned by the coordinates before it: z, then the turned y, then the twice
-    /// turned x.
+    /// turning `F`'s columns (cheaper than building `A''` and multiplying). `axes[k]` gets the
+    /// motion of coordinate `k` in `F`'s terms (a column of `F H_j`, Eqs. 27 and 35): the unit
+    /// axis of a rotation (through the child-side joint origin) or of a translation. Each is a
+    /// column of the frame as turned by the coordinates before it: z, then the turned y, then the
+    /// twice turned x. The sines and cosines are the `libm` crate's (see Cargo.toml).
     #[inline]
-    pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], sc: &[(f64, f64)], axes: &mut [Vector3<f64>]) -> (Matrix3<f64>, Vector3<f64>) {
+    pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], axes: &mut [Vector3<f64>]) -> (Matrix3<f64>, Vector3<f64>) {
         let mut m = *f;
         let mut d = Vector3::zeros();
         // Turning by Rz, Ry, Rx on the right: two columns mix.
-        let turn = |m: &mut Matrix3<f64>, a: usize, b: usize, (s, c): (f64, f64)| {
+        let turn = |m: &mut Matrix3<f64>, a: usize, b: usize, angle: f64| {
+            let (s, c) = libm::sincos(angle);
             let (x, y) = (m.column(a).into_owned(), m.column(b).into_owned());
             m.set_column(a, &(x * c + y * s));
             m.set_column(b, &(y * c - x * s));
@@ -128,7 +128,7 @@ impl JointKind {
             JointKind::Fixed => {}
             JointKind::Revolute => {
                 axes[0] = z;
-                turn(&mut m, 0, 1, sc[0]);
+                turn(&mut m, 0, 1, q[0]);
             }
             JointKind::Prismatic => {
                 axes[0] = z;
@@ -136,33 +136,25 @@ impl JointKind {
             }
             JointKind::Cylindrical => {
                 (axes[0], axes[1]) = (z, z);
-                turn(&mut m, 0, 1, sc[0]);
+                turn(&mut m, 0, 1, q[0]);
                 d = z * q[1];
             }
             JointKind::Universal => {
                 axes[0] = z;
-                turn(&mut m, 0, 1, sc[0]);
+                turn(&mut m, 0, 1, q[0]);
                 axes[1] = m.column(1).into_owned();
-                turn(&mut m, 2, 0, sc[1]);
+                turn(&mut m, 2, 0, q[1]);
             }
             JointKind::Spherical => {
                 axes[0] = z;
-                turn(&mut m, 0, 1, sc[0]);
+                turn(&mut m, 0, 1, q[0]);
                 axes[1] = m.column(1).into_owned();
-                turn(&mut m, 2, 0, sc[1]);
+                turn(&mut m, 2, 0, q[1]);
                 axes[2] = m.column(0).into_owned();
-                turn(&mut m, 1, 2, sc[2]);
+                turn(&mut m, 1, 2, q[2]);
             }
         }
         (m, d)
-    }
-
-    /// The sines and cosines [`JointKind::pose_in`] takes (the `libm` crate's, see Cargo.toml).
-    #[inline]
-    pub fn sin_cos(self, q: &[f64], out: &mut [(f64, f64)]) {
-        for (k, (v, o)) in q.iter().zip(out.iter_mut()).enumerate() {
-            *o = if self.is_angle(k) { libm::sincos(*v) } else { (0.0, 1.0) };
-        }
     }
 
     /// The equations this joint imposes when it is cut.
@@ -194,12 +186,10 @@ mod tests {
         let h = 1e-7;
         for kind in JointKind::ALL {
             let n = kind.nq();
-            let mut sc = [(0.0, 1.0); 3];
-            kind.sin_cos(&q[..n], &mut sc[..n]);
             let (a0, d0) = kind.relative_pose(&q[..n]);
             let f = crate::rotation::exp(&Vector3::new(0.3, -0.5, 0.8));
             let mut axes = [Vector3::zeros(); 3];
-            let (fa, fd) = kind.pose_in(&f, &q[..n], &sc[..n], &mut axes[..n]);
+            let (fa, fd) = kind.pose_in(&f, &q[..n], &mut axes[..n]);
             assert!((fa - f * a0).norm() < 1e-14 && (fd - f * d0).norm() < 1e-14, "{kind:?}");
             for k in 0..n {
                 let mut qp = q;
