@@ -623,11 +623,12 @@ struct Block {
     /// Its unknowns: indices into the solve's unknowns, and the block's Jacobian columns.
     cols: Vec<usize>,
     columns: Columns,
-    /// `J^T` of the block (unknowns x equations), `J J^T` (or its Cholesky factor, in the lower
-    /// triangle), the residual, two row vectors and the step.
-    jt: DMatrix<f64>,
+    /// `J` of the block (equations x unknowns, column-major: a column's rows are contiguous, as
+    /// the Jacobian writes them and the factorisation and `J^T y` read them), `J J^T` (or its
+    /// Cholesky factor, in the lower triangle), the residual, two row vectors and the step.
+    j: DMatrix<f64>,
     jjt: DMatrix<f64>,
-    /// Whether `jjt` holds the Cholesky factor `L` of the `J J^T` of `jt` (the last step of
+    /// Whether `jjt` holds the Cholesky factor `L` of the `J J^T` of `j` (the last step of
     /// this block went through the normal equations), which a chord step can use again.
     factored: bool,
     r: DVector<f64>,
@@ -637,7 +638,7 @@ struct Block {
 }
 
 impl Block {
-    /// The step of this block's unknowns into `self.step`, from `jt` and `r`.
+    /// The step of this block's unknowns into `self.step`, from `j` and `r`.
     fn step(&mut self, method: Method) {
         self.factored = false;
         if self.rows == 0 || self.cols.is_empty() {
@@ -646,14 +647,14 @@ impl Block {
         }
         let step = match method {
             Method::MinimumNorm(tol) => {
-                let (jt, l) = (self.jt.as_slice(), self.jjt.as_mut_slice());
+                let (j, l) = (self.j.as_slice(), self.jjt.as_mut_slice());
                 let done = match self.rows {
-                    1 => small_cholesky::<1>(jt, l),
-                    2 => small_cholesky::<2>(jt, l),
-                    3 => small_cholesky::<3>(jt, l),
-                    4 => small_cholesky::<4>(jt, l),
-                    5 => small_cholesky::<5>(jt, l),
-                    6 => small_cholesky::<6>(jt, l),
+                    1 => small_cholesky::<1>(j, l),
+                    2 => small_cholesky::<2>(j, l),
+                    3 => small_cholesky::<3>(j, l),
+                    4 => small_cholesky::<4>(j, l),
+                    5 => small_cholesky::<5>(j, l),
+                    6 => small_cholesky::<6>(j, l),
                     _ => self.cholesky(),
                 };
                 if done {
@@ -661,9 +662,9 @@ impl Block {
                     self.factored_step();
                     return;
                 }
-                min_norm_step(&self.jt.transpose(), &self.r, tol)
+                min_norm_step(&self.j, &self.r, tol)
             }
-            Method::Damped(mu) => damped_step(&self.jt.transpose(), &self.r, mu),
+            Method::Damped(mu) => damped_step(&self.j, &self.r, mu),
         };
         self.step.copy_from(&step);
     }
@@ -683,18 +684,18 @@ impl Block {
 
     /// `step = -J^T (L L^T)^-1 r` with the factor `L` in `jjt`.
     fn factored_step(&mut self) {
-        let (l, jt, r, step) = (self.jjt.as_slice(), self.jt.as_slice(), self.r.as_slice(), self.step.as_mut_slice());
+        let (l, j, r, step) = (self.jjt.as_slice(), self.j.as_slice(), self.r.as_slice(), self.step.as_mut_slice());
         match self.rows {
-            1 => small_factored_step::<1>(l, jt, r, step),
-            2 => small_factored_step::<2>(l, jt, r, step),
-            3 => small_factored_step::<3>(l, jt, r, step),
-            4 => small_factored_step::<4>(l, jt, r, step),
-            5 => small_factored_step::<5>(l, jt, r, step),
-            6 => small_factored_step::<6>(l, jt, r, step),
+            1 => small_factored_step::<1>(l, j, r, step),
+            2 => small_factored_step::<2>(l, j, r, step),
+            3 => small_factored_step::<3>(l, j, r, step),
+            4 => small_factored_step::<4>(l, j, r, step),
+            5 => small_factored_step::<5>(l, j, r, step),
+            6 => small_factored_step::<6>(l, j, r, step),
             m => {
                 let y = self.y.as_mut_slice();
                 normal_solve(l, m, r, y);
-                transpose_times(jt, y, step);
+                transpose_times(j, y, step);
             }
         }
     }
@@ -706,19 +707,20 @@ impl Block {
     /// of up to six rows take [`small_cholesky`] instead: on a four-bar's 3 x 3 this one costs
     /// as many instructions as nalgebra's did, the fixed-size one a fifth fewer a solve.
     fn cholesky(&mut self) -> bool {
-        let (n, m) = (self.cols.len(), self.rows);
-        let jt = self.jt.as_slice();
+        let m = self.rows;
+        let j = self.j.as_slice();
         let l = self.jjt.as_mut_slice();
         let z = self.z.as_mut_slice();
-        // Rows a, b of J are columns a, b of J^T: A[a][b] = J_a . J_b, lower triangle.
-        let row = |a: usize| &jt[a * n..(a + 1) * n];
-        let mut trace = 0.0;
-        for b in 0..m {
-            for a in b..m {
-                l[a + b * m] = dot(row(a), row(b));
+        // A = sum over the unknowns of J[:, c] J[:, c]^T, lower triangle.
+        l.fill(0.0);
+        for col in j.chunks_exact(m) {
+            for b in 0..m {
+                for a in b..m {
+                    l[a + b * m] += col[a] * col[b];
+                }
             }
-            trace += l[b + b * m];
         }
+        let trace = (0..m).map(|b| l[b + b * m]).sum::<f64>();
         // L in place of A's lower triangle, column by column.
         for b in 0..m {
             let mut d = l[b + b * m];
@@ -743,14 +745,13 @@ impl Block {
 }
 
 /// [`Block::cholesky`] for a block of `M` equations (one cut joint has at most six), on the
-/// stack with nalgebra's fixed-size types, whose loops the compiler unrolls: `jt` is `J^T`
-/// (column-major, `M` columns); `l` (column-major, `M` x `M`) gets the factor.
-fn small_cholesky<const M: usize>(jt: &[f64], l: &mut [f64]) -> bool {
-    let n = jt.len() / M;
+/// stack with nalgebra's fixed-size types, whose loops the compiler unrolls: `j` is `J`
+/// (column-major, `M` rows); `l` (column-major, `M` x `M`) gets the factor.
+fn small_cholesky<const M: usize>(j: &[f64], l: &mut [f64]) -> bool {
     let mut a = SMatrix::<f64, M, M>::zeros();
     // A = sum over the unknowns c of J[:, c] J[:, c]^T.
-    for c in 0..n {
-        let v = SVector::<f64, M>::from_fn(|e, _| jt[c + e * n]);
+    for col in j.chunks_exact(M) {
+        let v = SVector::<f64, M>::from_column_slice(col);
         a.syger(1.0, &v, &v, 1.0);
     }
     a.fill_upper_triangle_with_lower_triangle();
@@ -766,12 +767,12 @@ fn small_cholesky<const M: usize>(jt: &[f64], l: &mut [f64]) -> bool {
 
 /// [`Block::factored_step`] for a block of `M` equations, on arrays whose loops the compiler
 /// unrolls (nalgebra's fixed-size triangular solves, which go through views of run-time size,
-/// measured 230 instructions on 3 x 3, these about 110): `l` the factor (column-major), `jt` `J^T`
-/// (column-major, `M` columns), `r` the residual.
-fn small_factored_step<const M: usize>(l: &[f64], jt: &[f64], r: &[f64], step: &mut [f64]) {
+/// measured 230 instructions on 3 x 3, these about 110): `l` the factor (column-major), `j` `J`
+/// (column-major, `M` rows), `r` the residual.
+fn small_factored_step<const M: usize>(l: &[f64], j: &[f64], r: &[f64], step: &mut [f64]) {
     let mut y = [0.0; M];
     normal_solve(&l[..M * M], M, &r[..M], &mut y);
-    transpose_times(jt, &y, step);
+    transpose_times(j, &y, step);
 }
 
 /// `y = -(L L^T)^-1 r` for the lower-triangular `L` in the first `m` x `m` of column-major `l`
@@ -794,12 +795,11 @@ fn normal_solve(l: &[f64], m: usize, r: &[f64], y: &mut [f64]) {
     }
 }
 
-/// `step = J^T y` from `jt` (`J^T`, column-major, `y.len()` columns).
+/// `step = J^T y` from `j` (`J`, column-major, `y.len()` rows): a dot product a column.
 #[inline]
-fn transpose_times(jt: &[f64], y: &[f64], step: &mut [f64]) {
-    let n = step.len();
-    for (c, s) in step.iter_mut().enumerate() {
-        *s = y.iter().enumerate().map(|(e, ye)| jt[c + e * n] * ye).sum();
+fn transpose_times(j: &[f64], y: &[f64], step: &mut [f64]) {
+    for (s, col) in step.iter_mut().zip(j.chunks_exact(y.len())) {
+        *s = dot(col, y);
     }
 }
 
@@ -902,7 +902,7 @@ impl Blocks {
                     rows,
                     columns: Columns::new(model, &own, first_row),
                     cols,
-                    jt: DMatrix::zeros(n, rows),
+                    j: DMatrix::zeros(rows, n),
                     jjt: DMatrix::zeros(rows, rows),
                     factored: false,
                     r: DVector::zeros(rows),
@@ -936,10 +936,10 @@ impl Blocks {
             if blk.cols.is_empty() {
                 continue;
             }
-            blk.jt.as_mut_slice().fill(0.0);
-            let n = blk.cols.len();
-            let jt = blk.jt.as_mut_slice();
-            jacobian_into(model, ws, &blk.columns, |r, c, v| jt[c + r * n] = v);
+            blk.j.as_mut_slice().fill(0.0);
+            let m = blk.rows;
+            let j = blk.j.as_mut_slice();
+            jacobian_into(model, ws, &blk.columns, |r, c, v| j[r + c * m] = v);
             blk.load_residual(model, ws);
             blk.step(method);
             blk.store_step(dx);
@@ -1018,7 +1018,7 @@ mod tests {
             rows: m,
             cols: (0..n).collect(),
             columns: Columns::default(),
-            jt: j.transpose(),
+            j: j.clone(),
             jjt: DMatrix::zeros(m, m),
             factored: false,
             r: r.clone(),
@@ -1069,8 +1069,8 @@ mod tests {
                     assert!(!b.cholesky(), "rank-deficient, m {m}");
                     let mut fixed = block(&jd, &r);
                     let done = match m {
-                        2 => small_cholesky::<2>(fixed.jt.as_slice(), fixed.jjt.as_mut_slice()),
-                        6 => small_cholesky::<6>(fixed.jt.as_slice(), fixed.jjt.as_mut_slice()),
+                        2 => small_cholesky::<2>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                        6 => small_cholesky::<6>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
                         _ => false,
                     };
                     assert!(!done, "rank-deficient, fixed size, m {m}");
