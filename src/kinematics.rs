@@ -289,7 +289,7 @@ pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
         j.fill(0.0);
     }
     let columns = Columns::new(model, unknowns, |c| Some(model.cuts[c].row));
-    jacobian_into(model, ws, &columns, |r, c, v| j[(r, c)] = v);
+    jacobian_into(model, ws, &columns, |r, c, v| j.view_mut((r, c), (v.len(), 1)).copy_from_slice(v));
     ws.jacobian = j;
 }
 
@@ -341,9 +341,10 @@ impl Columns {
     }
 }
 
-/// The non-zero entries of the Jacobian columns `columns`, given to `put(row, column, value)`
-/// (the caller zeroes its matrix), at the design [`residual`] (or [`forward`]) last ran on.
-pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, f64)) {
+/// The non-zero entries of the Jacobian columns `columns`, a cut's rows of a column at a time,
+/// given to `put(first row, column, values)` (`values[i]` is the entry of row `first row + i`;
+/// the caller zeroes its matrix), at the design [`residual`] (or [`forward`]) last ran on.
+pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
     let mut start = 0;
     for (col, ((u, &end), &source)) in columns.unknowns.iter().zip(&columns.ends).zip(&columns.sources).enumerate() {
         let effects = &columns.effects[start..end];
@@ -363,7 +364,9 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
                 Field::FrameChild => v.rot_child_frame = ab.column(l).into_owned(),
                 Field::Q => unreachable!("cut joints have no coordinates"),
             }
-            cut_variation(model, c, ws, &v, |e, value| put(first.row + e, col, value));
+            let mut rows = [0.0; 6];
+            cut_variation(model, c, ws, &v, |e, value| rows[e] = value);
+            put(first.row, col, &rows[..c.equations.len()]);
             continue;
         }
         let (lin, ang) = tree_column(model, ws, u, source);
@@ -374,21 +377,16 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
                 // Only the cut point of `side` moves: `d = P_j - P_i` changes by +-(lin + ang x P),
                 // resolved in the junction's frame (the identity when it is the ground).
                 let k = c.joint;
-                let (point, sign) = match side {
-                    Side::Parent => (&ws.origin_parent[k], -1.0),
-                    Side::Child => (&ws.origin_child[k], 1.0),
+                let rows = match side {
+                    Side::Parent => -in_junction(model, ws, c, &(lin + ang.cross(&ws.origin_parent[k]))),
+                    Side::Child => in_junction(model, ws, c, &(lin + ang.cross(&ws.origin_child[k]))),
                 };
-                let rows = in_junction(model, ws, c, &(lin + ang.cross(point)));
-                for i in 0..3 {
-                    put(e.row + i, col, sign * rows[i]);
-                }
+                put(e.row, col, rows.as_slice());
                 continue;
             }
             let mut rows = [0.0; 6];
             let n = tree_effect(model, c, ws, side, &lin, &ang, &mut rows);
-            for (i, value) in rows[..n].iter().enumerate() {
-                put(e.row + i, col, *value);
-            }
+            put(e.row, col, &rows[..n]);
         }
     }
 }

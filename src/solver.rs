@@ -939,7 +939,7 @@ impl Blocks {
             blk.j.as_mut_slice().fill(0.0);
             let m = blk.rows;
             let j = blk.j.as_mut_slice();
-            jacobian_into(model, ws, &blk.columns, |r, c, v| j[r + c * m] = v);
+            jacobian_into(model, ws, &blk.columns, |r, c, v| j[r + c * m..r + c * m + v.len()].copy_from_slice(v));
             blk.load_residual(model, ws);
             blk.step(method);
             blk.store_step(dx);

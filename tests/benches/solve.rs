@@ -59,7 +59,7 @@ fn paper(c: &mut Criterion) {
     c.bench_function("residual/four-bar", |b| b.iter(|| reassembly::kinematics::residual(&m, &start, &mut ws)));
     let columns = Columns::new(&m, &q, |cut| Some(m.cuts[cut].row));
     let mut j = nalgebra::DMatrix::zeros(m.nrows, q.len());
-    c.bench_function("jacobian/four-bar q", |b| b.iter(|| jacobian_into(&m, &ws, &columns, |r, c, v| j[(r, c)] = v)));
+    c.bench_function("jacobian/four-bar q", |b| b.iter(|| jacobian_into(&m, &ws, &columns, |r, c, v| j.view_mut((r, c), (v.len(), 1)).copy_from_slice(v))));
     c.bench_function("initial_assembly", |b| b.iter(|| assemble(&m, &mut ws, &opts)));
     c.bench_function("workspace_new", |b| b.iter(|| Workspace::new(&m)));
 }
