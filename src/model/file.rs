@@ -102,7 +102,17 @@ pub fn parse(text: &str) -> Result<MechanismFile, String> {
     if text.len() > MAX_FILE_BYTES {
         return Err(format!("file is larger than {MAX_FILE_BYTES} bytes"));
     }
-    serde_saphyr::from_str(text).map_err(|e| one_line(&e.to_string()))
+    // The parser's default budget (250 000 nodes, 1 000 000 events) refuses the 10 000-loop
+    // mechanisms `reassembly generate` writes. The size cap above bounds the work instead: no
+    // input has more nodes than bytes, nor more events than twice its bytes (every event but a
+    // collection's end takes a byte, and no collection ends without having started). The alias
+    // and anchor limits, which guard against expansion bombs, stay as they are.
+    let mut budget = serde_saphyr::Budget::default();
+    budget.max_nodes = budget.max_nodes.max(text.len());
+    budget.max_events = budget.max_events.max(2 * text.len());
+    let mut options = serde_saphyr::Options::default();
+    options.budget = Some(budget);
+    serde_saphyr::from_str_with_options(text, options).map_err(|e| one_line(&e.to_string()))
 }
 
 pub fn to_yaml(file: &MechanismFile) -> Result<String, String> {

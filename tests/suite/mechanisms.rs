@@ -164,6 +164,17 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
     }
 }
 
+/// The largest scale mechanism `reassembly generate` writes (10 000 loops, about 9 MB of YAML)
+/// loads from its text: the YAML parser's default budget of 250 000 nodes refused it.
+#[test]
+fn generated_ten_thousand_loops_load_from_their_yaml() {
+    use reassembly::generate::{fourbars, Kind};
+    let n = 10_000;
+    let text = reassembly::model::file::to_yaml(&fourbars(n, Kind::Chain)).unwrap();
+    let m = Mechanism::from_yaml(&text).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((m.cuts.len(), m.joints.len(), m.bodies.len()), (n, 4 * n, 3 * n + 1));
+}
+
 #[test]
 fn shipped_bennett_config_is_the_test_fixture() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/bennett.yaml")).unwrap();
