@@ -377,10 +377,11 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
                 // Only the cut point of `side` moves: `d = P_j - P_i` changes by +-(lin + ang x P),
                 // resolved in the junction's frame (the identity when it is the ground).
                 let k = c.joint;
-                let rows = match side {
-                    Side::Parent => -in_junction(model, ws, c, &(lin + ang.cross(&ws.origin_parent[k]))),
-                    Side::Child => in_junction(model, ws, c, &(lin + ang.cross(&ws.origin_child[k]))),
+                let (point, sign) = match side {
+                    Side::Parent => (&ws.origin_parent[k], -1.0),
+                    Side::Child => (&ws.origin_child[k], 1.0),
                 };
+                let rows = in_junction(model, ws, c, &(lin + ang.cross(point))) * sign;
                 put(e.row, col, rows.as_slice());
                 continue;
             }
