@@ -43,3 +43,36 @@ per_solve "table2/q,s" 1000 6000 "${t2[@]}" --free q,s
 per_solve "table3/q (matrix reading)" 200 1200 "${t3[@]}" --free q
 per_solve "initial assembly" 1000 6000
 per_solve "scale/chain 1000 loops" 2 7 --config "$tmp/chain1000.yaml" "${chain_sets[@]}" --free q --tolerance 3.2e-9
+
+# The same change solved in the bench binary (`cargo bench --bench solve`): the library's
+# `solve_in_place` and the hand-written yardstick of tests/benches/handwritten.rs, each counted
+# only inside its own function (callgrind's --toggle-collect) and divided by the number of calls
+# criterion made in one second of --profile-time: instructions a call, whatever the VM's speed.
+bench=$(cargo bench --locked --bench solve --no-run --manifest-path "$repo/Cargo.toml" 2>&1 \
+  | sed -n 's/.*Executable .*(\(.*\)).*/\1/p' | tail -1)
+case $bench in /*) ;; *) bench="$repo/$bench" ;; esac
+per_call() { # name, bench regex, function pattern, function name in the output
+  local name=$1 regex=$2 pattern=$3 fn=$4 file
+  file="$out/bench_$(echo "$name" | sed 's/[^A-Za-z0-9,]/_/g')"
+  valgrind --tool=callgrind --toggle-collect="$pattern" --callgrind-out-file="$file" \
+    "$bench" --bench --profile-time 1 "$regex" >/dev/null 2>&1
+  # Names are written once, then referred to by their number alone. Each call site's line
+  # after `calls=N` carries the instructions of those N calls; the site with the most calls is
+  # criterion's loop (the set-up's solves, made once, are other sites).
+  awk -v fn="$fn" -v label="$name" '
+    /^c?fn=\(/ {
+      match($0, /\([0-9]+\)/); id = substr($0, RSTART, RLENGTH); rest = substr($0, RSTART + RLENGTH + 1)
+      if (rest != "") names[id] = rest
+      if ($0 ~ /^fn=/) caller = id
+      if ($0 ~ /^cfn=/) pending = index(names[id], fn) > 0
+      next
+    }
+    /^calls=/ { if (pending) { split($0, a, /[= ]/); n = a[2]; cost_next = 1 }; pending = 0; next }
+    cost_next { site = caller SUBSEP NR; calls[site] = n; cost[site] = $NF; cost_next = 0 }
+    END {
+      for (s in calls) if (calls[s] > best) { best = calls[s]; per = cost[s] / calls[s] }
+      if (best > 0) printf "%-40s %10d\n", label, per; else print label ": no calls counted"
+    }' "$file"
+}
+per_call "table2/q, bench: solve_in_place" '^table2/q$' '*solver*solve_in_place*' 'solver::solve_in_place'
+per_call "table2/q, bench: hand-written" '^table2/q hand-written' '*handwritten*FourBar*solve*' 'FourBar::solve'

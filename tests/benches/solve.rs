@@ -2,6 +2,8 @@
 //! assembly, building a workspace, and the scale mechanisms of `reassembly generate`.
 //! (Kept under tests/ so that the top level stays as the project's design card has it.)
 
+mod handwritten;
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use reassembly::generate::{design_change, fourbars, Kind};
 use reassembly::kinematics::{jacobian_into, Columns};
@@ -40,12 +42,22 @@ fn paper(c: &mut Criterion) {
         });
     }
     let r = request(&m, &t2, &["q"]);
+    // The yardstick (see handwritten.rs): the same change written by hand for this four-bar,
+    // from the same start to the same coordinates (tests/suite/paper.rs checks that).
+    let mut moved = start.clone();
+    reassembly::params::set(&m, &mut moved, r.changes[0].param, &r.changes[0].value);
+    let four = handwritten::FourBar::new(&m, &moved).expect("the paper's layout");
+    let q0 = four.q(&start);
+    c.bench_function("table2/q hand-written for the four-bar", |b| {
+        b.iter(|| {
+            let mut q = q0;
+            four.solve(&mut q, opts.tolerance, opts.step_tolerance, 20).map(|_| q)
+        })
+    });
     // The same through `solve`, which also copies the design and writes the report's message.
     c.bench_function("table2/q with report", |b| b.iter(|| solve(&m, &mut ws, &start, &r.changes, &r.free, &opts)));
     // One Newton iteration (`newton_step`: residual, Jacobian, step, applied) at the changed
     // design, reset to it each time (the reset, a copy into the same memory, is included).
-    let mut moved = start.clone();
-    reassembly::params::set(&m, &mut moved, r.changes[0].param, &r.changes[0].value);
     let mut design = moved.clone();
     c.bench_function("one_iteration/table2 q", |b| {
         b.iter(|| {

@@ -241,3 +241,30 @@ fn impossible_design_is_reported_with_the_smallest_residual() {
     assert!(best > 1.0, "the grid finds no assembly either ({best})");
     assert!(o.report.residual_norm <= best + 1e-6, "solver {} vs grid {best}", o.report.residual_norm);
 }
+
+#[path = "../benches/handwritten.rs"]
+mod handwritten;
+
+/// The benches' hand-written four-bar (tests/benches/handwritten.rs, a yardstick timed beside
+/// the solver) solves the same problem: from the assembled start with the Table 2 change, the
+/// same number of Newton steps to the same coordinates as the solver, with free q.
+#[test]
+fn handwritten_fourbar_of_the_benches_reaches_the_solvers_table2_column4() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, start) = assembled(&opts);
+    let (change, _) = Change::parse(&m, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).unwrap();
+    let mut moved = start.clone();
+    params::set(&m, &mut moved, change.param, &change.value);
+    let four = handwritten::FourBar::new(&m, &moved).expect("the paper's layout");
+    let mut q = four.q(&start);
+    let steps = four.solve(&mut q, opts.tolerance, opts.step_tolerance, 20).expect("converges");
+    let mut d = start.clone();
+    let free = params::group(&m, "q").unwrap();
+    let s = solve_in_place(&m, &mut ws, &mut d, &[change], &free, &opts);
+    assert!(s.converged);
+    assert_eq!(steps, s.iterations, "Newton steps");
+    let solver = four.q(&d);
+    assert!((q - solver).amax() < 1e-12, "hand-written {q:?}, solver {solver:?}");
+    // And it is not trivially the start: the change moves the coordinates.
+    assert!((q - four.q(&start)).amax() > 0.1);
+}
