@@ -146,42 +146,43 @@ fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
     m.column(a as usize).into_owned()
 }
 
-/// The value of one cut equation from the geometry in the workspace. Point equations are
-/// resolved in the frame of the loop's junction body (rotation `junction`), which a motion common
-/// to both chains does not change.
-fn equation_value(eq: Equation, ws: &Workspace, k: usize, d: &Vector3<f64>, junction: &Matrix3<f64>) -> f64 {
-    match eq {
-        Equation::Point(i) => junction.column(i).dot(d),
-        Equation::AxisPoint(a) => ws.frame_parent[k].column(a as usize).dot(d),
-        Equation::Dot(a, b) => ws.frame_parent[k].column(a as usize).dot(&ws.frame_child[k].column(b as usize)),
-    }
-}
-
-/// Forward kinematics and the residual `Phi` of every cut equation, into `ws.residual`.
+/// Forward kinematics and the residual `Phi` of every cut equation, into `ws.residual`. Point
+/// equations are resolved in the frame of the loop's junction body, which a motion common to
+/// both chains does not change.
 pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     forward(model, design, ws);
-    let mut out = std::mem::replace(&mut ws.residual, DVector::zeros(0));
+    let Workspace { residual, body_rot, origin_parent, origin_child, frame_parent, frame_child, .. } = ws;
+    let out = residual.as_mut_slice();
     for c in &model.cuts {
         let k = c.joint;
-        let d = ws.origin_child[k] - ws.origin_parent[k];
-        let rows = &mut out.as_mut_slice()[c.row..c.row + c.equations.len()];
+        let d = origin_child[k] - origin_parent[k];
+        let rows = &mut out[c.row..c.row + c.equations.len()];
         if c.spherical {
-            rows.copy_from_slice(in_junction(model, ws, c, &d).as_slice());
+            rows.copy_from_slice(in_frame_of(model, body_rot, c.junction, &d).as_slice());
             continue;
         }
-        let junction = &ws.body_rot[c.junction];
+        let (junction, fp, fc) = (&body_rot[c.junction], &frame_parent[k], &frame_child[k]);
         for (v, eq) in rows.iter_mut().zip(c.equations) {
-            *v = equation_value(*eq, ws, k, &d, junction);
+            *v = match *eq {
+                Equation::Point(i) => junction.column(i).dot(&d),
+                Equation::AxisPoint(a) => fp.column(a as usize).dot(&d),
+                Equation::Dot(a, b) => fp.column(a as usize).dot(&fc.column(b as usize)),
+            };
         }
     }
-    ws.residual = out;
 }
 
-/// A global vector `v` in the frame of cut `c`'s junction body (`v` itself when the junction is
-/// the ground, whose rotation is the identity: the product would give the same bits).
+/// A global vector `v` in the frame of body `b` (`v` itself when `b` is the ground, whose
+/// rotation is the identity: the product would give the same bits).
+#[inline]
+fn in_frame_of(model: &Mechanism, body_rot: &[Matrix3<f64>], b: usize, v: &Vector3<f64>) -> Vector3<f64> {
+    if b == model.ground { *v } else { body_rot[b].tr_mul(v) }
+}
+
+/// A global vector `v` in the frame of cut `c`'s junction body.
 #[inline]
 fn in_junction(model: &Mechanism, ws: &Workspace, c: &Cut, v: &Vector3<f64>) -> Vector3<f64> {
-    if c.junction == model.ground { *v } else { ws.body_rot[c.junction].tr_mul(v) }
+    in_frame_of(model, &ws.body_rot, c.junction, v)
 }
 
 /// A first-order variation of the geometry of one cut joint: how its two points move and how its
@@ -338,6 +339,11 @@ impl Columns {
         }
         let sources = unknowns.iter().map(|u| Source::of(model, u)).collect();
         Columns { unknowns: unknowns.to_vec(), sources, ends, effects }
+    }
+
+    /// How many cuts each column moves (each of them distinct), column by column.
+    pub fn cuts_per_column(&self) -> impl Iterator<Item = usize> + '_ {
+        self.ends.iter().scan(0, |start, &end| Some(end - std::mem::replace(start, end)))
     }
 }
 

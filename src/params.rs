@@ -279,31 +279,81 @@ pub fn set_between(model: &Mechanism, design: &mut Design, p: Param, from: &Snap
 }
 
 /// Moves the design by `step` (one entry per unknown, in order): coordinates and vectors add,
-/// frames turn by the rotation vector of their three components (`C <- exp(dxi) C`).
+/// frames turn by the rotation vector of their three components (`C <- exp(dxi) C`). A caller
+/// that steps the same unknowns again and again resolves their [`Places`] once.
 pub fn apply_step(model: &Mechanism, design: &mut Design, unknowns: &[Unknown], step: &[f64]) {
-    let mut i = 0;
-    while i < unknowns.len() {
-        let (u, v) = (unknowns[i], step[i]);
-        match u.field {
-            Field::Q => design.q[model.joints[u.joint].q_offset + u.component] += v,
-            Field::SParent => design.joints[u.joint].s_parent[u.component] += v,
-            Field::SChild => design.joints[u.joint].s_child[u.component] += v,
-            Field::FrameParent | Field::FrameChild => {
-                // The three components of one frame are consecutive (see `unknowns`).
-                let mut w = Vector3::zeros();
-                let mut n = 0;
-                while i + n < unknowns.len() && unknowns[i + n].joint == u.joint && unknowns[i + n].field == u.field {
-                    w[unknowns[i + n].component] = step[i + n];
-                    n += 1;
+    Places::new(model, unknowns).apply(design, step);
+}
+
+/// Where each of a list of unknowns is in a design, resolved once (the coordinates' offsets,
+/// the components of a frame taken together): what [`apply_step`] looks up.
+#[derive(Clone, Debug, Default)]
+pub struct Places {
+    /// Each place with the index of its first entry in the step.
+    places: Vec<(usize, Place)>,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Place {
+    /// `Design::q[i]`.
+    Q(usize),
+    /// A component of a joint's `s_parent`.
+    SParent { joint: usize, component: usize },
+    /// A component of a joint's `s_child`.
+    SChild { joint: usize, component: usize },
+    /// A joint's frame, turned by the rotation vector whose `components` are the `n` step
+    /// entries from the place's first.
+    Frame { joint: usize, child: bool, n: usize, components: [usize; 3] },
+}
+
+impl Places {
+    pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Places {
+        let mut places = Vec::with_capacity(unknowns.len());
+        let mut i = 0;
+        while i < unknowns.len() {
+            let u = unknowns[i];
+            let place = match u.field {
+                Field::Q => Place::Q(model.joints[u.joint].q_offset + u.component),
+                Field::SParent => Place::SParent { joint: u.joint, component: u.component },
+                Field::SChild => Place::SChild { joint: u.joint, component: u.component },
+                Field::FrameParent | Field::FrameChild => {
+                    // The three components of one frame are consecutive (see `unknowns`).
+                    let mut components = [0; 3];
+                    let mut n = 0;
+                    while n < 3 && i + n < unknowns.len() && unknowns[i + n].joint == u.joint && unknowns[i + n].field == u.field {
+                        components[n] = unknowns[i + n].component;
+                        n += 1;
+                    }
+                    Place::Frame { joint: u.joint, child: u.field == Field::FrameChild, n, components }
                 }
-                let jp = &mut design.joints[u.joint];
-                let m = if u.field == Field::FrameParent { &mut jp.frame_parent } else { &mut jp.frame_child };
-                *m = exp(&w) * *m;
-                i += n;
-                continue;
+            };
+            places.push((i, place));
+            i += match place {
+                Place::Frame { n, .. } => n,
+                _ => 1,
+            };
+        }
+        Places { places }
+    }
+
+    /// Moves `design` by `step` (one entry per unknown of the list the places were made for).
+    pub fn apply(&self, design: &mut Design, step: &[f64]) {
+        for &(i, place) in &self.places {
+            match place {
+                Place::Q(at) => design.q[at] += step[i],
+                Place::SParent { joint, component } => design.joints[joint].s_parent[component] += step[i],
+                Place::SChild { joint, component } => design.joints[joint].s_child[component] += step[i],
+                Place::Frame { joint, child, n, components } => {
+                    let mut w = Vector3::zeros();
+                    for (k, &c) in components[..n].iter().enumerate() {
+                        w[c] = step[i + k];
+                    }
+                    let p = &mut design.joints[joint];
+                    let m = if child { &mut p.frame_child } else { &mut p.frame_parent };
+                    *m = exp(&w) * *m;
+                }
             }
         }
-        i += 1;
     }
 }
 

@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 use crate::kinematics::{jacobian_into, residual, Columns, Workspace};
 use crate::model::{Design, Mechanism};
-use crate::params::{self, Change, Param, Snapshot, Unknown};
+use crate::params::{self, Change, Param, Places, Snapshot, Unknown};
 
 /// Solver settings. Lengths in the model's unit.
 #[derive(Clone, Debug, PartialEq)]
@@ -235,9 +235,10 @@ pub fn newton_step(model: &Mechanism, ws: &mut Workspace, design: &mut Design, f
     (norm, largest)
 }
 
-/// `x` moved by the step `dx` of `unknowns`; returns the largest change of an unknown.
-fn apply(model: &Mechanism, x: &mut Design, unknowns: &[Unknown], dx: &[f64]) -> f64 {
-    params::apply_step(model, x, unknowns, dx);
+/// `x` moved by the step `dx` of the unknowns at `places`; returns the largest change of an
+/// unknown.
+fn apply(places: &Places, x: &mut Design, dx: &[f64]) -> f64 {
+    places.apply(x, dx);
     dx.iter().fold(0.0, |m, v| m.max(v.abs()))
 }
 
@@ -260,6 +261,8 @@ struct Leg {
 struct Plan {
     free: Vec<Param>,
     unknowns: Vec<Unknown>,
+    /// Where the unknowns are in a design.
+    places: Places,
     /// Per joint, a bit per free [`Field`].
     free_fields: Vec<u8>,
     blocks: Blocks,
@@ -300,7 +303,7 @@ impl Scratch {
     fn step(&mut self, model: &Mechanism, ws: &Workspace, x: &mut Design, method: Method) -> f64 {
         let Scratch { plan, dx, .. } = self;
         plan.blocks.solve(model, ws, method, dx);
-        apply(model, x, &plan.unknowns, dx)
+        apply(&plan.places, x, dx)
     }
 
     /// A chord step ([`Blocks::chord`]) applied to `x`, or `None` (and `x` as it was) when a
@@ -310,7 +313,7 @@ impl Scratch {
         if !plan.blocks.chord(model, ws, dx) {
             return None;
         }
-        Some(apply(model, x, &plan.unknowns, dx))
+        Some(apply(&plan.places, x, dx))
     }
 
     fn prepare(&mut self, model: &Mechanism, free: &[Param]) {
@@ -326,7 +329,13 @@ impl Scratch {
             free_fields[p.joint] |= 1 << p.field as u8;
         }
         self.dx = vec![0.0; unknowns.len()];
-        self.plan = Plan { free: free.to_vec(), blocks: Blocks::new(model, &unknowns), unknowns, free_fields };
+        self.plan = Plan {
+            free: free.to_vec(),
+            blocks: Blocks::new(model, &unknowns),
+            places: Places::new(model, &unknowns),
+            unknowns,
+            free_fields,
+        };
         self.planned = true;
     }
 }
@@ -628,6 +637,9 @@ struct Block {
     /// Cholesky factor, in the lower triangle), the residual, two row vectors and the step.
     j: DMatrix<f64>,
     jjt: DMatrix<f64>,
+    /// Whether every column moves every cut of the block, so that the Jacobian writes every
+    /// entry of `j` (no zeroing before it).
+    dense: bool,
     /// Whether `jjt` holds the Cholesky factor `L` of the `J J^T` of `j` (the last step of
     /// this block went through the normal equations), which a chord step can use again.
     factored: bool,
@@ -842,6 +854,9 @@ fn forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: usize) {
 #[derive(Clone, Debug, Default)]
 pub struct Blocks {
     blocks: Vec<Block>,
+    /// Whether every unknown belongs to a block (moves a cut), so that the blocks' steps write
+    /// every entry of the step (no zeroing before them).
+    complete: bool,
 }
 
 impl Blocks {
@@ -885,9 +900,11 @@ impl Blocks {
             groups[b].1 += model.cuts[c].equations.len();
             place[c] = (b, rows);
         }
+        let mut complete = true;
         for (i, u) in unknowns.iter().enumerate() {
-            if let Some(&c) = cuts_of(u).first() {
-                groups[place[c].0].2.push(i);
+            match cuts_of(u).first() {
+                Some(&c) => groups[place[c].0].2.push(i),
+                None => complete = false,
             }
         }
         let blocks = groups
@@ -897,10 +914,13 @@ impl Blocks {
                 let n = cols.len();
                 let own: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
                 let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
+                let columns = Columns::new(model, &own, first_row);
+                let dense = columns.cuts_per_column().all(|n| n == cuts.len());
                 Block {
+                    dense,
                     cuts,
                     rows,
-                    columns: Columns::new(model, &own, first_row),
+                    columns,
                     cols,
                     j: DMatrix::zeros(rows, n),
                     jjt: DMatrix::zeros(rows, rows),
@@ -912,7 +932,7 @@ impl Blocks {
                 }
             })
             .collect();
-        Blocks { blocks }
+        Blocks { blocks, complete }
     }
 
     pub fn len(&self) -> usize {
@@ -931,12 +951,16 @@ impl Blocks {
     /// The step of every block into `dx` (one entry per unknown), at the design whose residual
     /// is in the workspace.
     fn solve(&mut self, model: &Mechanism, ws: &Workspace, method: Method, dx: &mut [f64]) {
-        dx.fill(0.0);
+        if !self.complete {
+            dx.fill(0.0);
+        }
         for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {
                 continue;
             }
-            blk.j.as_mut_slice().fill(0.0);
+            if !blk.dense {
+                blk.j.as_mut_slice().fill(0.0);
+            }
             let m = blk.rows;
             let j = blk.j.as_mut_slice();
             jacobian_into(model, ws, &blk.columns, |r, c, v| j[r + c * m..r + c * m + v.len()].copy_from_slice(v));
@@ -949,7 +973,9 @@ impl Blocks {
     /// The chord step of every block into `dx`: each block's last factored Jacobian with the
     /// residual in the workspace. False when a block has no factor (its last step took the SVD).
     fn chord(&mut self, model: &Mechanism, ws: &Workspace, dx: &mut [f64]) -> bool {
-        dx.fill(0.0);
+        if !self.complete {
+            dx.fill(0.0);
+        }
         for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {
                 continue;
@@ -1020,6 +1046,7 @@ mod tests {
             columns: Columns::default(),
             j: j.clone(),
             jjt: DMatrix::zeros(m, m),
+            dense: false,
             factored: false,
             r: r.clone(),
             y: DVector::zeros(m),
