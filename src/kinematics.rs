@@ -314,6 +314,20 @@ struct Effect {
     /// The side a tree joint moves; `None` for a design parameter of the cut joint itself.
     side: Option<Side>,
     row: usize,
+    /// For a tree joint's effect on a spherical cut, resolved once: the cut point that moves.
+    spherical: Option<SphericalEffect>,
+}
+
+/// A tree joint's effect on a spherical cut: only the cut point of one side moves, and the rows
+/// are that point's motion (negated on the parent side) in the junction's frame.
+#[derive(Clone, Copy, Debug)]
+struct SphericalEffect {
+    /// The cut joint (whose origins the workspace holds).
+    joint: usize,
+    /// Whether the point is the child side's (`P_j`, +) rather than the parent's (`P_i`, -).
+    child: bool,
+    /// The junction body, `None` when it is the ground (no rotation to apply).
+    junction: Option<usize>,
 }
 
 impl Columns {
@@ -326,12 +340,18 @@ impl Columns {
             if model.joints[u.joint].cut {
                 let cut = model.cut_index(u.joint);
                 if let Some(row) = first_row(cut) {
-                    effects.push(Effect { cut, side: None, row });
+                    effects.push(Effect { cut, side: None, row, spherical: None });
                 }
             } else {
                 for &(cut, side) in &model.effects[u.joint] {
                     if let Some(row) = first_row(cut) {
-                        effects.push(Effect { cut, side: Some(side), row });
+                        let c = &model.cuts[cut];
+                        let spherical = c.spherical.then(|| SphericalEffect {
+                            joint: c.joint,
+                            child: side == Side::Child,
+                            junction: (c.junction != model.ground).then_some(c.junction),
+                        });
+                        effects.push(Effect { cut, side: Some(side), row, spherical });
                     }
                 }
             }
@@ -377,20 +397,20 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
         }
         let (lin, ang) = tree_column(model, ws, u, source);
         for e in effects {
-            let c = &model.cuts[e.cut];
-            let Some(side) = e.side else { continue };
-            if c.spherical {
-                // Only the cut point of `side` moves: `d = P_j - P_i` changes by +-(lin + ang x P),
-                // resolved in the junction's frame (the identity when it is the ground).
-                let k = c.joint;
-                let (point, sign) = match side {
-                    Side::Parent => (&ws.origin_parent[k], -1.0),
-                    Side::Child => (&ws.origin_child[k], 1.0),
-                };
-                let rows = in_junction(model, ws, c, &(lin + ang.cross(point))) * sign;
+            if let Some(sph) = e.spherical {
+                // Only the cut point of one side moves: `d = P_j - P_i` changes by
+                // +-(lin + ang x P), resolved in the junction's frame (none for the ground).
+                let (point, sign) = if sph.child { (&ws.origin_child[sph.joint], 1.0) } else { (&ws.origin_parent[sph.joint], -1.0) };
+                let v = lin + ang.cross(point);
+                let rows = match sph.junction {
+                    None => v,
+                    Some(b) => ws.body_rot[b].tr_mul(&v),
+                } * sign;
                 put(e.row, col, rows.as_slice());
                 continue;
             }
+            let Some(side) = e.side else { continue };
+            let c = &model.cuts[e.cut];
             let mut rows = [0.0; 6];
             let n = tree_effect(model, c, ws, side, &lin, &ang, &mut rows);
             put(e.row, col, &rows[..n]);
