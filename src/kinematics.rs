@@ -75,25 +75,25 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, .. } = ws;
     body_rot[model.ground] = Matrix3::identity();
     body_pos[model.ground] = Vector3::zeros();
-    for &k in &model.tree {
-        let j = &model.joints[k];
-        let p = &design.joints[k];
-        let n = j.kind.nq();
-        let q = &design.q[j.q_offset..j.q_offset + n];
-        let (o, f) = if j.parent == model.ground {
-            (p.s_parent, p.frame_parent)
-        } else {
-            let (ai, ri) = (&body_rot[j.parent], &body_pos[j.parent]);
-            (ri + ai * p.s_parent, ai * p.frame_parent)
+    for st in &model.stages {
+        let p = &design.joints[st.joint];
+        let n = st.kind.nq();
+        let q = &design.q[st.q..st.q + n];
+        let (o, f) = match st.parent {
+            None => (p.s_parent, p.frame_parent),
+            Some(b) => {
+                let (ai, ri) = (&body_rot[b], &body_pos[b]);
+                (ri + ai * p.s_parent, ai * p.frame_parent)
+            }
         };
         // A_j C_ji = A_i C_ij A''(q)
-        let (fa, fd) = j.kind.pose_in(&f, q, &mut axes[j.q_offset..j.q_offset + n]);
+        let (fa, fd) = st.kind.pose_in(&f, q, &mut axes[st.q..st.q + n]);
         let point = o + fd;
         let aj = times_transpose(&fa, &p.frame_child);
-        body_pos[j.child] = if is_zero(&p.s_child) { point } else { point - aj * p.s_child };
-        body_rot[j.child] = aj;
-        origin_parent[k] = o;
-        origin_child[k] = point;
+        body_pos[st.child] = if is_zero(&p.s_child) { point } else { point - aj * p.s_child };
+        body_rot[st.child] = aj;
+        origin_parent[st.joint] = o;
+        origin_child[st.joint] = point;
     }
     for c in &model.cuts {
         let k = c.joint;
@@ -300,11 +300,18 @@ pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
 /// layout it wants, without looking the structure up at every evaluation.
 #[derive(Clone, Debug, Default)]
 pub struct Columns {
-    unknowns: Vec<Unknown>,
-    sources: Vec<Source>,
-    /// Column `i`'s effects are `effects[ends[i - 1]..ends[i]]` (from 0 for the first).
-    ends: Vec<usize>,
+    columns: Vec<Column>,
     effects: Vec<Effect>,
+}
+
+/// One column: its unknown, how the unknown moves the bodies, and its effects,
+/// `Columns::effects[start..end]`.
+#[derive(Clone, Copy, Debug)]
+struct Column {
+    unknown: Unknown,
+    source: Source,
+    start: usize,
+    end: usize,
 }
 
 /// One cut that a column's unknown moves.
@@ -335,8 +342,9 @@ impl Columns {
     /// the cut is left out).
     pub fn new(model: &Mechanism, unknowns: &[Unknown], first_row: impl Fn(usize) -> Option<usize>) -> Columns {
         let mut effects = Vec::new();
-        let mut ends = Vec::with_capacity(unknowns.len());
+        let mut columns = Vec::with_capacity(unknowns.len());
         for u in unknowns {
+            let start = effects.len();
             if model.joints[u.joint].cut {
                 let cut = model.cut_index(u.joint);
                 if let Some(row) = first_row(cut) {
@@ -355,15 +363,14 @@ impl Columns {
                     }
                 }
             }
-            ends.push(effects.len());
+            columns.push(Column { unknown: *u, source: Source::of(model, u), start, end: effects.len() });
         }
-        let sources = unknowns.iter().map(|u| Source::of(model, u)).collect();
-        Columns { unknowns: unknowns.to_vec(), sources, ends, effects }
+        Columns { columns, effects }
     }
 
     /// How many cuts each column moves (each of them distinct), column by column.
     pub fn cuts_per_column(&self) -> impl Iterator<Item = usize> + '_ {
-        self.ends.iter().scan(0, |start, &end| Some(end - std::mem::replace(start, end)))
+        self.columns.iter().map(|c| c.end - c.start)
     }
 }
 
@@ -371,10 +378,8 @@ impl Columns {
 /// given to `put(first row, column, values)` (`values[i]` is the entry of row `first row + i`;
 /// the caller zeroes its matrix), at the design [`residual`] (or [`forward`]) last ran on.
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
-    let mut start = 0;
-    for (col, ((u, &end), &source)) in columns.unknowns.iter().zip(&columns.ends).zip(&columns.sources).enumerate() {
+    for (col, &Column { unknown: ref u, source, start, end }) in columns.columns.iter().enumerate() {
         let effects = &columns.effects[start..end];
-        start = end;
         let Some(first) = effects.first() else { continue };
         if first.side.is_none() {
             // A design parameter of the cut joint itself: Phi_s and Phi_xi of Eqs. 20-21.

@@ -5,7 +5,7 @@ use std::collections::{BinaryHeap, HashMap};
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{Cut, Design, Joint, JointKind, JointParams, Mechanism, MechanismFile, Side};
+use super::{Cut, Design, Joint, JointKind, JointParams, Mechanism, MechanismFile, Side, Stage};
 use crate::rotation::rotation_from_values;
 
 /// Bounds on the size of a mechanism, so that a hostile file cannot exhaust memory.
@@ -253,7 +253,15 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
     }
 
     let joint_by_name = joints.iter().enumerate().map(|(k, j)| (j.name.clone(), k)).collect();
+    let stages = tree
+        .iter()
+        .map(|&k| {
+            let j = &joints[k];
+            Stage { joint: k, parent: (j.parent != ground).then_some(j.parent), child: j.child, q: j.q_offset, kind: j.kind }
+        })
+        .collect();
     Ok(Mechanism {
+        stages,
         name: file.name.clone(),
         bodies: file.bodies.clone(),
         ground,

@@ -45,6 +45,18 @@ impl Joint {
     }
 }
 
+/// A tree joint as forward kinematics visits it: what it reads of the joint, in one place.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Stage {
+    pub joint: usize,
+    /// The parent body, `None` for the ground (whose pose is the identity).
+    pub parent: Option<usize>,
+    pub child: usize,
+    /// [`Joint::q_offset`].
+    pub q: usize,
+    pub kind: JointKind,
+}
+
 /// A cut joint and its loop (Fig. 3 of the paper).
 #[derive(Clone, Debug)]
 pub struct Cut {
@@ -71,6 +83,8 @@ pub struct Mechanism {
     pub joints: Vec<Joint>,
     /// Tree joints in an order in which every joint comes after the joint of its parent body.
     pub tree: Vec<usize>,
+    /// The tree joints in the order of [`Mechanism::tree`], as forward kinematics visits them.
+    pub(crate) stages: Vec<Stage>,
     /// For each body, the tree joint whose child it is (none for the ground).
     pub body_joint: Vec<Option<usize>>,
     pub cuts: Vec<Cut>,
