@@ -179,12 +179,6 @@ fn in_frame_of(model: &Mechanism, body_rot: &[Matrix3<f64>], b: usize, v: &Vecto
     if b == model.ground { *v } else { body_rot[b].tr_mul(v) }
 }
 
-/// A global vector `v` in the frame of cut `c`'s junction body.
-#[inline]
-fn in_junction(model: &Mechanism, ws: &Workspace, c: &Cut, v: &Vector3<f64>) -> Vector3<f64> {
-    in_frame_of(model, &ws.body_rot, c.junction, v)
-}
-
 /// A first-order variation of the geometry of one cut joint: how its two points move and how its
 /// two joint frames rotate (global vectors).
 #[derive(Clone, Copy, Default)]
@@ -203,7 +197,7 @@ fn cut_variation(model: &Mechanism, c: &Cut, ws: &Workspace, v: &Variation, mut 
     let dd = v.d_child_point - v.d_parent_point;
     if c.spherical {
         // The common cut (the paper's): the three point equations at once.
-        let rows = in_junction(model, ws, c, &dd);
+        let rows = in_frame_of(model, &ws.body_rot, c.junction, &dd);
         for e in 0..3 {
             put(e, rows[e]);
         }
