@@ -294,18 +294,40 @@ pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
 /// layout it wants, without looking the structure up at every evaluation.
 #[derive(Clone, Debug, Default)]
 pub struct Columns {
+    /// The entries of a joint coordinate on a spherical cut (the common case: every entry of
+    /// the paper's four-bar), each resolved to the workspace vectors it is made of.
+    points: Vec<PointEntry>,
+    /// The columns with other entries, each with those entries only.
     columns: Vec<Column>,
     effects: Vec<Effect>,
+    /// How many cuts each column moves, column by column.
+    cuts: Vec<usize>,
 }
 
-/// One column: its unknown, how the unknown moves the bodies, and its effects,
-/// `Columns::effects[start..end]`.
+/// One column with entries that are not [`PointEntry`]s: its index, its unknown, how the
+/// unknown moves the bodies, and those entries, `Columns::effects[start..end]`.
 #[derive(Clone, Copy, Debug)]
 struct Column {
+    index: usize,
     unknown: Unknown,
     source: Source,
     start: usize,
     end: usize,
+}
+
+/// A tree joint coordinate's entry on a spherical cut: the motion of one cut point, `+-(o x a
+/// + a x P)` for a rotation about the axis `a` through `o` or `+-a` for a translation along it,
+/// in the junction's frame.
+#[derive(Clone, Copy, Debug)]
+struct PointEntry {
+    column: usize,
+    row: usize,
+    /// [`Workspace::axes`] index of the coordinate's axis.
+    axis: usize,
+    /// The coordinate's joint, whose child-side origin `o` the rotation's axis goes through;
+    /// `None` for a translation.
+    rotation: Option<usize>,
+    point: SphericalEffect,
 }
 
 /// One cut that a column's unknown moves.
@@ -335,36 +357,51 @@ impl Columns {
     /// The columns of `unknowns` for the cuts whose first row `first_row(cut)` gives (`None`:
     /// the cut is left out).
     pub fn new(model: &Mechanism, unknowns: &[Unknown], first_row: impl Fn(usize) -> Option<usize>) -> Columns {
-        let mut effects = Vec::new();
-        let mut columns = Vec::with_capacity(unknowns.len());
-        for u in unknowns {
-            let start = effects.len();
+        let mut all = Columns::default();
+        for (index, u) in unknowns.iter().enumerate() {
+            let start = all.effects.len();
+            let source = Source::of(model, u);
+            let mut cuts = 0;
             if model.joints[u.joint].cut {
                 let cut = model.cut_index(u.joint);
                 if let Some(row) = first_row(cut) {
-                    effects.push(Effect { cut, side: None, row, spherical: None });
+                    all.effects.push(Effect { cut, side: None, row, spherical: None });
+                    cuts += 1;
                 }
             } else {
                 for &(cut, side) in &model.effects[u.joint] {
-                    if let Some(row) = first_row(cut) {
-                        let c = &model.cuts[cut];
-                        let spherical = c.spherical.then(|| SphericalEffect {
-                            joint: c.joint,
-                            child: side == Side::Child,
-                            junction: (c.junction != model.ground).then_some(c.junction),
-                        });
-                        effects.push(Effect { cut, side: Some(side), row, spherical });
+                    let Some(row) = first_row(cut) else { continue };
+                    cuts += 1;
+                    let c = &model.cuts[cut];
+                    let spherical = c.spherical.then(|| SphericalEffect {
+                        joint: c.joint,
+                        child: side == Side::Child,
+                        junction: (c.junction != model.ground).then_some(c.junction),
+                    });
+                    let coordinate = match source {
+                        Source::Rotation { axis, joint } => Some((axis, Some(joint))),
+                        Source::Translation { axis } => Some((axis, None)),
+                        Source::Design => None,
+                    };
+                    match (spherical, coordinate) {
+                        (Some(point), Some((axis, rotation))) => {
+                            all.points.push(PointEntry { column: index, row, axis, rotation, point })
+                        }
+                        _ => all.effects.push(Effect { cut, side: Some(side), row, spherical }),
                     }
                 }
             }
-            columns.push(Column { unknown: *u, source: Source::of(model, u), start, end: effects.len() });
+            all.cuts.push(cuts);
+            if all.effects.len() > start {
+                all.columns.push(Column { index, unknown: *u, source, start, end: all.effects.len() });
+            }
         }
-        Columns { columns, effects }
+        all
     }
 
     /// How many cuts each column moves (each of them distinct), column by column.
     pub fn cuts_per_column(&self) -> impl Iterator<Item = usize> + '_ {
-        self.columns.iter().map(|c| c.end - c.start)
+        self.cuts.iter().copied()
     }
 }
 
@@ -372,7 +409,23 @@ impl Columns {
 /// given to `put(first row, column, values)` (`values[i]` is the entry of row `first row + i`;
 /// the caller zeroes its matrix), at the design [`residual`] (or [`forward`]) last ran on.
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
-    for (col, &Column { unknown: ref u, source, start, end }) in columns.columns.iter().enumerate() {
+    for e in &columns.points {
+        let a = ws.axes[e.axis];
+        let v = match e.rotation {
+            // `lin + ang x P` of the rotation's state variation `(o x a, a)`, as below.
+            Some(joint) => {
+                let p = if e.point.child { &ws.origin_child[e.point.joint] } else { &ws.origin_parent[e.point.joint] };
+                ws.origin_child[joint].cross(&a) + a.cross(p)
+            }
+            None => a,
+        };
+        let v = match e.point.junction {
+            None => v,
+            Some(b) => ws.body_rot[b].tr_mul(&v),
+        };
+        put(e.row, e.column, (if e.point.child { v } else { -v }).as_slice());
+    }
+    for &Column { index: col, unknown: ref u, source, start, end } in &columns.columns {
         let effects = &columns.effects[start..end];
         let Some(first) = effects.first() else { continue };
         if first.side.is_none() {
