@@ -289,7 +289,10 @@ pub fn apply_step(model: &Mechanism, design: &mut Design, unknowns: &[Unknown], 
 /// the components of a frame taken together): what [`apply_step`] looks up.
 #[derive(Clone, Debug, Default)]
 pub struct Places {
-    /// Each place with the index of its first entry in the step.
+    /// The joint coordinates (the common unknowns, in a loop of their own): the index of each
+    /// in the step and in `Design::q`.
+    q: Vec<(usize, usize)>,
+    /// Each other place with the index of its first entry in the step.
     places: Vec<(usize, Place)>,
 }
 
@@ -308,7 +311,7 @@ enum Place {
 
 impl Places {
     pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Places {
-        let mut places = Vec::with_capacity(unknowns.len());
+        let (mut q, mut places) = (Vec::new(), Vec::new());
         let mut i = 0;
         while i < unknowns.len() {
             let u = unknowns[i];
@@ -327,17 +330,23 @@ impl Places {
                     Place::Frame { joint: u.joint, child: u.field == Field::FrameChild, n, components }
                 }
             };
-            places.push((i, place));
+            match place {
+                Place::Q(at) => q.push((i, at)),
+                _ => places.push((i, place)),
+            }
             i += match place {
                 Place::Frame { n, .. } => n,
                 _ => 1,
             };
         }
-        Places { places }
+        Places { q, places }
     }
 
     /// Moves `design` by `step` (one entry per unknown of the list the places were made for).
     pub fn apply(&self, design: &mut Design, step: &[f64]) {
+        for &(i, at) in &self.q {
+            design.q[at] += step[i];
+        }
         for &(i, place) in &self.places {
             match place {
                 Place::Q(at) => design.q[at] += step[i],
