@@ -46,6 +46,11 @@ pub struct Workspace {
     /// The solver's memory (its unknowns, blocks and scratch designs), kept between solves so
     /// that a solve allocates nothing once the workspace exists.
     pub(crate) solver: Option<Box<crate::solver::Scratch>>,
+    /// [`forward`]'s skips ([`stage_skips`]), found at every call.
+    skips: Vec<u8>,
+    /// The sine and cosine of each angle among the joint coordinates, at [`Joint::q_offset`]
+    /// (entries of lengths unused), as forward kinematics took them.
+    turns: Vec<(f64, f64)>,
 }
 
 impl Workspace {
@@ -62,6 +67,8 @@ impl Workspace {
             residual: DVector::zeros(model.nrows),
             jacobian: DMatrix::zeros(model.nrows, 0),
             solver: Some(Box::new(crate::solver::Scratch::for_joint_coordinates(model))),
+            skips: vec![0; model.stages.len()],
+            turns: vec![(0.0, 1.0); model.nq],
         }
     }
 }
@@ -72,10 +79,45 @@ impl Workspace {
 /// attachment vectors, common in mechanism files, are skipped: the results are the same to the
 /// last bit (a product with the identity is exact), and a residual costs less.
 pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
-    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, .. } = ws;
+    let mut skips = std::mem::take(&mut ws.skips);
+    skips.resize(model.stages.len(), 0);
+    stage_skips(model, design, |_, _| false, &mut skips);
+    forward_with(model, design, ws, &skips);
+    ws.skips = skips;
+}
+
+/// What a stage of forward kinematics skips (bits of [`stage_skips`]): the product with its
+/// child-side joint frame, the identity.
+const SKIP_FRAME_CHILD: u8 = 1;
+/// The product with its child-side attachment vector, zero.
+const SKIP_S_CHILD: u8 = 2;
+
+/// For each stage of forward kinematics (`Mechanism::stages`), the products with the child-side
+/// joint frame and attachment vector of its joint that `design` lets it skip (an identity frame,
+/// a zero vector), leaving out the parameters that `varies(joint, field)` says may change: a
+/// solve finds them once for the evaluations of its iteration.
+pub(crate) fn stage_skips(model: &Mechanism, design: &Design, varies: impl Fn(usize, Field) -> bool, out: &mut [u8]) {
+    for (st, skip) in model.stages.iter().zip(out) {
+        let p = &design.joints[st.joint];
+        let frame = is_identity(&p.frame_child) && !varies(st.joint, Field::FrameChild);
+        let s = is_zero(&p.s_child) && !varies(st.joint, Field::SChild);
+        *skip = if frame { SKIP_FRAME_CHILD } else { 0 } | if s { SKIP_S_CHILD } else { 0 };
+    }
+}
+
+/// [`forward`] with the skips of [`stage_skips`] for `design`.
+pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8]) {
+    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, .. } = ws;
+    // The sines and cosines first, a loop of calls with nothing else live across them (which
+    // costs fewer instructions than taking each where the stage turns its frame).
+    for ((t, &a), &angle) in turns.iter_mut().zip(&design.q).zip(&model.angles) {
+        if angle {
+            *t = libm::sincos(a);
+        }
+    }
     body_rot[model.ground] = Matrix3::identity();
     body_pos[model.ground] = Vector3::zeros();
-    for st in &model.stages {
+    for (st, &skip) in model.stages.iter().zip(skips) {
         let p = &design.joints[st.joint];
         let n = st.kind.nq();
         let q = &design.q[st.q..st.q + n];
@@ -87,10 +129,10 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
             }
         };
         // A_j C_ji = A_i C_ij A''(q)
-        let (fa, fd) = st.kind.pose_in(&f, q, &mut axes[st.q..st.q + n]);
+        let (fa, fd) = st.kind.pose_in(&f, q, &turns[st.q..st.q + n], &mut axes[st.q..st.q + n]);
         let point = o + fd;
-        let aj = times_transpose(&fa, &p.frame_child);
-        body_pos[st.child] = if is_zero(&p.s_child) { point } else { point - aj * p.s_child };
+        let aj = if skip & SKIP_FRAME_CHILD != 0 { fa } else { fa * p.frame_child.transpose() };
+        body_pos[st.child] = if skip & SKIP_S_CHILD != 0 { point } else { point - aj * p.s_child };
         body_rot[st.child] = aj;
         origin_parent[st.joint] = o;
         origin_child[st.joint] = point;
@@ -136,12 +178,6 @@ fn times(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
     if is_identity(b) { *a } else { a * b }
 }
 
-/// `a b^T`, without the product when `b` is the identity.
-#[inline]
-fn times_transpose(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
-    if is_identity(b) { *a } else { a * b.transpose() }
-}
-
 fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
     m.column(a as usize).into_owned()
 }
@@ -151,6 +187,17 @@ fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
 /// both chains does not change.
 pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     forward(model, design, ws);
+    cut_residual(model, ws);
+}
+
+/// [`residual`] with the skips of [`stage_skips`] for `design`.
+pub(crate) fn residual_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8]) {
+    forward_with(model, design, ws, skips);
+    cut_residual(model, ws);
+}
+
+/// The cut equations' residual from the geometry [`forward`] left in `ws`.
+fn cut_residual(model: &Mechanism, ws: &mut Workspace) {
     let Workspace { residual, body_rot, origin_parent, origin_child, frame_parent, frame_child, .. } = ws;
     let out = residual.as_mut_slice();
     for c in &model.cuts {

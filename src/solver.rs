@@ -12,9 +12,9 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
-use crate::kinematics::{jacobian_into, residual, Columns, Workspace};
+use crate::kinematics::{jacobian_into, residual, residual_with, stage_skips, Columns, Workspace};
 use crate::model::{Design, Mechanism};
-use crate::params::{self, Change, Param, Places, Snapshot, Unknown};
+use crate::params::{self, Change, Field, Param, Places, Snapshot, Unknown};
 
 /// Solver settings. Lengths in the model's unit.
 #[derive(Clone, Debug, PartialEq)]
@@ -270,7 +270,11 @@ struct Plan {
 
 impl Plan {
     fn is_free(&self, p: Param) -> bool {
-        self.free_fields[p.joint] & (1 << p.field as u8) != 0
+        self.varies(p.joint, p.field)
+    }
+
+    fn varies(&self, joint: usize, field: Field) -> bool {
+        self.free_fields[joint] & (1 << field as u8) != 0
     }
 }
 
@@ -284,6 +288,9 @@ pub struct Scratch {
     phi0: DVector<f64>,
     path: Vec<Leg>,
     dx: Vec<f64>,
+    /// What forward kinematics skips at the design of the iteration under way (see
+    /// `kinematics::stage_skips`): the parameters it holds do not change within it.
+    skips: Vec<u8>,
 }
 
 impl Scratch {
@@ -320,6 +327,7 @@ impl Scratch {
         if self.phi0.len() != model.nrows {
             self.phi0 = DVector::zeros(model.nrows);
         }
+        self.skips.resize(model.stages.len(), 0);
         if self.planned && self.plan.free == free {
             return;
         }
@@ -466,11 +474,18 @@ impl Solver<'_> {
 
     /// `H(x, t)` into `ws.residual`; returns its norm.
     fn homotopy_residual(&mut self, x: &Design, t: f64) -> f64 {
-        residual(self.model, x, self.ws);
+        residual_with(self.model, x, self.ws, &self.sc.skips);
         if self.homotopy == Some(true) && t < 1.0 {
             self.ws.residual.axpy(-(1.0 - t), &self.sc.phi0, 1.0);
         }
         self.ws.residual.norm()
+    }
+
+    /// The skips of forward kinematics for an iteration from `x` (which moves only the free
+    /// parameters), for [`Solver::homotopy_residual`].
+    fn find_skips(&mut self, x: &Design) {
+        let Scratch { plan, skips, .. } = &mut *self.sc;
+        stage_skips(self.model, x, |joint, field| plan.varies(joint, field), skips);
     }
 
     fn out_of_budget(&mut self) -> bool {
@@ -491,6 +506,7 @@ impl Solver<'_> {
     /// Newton's iteration at stage `t`. Intermediate stages stop at a looser tolerance; the
     /// last needs `||Phi|| <= epsilon_e` and a last step `<= epsilon_s`.
     fn corrector(&mut self, x: &mut Design, t: f64) -> Stage {
+        self.find_skips(x);
         let last = t >= 1.0;
         let tol = if last { self.opts.tolerance } else { self.opts.tolerance.max(1e-6) };
         let mut norm = self.homotopy_residual(x, t);
@@ -552,6 +568,7 @@ impl Solver<'_> {
     /// pseudo-inverse step blows up. One Jacobian (with its retries of the damping) counts as
     /// one iteration.
     fn least_squares(&mut self, x: &mut Design) {
+        self.find_skips(x);
         let mut norm = self.homotopy_residual(x, 1.0);
         let mut mu = 1e-3;
         let mut trial = std::mem::take(&mut self.sc.trial);

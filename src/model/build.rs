@@ -260,8 +260,16 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
             Stage { joint: k, parent: (j.parent != ground).then_some(j.parent), child: j.child, q: j.q_offset, kind: j.kind }
         })
         .collect();
+    let mut angles = vec![false; nq];
+    for &k in &tree {
+        let j = &joints[k];
+        for c in 0..j.kind.nq() {
+            angles[j.q_offset + c] = j.kind.is_angle(c);
+        }
+    }
     Ok(Mechanism {
         stages,
+        angles,
         name: file.name.clone(),
         bodies: file.bodies.clone(),
         ground,

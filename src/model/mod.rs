@@ -85,6 +85,9 @@ pub struct Mechanism {
     pub tree: Vec<usize>,
     /// The tree joints in the order of [`Mechanism::tree`], as forward kinematics visits them.
     pub(crate) stages: Vec<Stage>,
+    /// Whether each joint coordinate (at [`Joint::q_offset`]) is an angle, whose sine and cosine
+    /// forward kinematics takes first.
+    pub(crate) angles: Vec<bool>,
     /// For each body, the tree joint whose child it is (none for the ground).
     pub body_joint: Vec<Option<usize>>,
     pub cuts: Vec<Cut>,
