@@ -119,7 +119,7 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     body_pos[model.ground] = Vector3::zeros();
     for (st, &skip) in model.stages.iter().zip(skips) {
         let p = &design.joints[st.joint];
-        let n = st.kind.nq();
+        let n = st.n;
         let q = &design.q[st.q..st.q + n];
         let (o, f) = match st.parent {
             None => (p.s_parent, p.frame_parent),

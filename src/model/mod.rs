@@ -54,6 +54,8 @@ pub(crate) struct Stage {
     pub child: usize,
     /// [`Joint::q_offset`].
     pub q: usize,
+    /// How many coordinates ([`JointKind::nq`]).
+    pub n: usize,
     pub kind: JointKind,
 }
 
