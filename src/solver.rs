@@ -239,7 +239,8 @@ pub fn newton_step(model: &Mechanism, ws: &mut Workspace, design: &mut Design, f
 /// unknown.
 fn apply(places: &Places, x: &mut Design, dx: &[f64]) -> f64 {
     places.apply(x, dx);
-    dx.iter().fold(0.0, |m, v| m.max(v.abs()))
+    // `a > m` ignores a NaN as `f64::max` does, without its NaN tests (one `maxpd`).
+    dx.iter().fold(0.0, |m, v| if v.abs() > m { v.abs() } else { m })
 }
 
 /// The solver's memory, out of the workspace while a solve uses both (a pointer moved, not the
