@@ -107,6 +107,7 @@ pub(crate) fn stage_skips(model: &Mechanism, design: &Design, varies: impl Fn(us
 
 /// [`forward`] with the skips of [`stage_skips`] for `design`.
 pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8]) {
+    debug_assert_eq!(skips.len(), model.stages.len(), "a skip for every stage");
     let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, .. } = ws;
     // The sines and cosines first, a loop of calls with nothing else live across them (which
     // costs fewer instructions than taking each where the stage turns its frame).
@@ -458,19 +459,17 @@ impl Columns {
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
     for e in &columns.points {
         let a = ws.axes[e.axis];
+        let (p, sign) = if e.point.child { (&ws.origin_child[e.point.joint], 1.0) } else { (&ws.origin_parent[e.point.joint], -1.0) };
         let v = match e.rotation {
             // `lin + ang x P` of the rotation's state variation `(o x a, a)`, as below.
-            Some(joint) => {
-                let p = if e.point.child { &ws.origin_child[e.point.joint] } else { &ws.origin_parent[e.point.joint] };
-                ws.origin_child[joint].cross(&a) + a.cross(p)
-            }
+            Some(joint) => ws.origin_child[joint].cross(&a) + a.cross(p),
             None => a,
         };
         let v = match e.point.junction {
             None => v,
             Some(b) => ws.body_rot[b].tr_mul(&v),
         };
-        put(e.row, e.column, (if e.point.child { v } else { -v }).as_slice());
+        put(e.row, e.column, (v * sign).as_slice());
     }
     for &Column { index: col, unknown: ref u, source, start, end } in &columns.columns {
         let effects = &columns.effects[start..end];
