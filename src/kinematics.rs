@@ -459,17 +459,13 @@ impl Columns {
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
     for e in &columns.points {
         let a = ws.axes[e.axis];
-        let (p, sign) = if e.point.child { (&ws.origin_child[e.point.joint], 1.0) } else { (&ws.origin_parent[e.point.joint], -1.0) };
-        let v = match e.rotation {
-            // `lin + ang x P` of the rotation's state variation `(o x a, a)`, as below.
-            Some(joint) => ws.origin_child[joint].cross(&a) + a.cross(p),
-            None => a,
+        // The state variation of a rotation about `a` through `o` is `(o x a, a)`, of a
+        // translation along `a` `(a, 0)`.
+        let rows = match e.rotation {
+            Some(joint) => spherical_rows(ws, &e.point, ws.origin_child[joint].cross(&a), Some(&a)),
+            None => spherical_rows(ws, &e.point, a, None),
         };
-        let v = match e.point.junction {
-            None => v,
-            Some(b) => ws.body_rot[b].tr_mul(&v),
-        };
-        put(e.row, e.column, (v * sign).as_slice());
+        put(e.row, e.column, rows.as_slice());
     }
     for &Column { index: col, unknown: ref u, source, start, end } in &columns.columns {
         let effects = &columns.effects[start..end];
@@ -496,15 +492,7 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
         let (lin, ang) = tree_column(model, ws, u, source);
         for e in effects {
             if let Some(sph) = e.spherical {
-                // Only the cut point of one side moves: `d = P_j - P_i` changes by
-                // +-(lin + ang x P), resolved in the junction's frame (none for the ground).
-                let (point, sign) = if sph.child { (&ws.origin_child[sph.joint], 1.0) } else { (&ws.origin_parent[sph.joint], -1.0) };
-                let v = lin + ang.cross(point);
-                let rows = match sph.junction {
-                    None => v,
-                    Some(b) => ws.body_rot[b].tr_mul(&v),
-                } * sign;
-                put(e.row, col, rows.as_slice());
+                put(e.row, col, spherical_rows(ws, &sph, lin, Some(&ang)).as_slice());
                 continue;
             }
             let Some(side) = e.side else { continue };
@@ -514,6 +502,24 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
             put(e.row, col, &rows[..n]);
         }
     }
+}
+
+/// A spherical cut's three rows for the state variation `(lin, ang)` of the bodies on the side
+/// of `sph` (`ang` `None` for a translation, which moves every point alike): only that side's cut
+/// point moves, so `d = P_j - P_i` changes by `+-(lin + ang x P)`, resolved in the junction's
+/// frame (none for the ground).
+#[inline(always)]
+fn spherical_rows(ws: &Workspace, sph: &SphericalEffect, lin: Vector3<f64>, ang: Option<&Vector3<f64>>) -> Vector3<f64> {
+    let (point, sign) = if sph.child { (&ws.origin_child[sph.joint], 1.0) } else { (&ws.origin_parent[sph.joint], -1.0) };
+    let v = match ang {
+        Some(ang) => lin + ang.cross(point),
+        None => lin,
+    };
+    let v = match sph.junction {
+        None => v,
+        Some(b) => ws.body_rot[b].tr_mul(&v),
+    };
+    v * sign
 }
 
 /// The rows of cut `c` for the state variation `(lin, ang)` of the bodies on its `side`, into

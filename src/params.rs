@@ -349,7 +349,7 @@ impl Places {
         }
         for &(i, place) in &self.places {
             match place {
-                Place::Q(at) => design.q[at] += step[i],
+                Place::Q(_) => unreachable!("joint coordinates are kept in Places::q"),
                 Place::SParent { joint, component } => design.joints[joint].s_parent[component] += step[i],
                 Place::SChild { joint, component } => design.joints[joint].s_child[component] += step[i],
                 Place::Frame { joint, child, n, components } => {
