@@ -39,7 +39,7 @@ pub struct Workspace {
     /// Child-side joint frame `A_j C_ji`, per joint, written as [`Workspace::frame_parent`].
     pub(crate) frame_child: Vec<Matrix3<f64>>,
     /// The global axis of every joint coordinate's motion (a rotation's, through the child-side
-    /// joint origin, or a translation's), at [`Joint::q_offset`]: the columns of `H` (Eq. 35).
+    /// joint origin, or a translation's), at [`Joint::q_offset`](crate::model::Joint::q_offset): the columns of `H` (Eq. 35).
     pub axes: Vec<Vector3<f64>>,
     pub residual: DVector<f64>,
     pub jacobian: DMatrix<f64>,
@@ -48,7 +48,7 @@ pub struct Workspace {
     pub(crate) solver: Option<Box<crate::solver::Scratch>>,
     /// [`forward`]'s skips ([`stage_skips`]), found at every call.
     skips: Vec<u8>,
-    /// The sine and cosine of each angle among the joint coordinates, at [`Joint::q_offset`]
+    /// The sine and cosine of each angle among the joint coordinates, at [`Joint::q_offset`](crate::model::Joint::q_offset)
     /// (entries of lengths unused), as forward kinematics took them.
     turns: Vec<(f64, f64)>,
 }
@@ -120,8 +120,6 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     body_pos[model.ground] = Vector3::zeros();
     for (st, &skip) in model.stages.iter().zip(skips) {
         let p = &design.joints[st.joint];
-        let n = st.n;
-        let q = &design.q[st.q..st.q + n];
         let (o, f) = match st.parent {
             None => (p.s_parent, p.frame_parent),
             Some(b) => {
@@ -130,7 +128,7 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
             }
         };
         // A_j C_ji = A_i C_ij A''(q)
-        let (fa, fd) = st.kind.pose_in(&f, q, &turns[st.q..st.q + n], &mut axes[st.q..st.q + n]);
+        let (fa, fd) = st.kind.pose_in(&f, &design.q, turns, axes, st.q);
         let point = o + fd;
         let aj = if skip & SKIP_FRAME_CHILD != 0 { fa } else { fa * p.frame_child.transpose() };
         body_pos[st.child] = if skip & SKIP_S_CHILD != 0 { point } else { point - aj * p.s_child };

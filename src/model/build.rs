@@ -257,7 +257,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         .iter()
         .map(|&k| {
             let j = &joints[k];
-            Stage { joint: k, parent: (j.parent != ground).then_some(j.parent), child: j.child, q: j.q_offset, n: j.kind.nq(), kind: j.kind }
+            Stage { joint: k, parent: (j.parent != ground).then_some(j.parent), child: j.child, q: j.q_offset, kind: j.kind }
         })
         .collect();
     let mut angles = vec![false; nq];

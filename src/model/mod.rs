@@ -54,10 +54,6 @@ pub(crate) struct Stage {
     pub child: usize,
     /// [`Joint::q_offset`].
     pub q: usize,
-    /// How many coordinates ([`JointKind::nq`] of `kind`, resolved with the model: the stage
-    /// loop's slices then need no dispatch on the kind, which measured 311 instructions fewer
-    /// a Table 2 solve).
-    pub n: usize,
     pub kind: JointKind,
 }
 
