@@ -457,11 +457,11 @@ impl Columns {
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
     for e in &columns.points {
         let a = ws.axes[e.axis];
-        // The state variation of a rotation about `a` through `o` is `(o x a, a)`, of a
-        // translation along `a` `(a, 0)`.
+        // A rotation about `a` through `o` moves the cut point `P` by `a x (P - o)` (the state
+        // variation `(o x a, a)` of Eq. 32 in one cross product), a translation along `a` by `a`.
         let rows = match e.rotation {
-            Some(joint) => spherical_rows(ws, &e.point, ws.origin_child[joint].cross(&a), Some(&a)),
-            None => spherical_rows(ws, &e.point, a, None),
+            Some(joint) => spherical_rows(ws, &e.point, |p| a.cross(&(p - ws.origin_child[joint]))),
+            None => spherical_rows(ws, &e.point, |_| a),
         };
         put(e.row, e.column, rows.as_slice());
     }
@@ -490,7 +490,7 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
         let (lin, ang) = tree_column(model, ws, u, source);
         for e in effects {
             if let Some(sph) = e.spherical {
-                put(e.row, col, spherical_rows(ws, &sph, lin, Some(&ang)).as_slice());
+                put(e.row, col, spherical_rows(ws, &sph, |p| lin + ang.cross(p)).as_slice());
                 continue;
             }
             let Some(side) = e.side else { continue };
@@ -502,17 +502,14 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
     }
 }
 
-/// A spherical cut's three rows for the state variation `(lin, ang)` of the bodies on the side
-/// of `sph` (`ang` `None` for a translation, which moves every point alike): only that side's cut
-/// point moves, so `d = P_j - P_i` changes by `+-(lin + ang x P)`, resolved in the junction's
-/// frame (none for the ground).
+/// A spherical cut's three rows for a variation of the bodies on the side of `sph` that moves a
+/// point `P` of them by `motion(P)` (`lin + ang x P` for the state variation `(lin, ang)`): only
+/// that side's cut point moves, so `d = P_j - P_i` changes by `+-motion(P)`, resolved in the
+/// junction's frame (none for the ground).
 #[inline(always)]
-fn spherical_rows(ws: &Workspace, sph: &SphericalEffect, lin: Vector3<f64>, ang: Option<&Vector3<f64>>) -> Vector3<f64> {
+fn spherical_rows(ws: &Workspace, sph: &SphericalEffect, motion: impl Fn(&Vector3<f64>) -> Vector3<f64>) -> Vector3<f64> {
     let (point, sign) = if sph.child { (&ws.origin_child[sph.joint], 1.0) } else { (&ws.origin_parent[sph.joint], -1.0) };
-    let v = match ang {
-        Some(ang) => lin + ang.cross(point),
-        None => lin,
-    };
+    let v = motion(point);
     let v = match sph.junction {
         None => v,
         Some(b) => ws.body_rot[b].tr_mul(&v),
