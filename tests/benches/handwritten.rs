@@ -110,6 +110,9 @@ impl FourBar {
     }
 
     /// Newton from `q` to an assembly; returns the steps taken, or `None` after `max_steps`.
+    /// Never inlined, so that tests/benches/instructions.sh finds it as a function to count (the
+    /// release profile's LTO would otherwise fold it into criterion's loop).
+    #[inline(never)]
     pub fn solve(&self, q: &mut Vector4<f64>, tolerance: f64, step_tolerance: f64, max_steps: usize) -> Option<usize> {
         let mut g = self.geometry(q);
         let mut last_step = 0.0;
