@@ -39,7 +39,8 @@ pub struct Workspace {
     /// Child-side joint frame `A_j C_ji`, per joint, written as [`Workspace::frame_parent`].
     pub(crate) frame_child: Vec<Matrix3<f64>>,
     /// The global axis of every joint coordinate's motion (a rotation's, through the child-side
-    /// joint origin, or a translation's), at [`Joint::q_offset`](crate::model::Joint::q_offset): the columns of `H` (Eq. 35).
+    /// joint origin, or a translation's), at
+    /// [`Joint::q_offset`](crate::model::Joint::q_offset): the columns of `H` (Eq. 35).
     pub axes: Vec<Vector3<f64>>,
     pub residual: DVector<f64>,
     pub jacobian: DMatrix<f64>,
@@ -48,8 +49,9 @@ pub struct Workspace {
     pub(crate) solver: Option<Box<crate::solver::Scratch>>,
     /// [`forward`]'s skips ([`stage_skips`]), found at every call.
     skips: Vec<u8>,
-    /// The sine and cosine of each angle among the joint coordinates, at [`Joint::q_offset`](crate::model::Joint::q_offset)
-    /// (entries of lengths unused), as forward kinematics took them.
+    /// The sine and cosine of each angle among the joint coordinates, at
+    /// [`Joint::q_offset`](crate::model::Joint::q_offset) (entries of lengths unused), as
+    /// forward kinematics took them.
     turns: Vec<(f64, f64)>,
 }
 

@@ -108,12 +108,12 @@ impl JointKind {
 
     /// `(F A''(q), F d''(q))` for a frame `F`: the relative pose seen from `F`, computed by
     /// turning `F`'s columns (cheaper than building `A''` and multiplying). The joint's
-    /// coordinates are `q[at..]` (`at` its [`Joint::q_offset`](crate::model::Joint::q_offset) when `q` is
-    /// a design's: the slices are the whole arrays, so that forward kinematics cuts none of them,
-    /// each cut a bounds and an overflow test: 192 instructions fewer a Table 2 solve). `axes[at
-    /// + k]` gets the motion of coordinate `k` in `F`'s terms (a column of `F H_j`, Eqs. 27 and
-    /// 35): the unit axis of a rotation (through the child-side joint origin) or of a
-    /// translation. Each is a column of the frame as turned by the coordinates before it: z,
+    /// coordinates are `q[at..]` (`at` its [`Joint::q_offset`](crate::model::Joint::q_offset)
+    /// when `q` is a design's: the slices are the whole arrays, so that forward kinematics cuts
+    /// none of them, each cut a bounds and an overflow test: 192 instructions fewer a Table 2
+    /// solve). `axes[at + k]` gets the motion of coordinate `k` in `F`'s terms (a column of
+    /// `F H_j`, Eqs. 27 and 35): the unit axis of a rotation (through the child-side joint
+    /// origin) or of a translation. Each is a column of the frame as turned by the coordinates before it: z,
     /// then the turned y, then the twice turned x. `turns[at + k]` is the sine and cosine of
     /// coordinate `k` when it is an angle (the caller's: forward kinematics takes them first,
     /// from the `libm` crate, see Cargo.toml).
