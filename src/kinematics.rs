@@ -75,7 +75,9 @@ impl Workspace {
     }
 }
 
-/// Poses of every body along the tree, then the geometry of every cut joint.
+/// Poses of every body along the tree, then the geometry of every cut joint and the residual
+/// `Phi` of its equations, into `ws.residual`. Point equations are resolved in the frame of the
+/// loop's junction body, which a motion common to both chains does not change.
 ///
 /// Products with the ground's pose (the identity) and with identity joint frames or zero
 /// attachment vectors, common in mechanism files, are skipped: the results are the same to the
@@ -110,7 +112,17 @@ pub(crate) fn stage_skips(model: &Mechanism, design: &Design, varies: impl Fn(us
 /// [`forward`] with the skips of [`stage_skips`] for `design`.
 pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8]) {
     debug_assert_eq!(skips.len(), model.stages.len(), "a skip for every stage");
-    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, .. } = ws;
+    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, residual, .. } = ws;
+    // The vectors indexed alike cut to one length (the one they have), so that a single bounds
+    // test of an index serves all of them.
+    let nb = body_rot.len();
+    let body_pos = &mut body_pos[..nb];
+    let nj = design.joints.len();
+    let (joints, params) = (&model.joints[..nj], &design.joints[..nj]);
+    let (origin_parent, origin_child) = (&mut origin_parent[..nj], &mut origin_child[..nj]);
+    let (frame_parent, frame_child) = (&mut frame_parent[..nj], &mut frame_child[..nj]);
+    let nq = design.q.len();
+    let (turns, axes) = (&mut turns[..nq], &mut axes[..nq]);
     // The sines and cosines first, a loop of calls with nothing else live across them (which
     // costs fewer instructions than taking each where the stage turns its frame).
     for ((t, &a), &angle) in turns.iter_mut().zip(&design.q).zip(&model.angles) {
@@ -121,7 +133,7 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     body_rot[model.ground] = Matrix3::identity();
     body_pos[model.ground] = Vector3::zeros();
     for (st, &skip) in model.stages.iter().zip(skips) {
-        let p = &design.joints[st.joint];
+        let p = &params[st.joint];
         let (o, f) = match st.parent {
             None => (p.s_parent, p.frame_parent),
             Some(b) => {
@@ -138,16 +150,31 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
         origin_parent[st.joint] = o;
         origin_child[st.joint] = point;
     }
+    // The cut joints' geometry and their equations' residual, in the same loop (one pass over
+    // the cuts and the vectors they read; a residual of its own cost a call and its set-up).
+    let out = residual.as_mut_slice();
     for c in &model.cuts {
         let k = c.joint;
-        let j = &model.joints[k];
-        let p = &design.joints[k];
+        let (j, p) = (&joints[k], &params[k]);
         let (aa, ab) = (&body_rot[j.parent], &body_rot[j.child]);
-        origin_parent[k] = body_pos[j.parent] + aa * p.s_parent;
-        origin_child[k] = body_pos[j.child] + ab * p.s_child;
-        if !c.spherical {
-            frame_parent[k] = times(aa, &p.frame_parent);
-            frame_child[k] = times(ab, &p.frame_child);
+        let (pi, pj) = (body_pos[j.parent] + aa * p.s_parent, body_pos[j.child] + ab * p.s_child);
+        origin_parent[k] = pi;
+        origin_child[k] = pj;
+        let d = pj - pi;
+        if c.spherical {
+            out[c.row..c.row + 3].copy_from_slice(in_frame_of(model, body_rot, c.junction, &d).as_slice());
+            continue;
+        }
+        let (fp, fc) = (times(aa, &p.frame_parent), times(ab, &p.frame_child));
+        frame_parent[k] = fp;
+        frame_child[k] = fc;
+        let junction = &body_rot[c.junction];
+        for (v, eq) in out[c.row..c.row + c.equations.len()].iter_mut().zip(c.equations) {
+            *v = match *eq {
+                Equation::Point(i) => junction.column(i).dot(&d),
+                Equation::AxisPoint(a) => fp.column(a as usize).dot(&d),
+                Equation::Dot(a, b) => fp.column(a as usize).dot(&fc.column(b as usize)),
+            };
         }
     }
 }
@@ -183,41 +210,9 @@ fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
     m.column(a as usize).into_owned()
 }
 
-/// Forward kinematics and the residual `Phi` of every cut equation, into `ws.residual`. Point
-/// equations are resolved in the frame of the loop's junction body, which a motion common to
-/// both chains does not change.
+/// [`forward`], for the residual `Phi` it leaves in `ws.residual`.
 pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     forward(model, design, ws);
-    cut_residual(model, ws);
-}
-
-/// [`residual`] with the skips of [`stage_skips`] for `design`.
-pub(crate) fn residual_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8]) {
-    forward_with(model, design, ws, skips);
-    cut_residual(model, ws);
-}
-
-/// The cut equations' residual from the geometry [`forward`] left in `ws`.
-fn cut_residual(model: &Mechanism, ws: &mut Workspace) {
-    let Workspace { residual, body_rot, origin_parent, origin_child, frame_parent, frame_child, .. } = ws;
-    let out = residual.as_mut_slice();
-    for c in &model.cuts {
-        let k = c.joint;
-        let d = origin_child[k] - origin_parent[k];
-        let rows = &mut out[c.row..c.row + c.equations.len()];
-        if c.spherical {
-            rows.copy_from_slice(in_frame_of(model, body_rot, c.junction, &d).as_slice());
-            continue;
-        }
-        let (junction, fp, fc) = (&body_rot[c.junction], &frame_parent[k], &frame_child[k]);
-        for (v, eq) in rows.iter_mut().zip(c.equations) {
-            *v = match *eq {
-                Equation::Point(i) => junction.column(i).dot(&d),
-                Equation::AxisPoint(a) => fp.column(a as usize).dot(&d),
-                Equation::Dot(a, b) => fp.column(a as usize).dot(&fc.column(b as usize)),
-            };
-        }
-    }
 }
 
 /// A global vector `v` in the frame of body `b` (`v` itself when `b` is the ground, whose

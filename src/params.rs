@@ -342,6 +342,20 @@ impl Places {
         Places { q, places }
     }
 
+    /// What [`Places::apply`] changes, from `from` into `to` (a design of the same mechanism),
+    /// so that a step applied to `to` after the copy is taken back by copying the other way:
+    /// the joint coordinates alone when they are all the places (a few entries), otherwise the
+    /// whole design (one copy of a few hundred bytes measured cheaper than entry by entry).
+    pub fn copy(&self, from: &Design, to: &mut Design) {
+        if !self.places.is_empty() {
+            to.clone_from(from);
+            return;
+        }
+        for &(_, at) in &self.q {
+            to.q[at] = from.q[at];
+        }
+    }
+
     /// Moves `design` by `step` (one entry per unknown of the list the places were made for).
     pub fn apply(&self, design: &mut Design, step: &[f64]) {
         for &(i, at) in &self.q {

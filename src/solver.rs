@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
-use crate::kinematics::{jacobian_into, residual, residual_with, stage_skips, Columns, Workspace};
+use crate::kinematics::{forward_with, jacobian_into, residual, stage_skips, Columns, Workspace};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Field, Param, Places, Snapshot, Unknown};
 
@@ -300,7 +300,6 @@ impl Scratch {
         let mut s = Scratch::default();
         s.prepare(model, &params::group(model, "q").unwrap_or_default());
         s.trial = model.nominal.clone();
-        s.base = model.nominal.clone();
         // A request sets each parameter once at most: five fields a joint.
         s.path.reserve(5 * model.joints.len());
         s
@@ -329,6 +328,10 @@ impl Scratch {
             self.phi0 = DVector::zeros(model.nrows);
         }
         self.skips.resize(model.stages.len(), 0);
+        if self.base.q.len() != model.nq || self.base.joints.len() != model.joints.len() {
+            // `Places::copy` into it needs a design of this mechanism.
+            self.base = model.nominal.clone();
+        }
         if self.planned && self.plan.free == free {
             return;
         }
@@ -475,7 +478,7 @@ impl Solver<'_> {
 
     /// `H(x, t)` into `ws.residual`; returns its norm.
     fn homotopy_residual(&mut self, x: &Design, t: f64) -> f64 {
-        residual_with(self.model, x, self.ws, &self.sc.skips);
+        forward_with(self.model, x, self.ws, &self.sc.skips);
         if self.homotopy == Some(true) && t < 1.0 {
             self.ws.residual.axpy(-(1.0 - t), &self.sc.phi0, 1.0);
         }
@@ -533,7 +536,7 @@ impl Solver<'_> {
                 return Stage::Failed;
             }
             let chord = if reuse {
-                self.sc.base.clone_from(x);
+                self.sc.plan.places.copy(x, &mut self.sc.base);
                 self.sc.chord_step(self.model, self.ws, x)
             } else {
                 None
@@ -552,7 +555,7 @@ impl Solver<'_> {
                 if chord.is_some() {
                     // The kept Jacobian no longer carries the iteration: back to where this step
                     // started (its residual into the workspace again), for a Newton step.
-                    x.clone_from(&self.sc.base);
+                    self.sc.plan.places.copy(&self.sc.base, x);
                     self.homotopy_residual(x, t);
                     reuse = false;
                     continue;

@@ -134,3 +134,27 @@ fn fourbar_q1_column_is_the_papers_b1_product() {
     let expected = -v + p2.cross(&w);
     assert!((ws.jacobian.column(0) - expected).norm() < 1e-12);
 }
+
+/// `Places::copy` takes back a step (the solver's rejected chord step): copied from the design
+/// before the step into another design, then back after the step, it gives the design before
+/// the step to the bit, for free lists of coordinates only and of every kind of unknown.
+#[test]
+fn places_copy_takes_a_step_back() {
+    let model = zoo();
+    for free in [vec!["q"], vec!["s"], vec!["q", "s", "p"]] {
+        let params: Vec<Param> = free.iter().flat_map(|g| reassembly::params::group(&model, g).unwrap()).collect();
+        let us = unknowns(&model, &params);
+        let places = reassembly::params::Places::new(&model, &us);
+        let before = model.nominal.clone();
+        let mut other = model.nominal.clone();
+        other.q.iter_mut().for_each(|v| *v += 1.0);
+        other.joints.iter_mut().for_each(|p| p.s_parent.x -= 2.0);
+        places.copy(&before, &mut other);
+        let mut x = before.clone();
+        let step: Vec<f64> = (0..us.len()).map(|i| 0.1 + 0.01 * i as f64).collect();
+        places.apply(&mut x, &step);
+        assert_ne!(x, before, "{free:?}: the step moves the design");
+        places.copy(&other, &mut x);
+        assert_eq!(x, before, "{free:?}");
+    }
+}
