@@ -51,7 +51,8 @@ pub struct Workspace {
     skips: Vec<u8>,
     /// The sine and cosine of each angle among the joint coordinates, at
     /// [`Joint::q_offset`](crate::model::Joint::q_offset) (entries of lengths unused), as
-    /// forward kinematics took them.
+    /// forward kinematics took them (a solve's evaluations take the angles it moves only, see
+    /// [`forward_with`]).
     turns: Vec<(f64, f64)>,
 }
 
@@ -86,7 +87,7 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     let mut skips = std::mem::take(&mut ws.skips);
     skips.resize(model.stages.len(), 0);
     stage_skips(model, design, |_, _| false, &mut skips);
-    forward_with(model, design, ws, &skips);
+    forward_with(model, design, ws, &skips, &model.angles);
     ws.skips = skips;
 }
 
@@ -109,8 +110,10 @@ pub(crate) fn stage_skips(model: &Mechanism, design: &Design, varies: impl Fn(us
     }
 }
 
-/// [`forward`] with the skips of [`stage_skips`] for `design`.
-pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8]) {
+/// [`forward`] with the skips of [`stage_skips`] for `design`, taking the sines and cosines of
+/// the angles that `turning` marks only (a solve's evaluations after the first of an iteration
+/// leave out the angles it holds: theirs from the first are in the workspace).
+pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8], turning: &[bool]) {
     debug_assert_eq!(skips.len(), model.stages.len(), "a skip for every stage");
     let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, residual, .. } = ws;
     // The vectors indexed alike cut to one length (the one they have), so that a single bounds
@@ -125,8 +128,8 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     let (turns, axes) = (&mut turns[..nq], &mut axes[..nq]);
     // The sines and cosines first, a loop of calls with nothing else live across them (which
     // costs fewer instructions than taking each where the stage turns its frame).
-    for ((t, &a), &angle) in turns.iter_mut().zip(&design.q).zip(&model.angles) {
-        if angle {
+    for ((t, &a), &turn) in turns.iter_mut().zip(&design.q).zip(turning) {
+        if turn {
             *t = libm::sincos(a);
         }
     }

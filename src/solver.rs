@@ -207,6 +207,7 @@ pub fn solve_in_place(
         started: opts.timeout.map(|_| Instant::now()),
         timed_out: false,
         fresh: false,
+        turn_all: true,
     };
     let (converged, stages, failure) = s.run(design);
     let (iterations, chord_steps) = (s.iterations, s.chord_steps);
@@ -266,6 +267,9 @@ struct Plan {
     places: Places,
     /// Per joint, a bit per free [`Field`].
     free_fields: Vec<u8>,
+    /// Per joint coordinate, whether it is a free angle: the angles whose sines and cosines
+    /// change within an iteration.
+    turning: Vec<bool>,
     blocks: Blocks,
 }
 
@@ -340,6 +344,13 @@ impl Scratch {
         for p in free {
             free_fields[p.joint] |= 1 << p.field as u8;
         }
+        let mut turning = vec![false; model.nq];
+        for (k, j) in model.joints.iter().enumerate() {
+            if !j.cut && free_fields[k] & (1 << Field::Q as u8) != 0 {
+                let at = j.q_offset..j.q_offset + j.kind.nq();
+                turning[at.clone()].copy_from_slice(&model.angles[at]);
+            }
+        }
         self.dx = vec![0.0; unknowns.len()];
         self.plan = Plan {
             free: free.to_vec(),
@@ -347,6 +358,7 @@ impl Scratch {
             places: Places::new(model, &unknowns),
             unknowns,
             free_fields,
+            turning,
         };
         self.planned = true;
     }
@@ -368,6 +380,9 @@ struct Solver<'a> {
     timed_out: bool,
     /// Whether `ws.residual` is the residual of the design returned, at the new design.
     fresh: bool,
+    /// Whether the next evaluation is the first since [`Solver::find_skips`] (see
+    /// [`Solver::homotopy_residual`]).
+    turn_all: bool,
 }
 
 enum Stage {
@@ -478,7 +493,10 @@ impl Solver<'_> {
 
     /// `H(x, t)` into `ws.residual`; returns its norm.
     fn homotopy_residual(&mut self, x: &Design, t: f64) -> f64 {
-        forward_with(self.model, x, self.ws, &self.sc.skips);
+        // The first evaluation since `find_skips` takes every angle's sine and cosine, the later
+        // ones those of the free angles only.
+        let turning = if std::mem::take(&mut self.turn_all) { &self.model.angles } else { &self.sc.plan.turning };
+        forward_with(self.model, x, self.ws, &self.sc.skips, turning);
         if self.homotopy == Some(true) && t < 1.0 {
             self.ws.residual.axpy(-(1.0 - t), &self.sc.phi0, 1.0);
         }
@@ -490,6 +508,7 @@ impl Solver<'_> {
     fn find_skips(&mut self, x: &Design) {
         let Scratch { plan, skips, .. } = &mut *self.sc;
         stage_skips(self.model, x, |joint, field| plan.varies(joint, field), skips);
+        self.turn_all = true;
     }
 
     fn out_of_budget(&mut self) -> bool {

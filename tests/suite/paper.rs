@@ -268,3 +268,27 @@ fn handwritten_fourbar_of_the_benches_reaches_the_solvers_table2_column4() {
     // And it is not trivially the start: the change moves the coordinates.
     assert!((q - four.q(&start)).amax() > 0.1);
 }
+
+/// A solve that holds the joint coordinates takes their sines and cosines once, at its start:
+/// on a workspace that has just solved elsewhere (other coordinates, other free list), the Table
+/// 2 change with s free gives the bits a new workspace gives, from either start.
+#[test]
+fn held_angles_are_taken_at_each_solves_start() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, start) = assembled(&opts);
+    let (change, _) = Change::parse(&m, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).unwrap();
+    let changes = std::slice::from_ref(&change);
+    let free = |g: &str| params::free_params(&m, &[g.to_string()], &[]).unwrap();
+    let mut other = start.clone();
+    assert!(solve_in_place(&m, &mut ws, &mut other, changes, &free("q"), &opts).converged);
+    assert!(other.q != start.q);
+    for from in [&start, &other, &start] {
+        let mut used = from.clone();
+        let a = solve_in_place(&m, &mut ws, &mut used, changes, &free("s"), &opts);
+        let mut fresh = from.clone();
+        let b = solve_in_place(&m, &mut Workspace::new(&m), &mut fresh, changes, &free("s"), &opts);
+        assert!(a.converged && b.converged, "{a:?} {b:?}");
+        assert_eq!(used, fresh);
+        assert_eq!(a.residual_norm.to_bits(), b.residual_norm.to_bits());
+    }
+}
