@@ -5,11 +5,16 @@
 # B - A is one solve without the process start-up. Usage: bash tests/benches/instructions.sh
 # (needs valgrind; builds the release binary). callgrind's files stay in target/callgrind/, one
 # per case and N (`callgrind_annotate target/callgrind/table2_q.6000` splits a count by function).
+# Honours CARGO_TARGET_DIR, so that a build with other flags can be counted beside the default
+# one: `RUSTFLAGS="-C target-cpu=x86-64-v3" CARGO_TARGET_DIR=target/v3 bash tests/benches/instructions.sh`.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/../.." && pwd)
+target=${CARGO_TARGET_DIR:-$repo/target}
+case $target in /*) ;; *) target="$repo/$target" ;; esac
+export CARGO_TARGET_DIR=$target
 cargo build --release --locked --bin reassembly --manifest-path "$repo/Cargo.toml" >&2
-bin="$repo/target/release/reassembly"
-out="$repo/target/callgrind"
+bin="$target/release/reassembly"
+out="$target/callgrind"
 mkdir -p "$out"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
