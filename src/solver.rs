@@ -344,22 +344,23 @@ impl Scratch {
         for p in free {
             free_fields[p.joint] |= 1 << p.field as u8;
         }
-        let mut turning = vec![false; model.nq];
-        for (k, j) in model.joints.iter().enumerate() {
-            if !j.cut && free_fields[k] & (1 << Field::Q as u8) != 0 {
-                let at = j.q_offset..j.q_offset + j.kind.nq();
-                turning[at.clone()].copy_from_slice(&model.angles[at]);
-            }
-        }
         self.dx = vec![0.0; unknowns.len()];
-        self.plan = Plan {
+        let mut plan = Plan {
             free: free.to_vec(),
             blocks: Blocks::new(model, &unknowns),
             places: Places::new(model, &unknowns),
             unknowns,
             free_fields,
-            turning,
+            turning: vec![false; model.nq],
         };
+        // The angles among the coordinates of the tree joints (the stages) that are free.
+        for st in &model.stages {
+            if plan.varies(st.joint, Field::Q) {
+                let at = st.q..st.q + st.kind.nq();
+                plan.turning[at.clone()].copy_from_slice(&model.angles[at]);
+            }
+        }
+        self.plan = plan;
         self.planned = true;
     }
 }

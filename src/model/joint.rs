@@ -113,10 +113,10 @@ impl JointKind {
     /// none of them, each cut a bounds and an overflow test: 192 instructions fewer a Table 2
     /// solve). `axes[at + k]` gets the motion of coordinate `k` in `F`'s terms (a column of
     /// `F H_j`, Eqs. 27 and 35): the unit axis of a rotation (through the child-side joint
-    /// origin) or of a translation. Each is a column of the frame as turned by the coordinates before it: z,
-    /// then the turned y, then the twice turned x. `turns[at + k]` is the sine and cosine of
-    /// coordinate `k` when it is an angle (the caller's: forward kinematics takes them first,
-    /// from the `libm` crate, see Cargo.toml).
+    /// origin) or of a translation. Each is a column of the frame as turned by the coordinates
+    /// before it: z, then the turned y, then the twice turned x. `turns[at + k]` is the sine and
+    /// cosine of coordinate `k` when it is an angle (the caller's: forward kinematics takes them
+    /// first, from the `libm` crate, see Cargo.toml).
     #[inline]
     pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], turns: &[(f64, f64)], axes: &mut [Vector3<f64>], at: usize) -> (Matrix3<f64>, Vector3<f64>) {
         let mut m = *f;
