@@ -54,6 +54,8 @@ pub struct Workspace {
     /// forward kinematics took them (a solve's evaluations take the angles it moves only, see
     /// [`forward_with`]).
     turns: Vec<(f64, f64)>,
+    /// The angle each entry of [`Workspace::turns`] is the sine and cosine of.
+    turned_at: Vec<f64>,
 }
 
 impl Workspace {
@@ -72,6 +74,7 @@ impl Workspace {
             solver: Some(Box::new(crate::solver::Scratch::for_joint_coordinates(model))),
             skips: vec![0; model.stages.len()],
             turns: vec![(0.0, 1.0); model.nq],
+            turned_at: vec![0.0; model.nq],
         }
     }
 }
@@ -87,7 +90,7 @@ pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     let mut skips = std::mem::take(&mut ws.skips);
     skips.resize(model.stages.len(), 0);
     stage_skips(model, design, |_, _| false, &mut skips);
-    forward_with(model, design, ws, &skips, &model.angles);
+    forward_with(model, design, ws, &skips, &model.angles, false);
     ws.skips = skips;
 }
 
@@ -112,10 +115,13 @@ pub(crate) fn stage_skips(model: &Mechanism, design: &Design, varies: impl Fn(us
 
 /// [`forward`] with the skips of [`stage_skips`] for `design`, taking the sines and cosines of
 /// the angles that `turning` marks only (a solve's evaluations after the first of an iteration
-/// leave out the angles it holds: theirs from the first are in the workspace).
-pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8], turning: &[bool]) {
+/// leave out the angles it holds: theirs from the first are in the workspace). With `rotate`,
+/// an angle within [`SMALL_TURN`] of the one its sine and cosine in the workspace were taken at
+/// gets them by [`turned`] from those (a solve's evaluations after the first: its Newton steps
+/// are small), the others by `sincos`.
+pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8], turning: &[bool], rotate: bool) {
     debug_assert_eq!(skips.len(), model.stages.len(), "a skip for every stage");
-    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, residual, .. } = ws;
+    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, turned_at, residual, .. } = ws;
     // The vectors indexed alike cut to one length (the one they have), so that a single bounds
     // test of an index serves all of them.
     let nb = body_rot.len();
@@ -126,11 +132,13 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     let (frame_parent, frame_child) = (&mut frame_parent[..nj], &mut frame_child[..nj]);
     let nq = design.q.len();
     let (turns, axes) = (&mut turns[..nq], &mut axes[..nq]);
-    // The sines and cosines first, a loop of calls with nothing else live across them (which
-    // costs fewer instructions than taking each where the stage turns its frame).
-    for ((t, &a), &turn) in turns.iter_mut().zip(&design.q).zip(turning) {
+    // The sines and cosines first, a loop with nothing else live across the calls of `sincos`
+    // (which costs fewer instructions than taking each where the stage turns its frame).
+    for (((t, at), &a), &turn) in turns.iter_mut().zip(&mut turned_at[..nq]).zip(&design.q).zip(turning) {
         if turn {
-            *t = libm::sincos(a);
+            let d = a - *at;
+            *t = if rotate && d.abs() <= SMALL_TURN { turned(*t, d) } else { libm::sincos(a) };
+            *at = a;
         }
     }
     body_rot[model.ground] = Matrix3::identity();
@@ -180,6 +188,25 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
             };
         }
     }
+}
+
+/// The largest change of an angle for which [`turned`] is used.
+pub const SMALL_TURN: f64 = 0.25;
+
+/// `(sin(b + d), cos(b + d))` from `t = (sin b, cos b)`, for `|d| <= SMALL_TURN`: `t` turned by
+/// `d`, with `sin d` and `1 - cos d` from their Taylor polynomials to `d^11` and `d^12` (the
+/// first terms left out are below 3e-18 there). It costs fewer instructions than a `sincos`, and
+/// adds a few units of 1e-16 at most to the error of `t` (the absolute error, which is what the
+/// poses see): a solve takes `sincos` again at its first evaluation of an iteration and after
+/// [`MAX_ROTATIONS`](crate::solver::MAX_ROTATIONS) turned ones.
+#[inline]
+pub fn turned(t: (f64, f64), d: f64) -> (f64, f64) {
+    let z = d * d;
+    let sin = d + d * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362_880.0 + z * (-1.0 / 39_916_800.0)))));
+    let versine = z
+        * (0.5 + z * (-1.0 / 24.0 + z * (1.0 / 720.0 + z * (-1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (-1.0 / 479_001_600.0))))));
+    let (s, c) = t;
+    (s + (c * sin - s * versine), c - (s * sin + c * versine))
 }
 
 /// Whether `a` and `b` hold the same bits: the differences are or-ed, one test in all instead

@@ -60,6 +60,9 @@ const STAGE_ITERATIONS: usize = 8;
 /// differs from the all-Newton one only by the rounding of the last steps (about 1e-15 of the
 /// coordinates on the paper's changes).
 pub const REUSE_CONTRACTION: f64 = 1e-3;
+/// Evaluations of a solve in a row that may take the sines and cosines of its free angles by
+/// turning those of the evaluation before (`kinematics::turned`) instead of `sincos`.
+pub const MAX_ROTATIONS: usize = 8;
 /// The smallest continuation increment tried before giving up.
 const MIN_STAGE: f64 = 1.0 / 1024.0;
 
@@ -208,6 +211,7 @@ pub fn solve_in_place(
         timed_out: false,
         fresh: false,
         turn_all: true,
+        rotations: 0,
     };
     let (converged, stages, failure) = s.run(design);
     let (iterations, chord_steps) = (s.iterations, s.chord_steps);
@@ -384,6 +388,8 @@ struct Solver<'a> {
     /// Whether the next evaluation is the first since [`Solver::find_skips`] (see
     /// [`Solver::homotopy_residual`]).
     turn_all: bool,
+    /// Evaluations in a row that turned the sines and cosines of the last.
+    rotations: usize,
 }
 
 enum Stage {
@@ -496,8 +502,13 @@ impl Solver<'_> {
     fn homotopy_residual(&mut self, x: &Design, t: f64) -> f64 {
         // The first evaluation since `find_skips` takes every angle's sine and cosine, the later
         // ones those of the free angles only.
-        let turning = if std::mem::take(&mut self.turn_all) { &self.model.angles } else { &self.sc.plan.turning };
-        forward_with(self.model, x, self.ws, &self.sc.skips, turning);
+        let all = std::mem::take(&mut self.turn_all);
+        let turning = if all { &self.model.angles } else { &self.sc.plan.turning };
+        // The later ones turn the sines and cosines they had (see `kinematics::turned`), up to
+        // `MAX_ROTATIONS` in a row, so that the rounding added stays a few units of 1e-16.
+        let rotate = !all && self.rotations < MAX_ROTATIONS;
+        self.rotations = if rotate { self.rotations + 1 } else { 0 };
+        forward_with(self.model, x, self.ws, &self.sc.skips, turning, rotate);
         if self.homotopy == Some(true) && t < 1.0 {
             self.ws.residual.axpy(-(1.0 - t), &self.sc.phi0, 1.0);
         }

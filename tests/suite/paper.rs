@@ -1,6 +1,7 @@
 //! The paper's worked example: Table 2 values, Table 3 convergence, the impossible design.
 
 use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE3_MATRIX};
+use reassembly::kinematics::residual;
 use reassembly::params::{self as params, Change};
 use reassembly::solver::{assemble, newton_step, solve_in_place, SolveOptions};
 use reassembly::{Design, Workspace};
@@ -290,5 +291,31 @@ fn held_angles_are_taken_at_each_solves_start() {
         assert!(a.converged && b.converged, "{a:?} {b:?}");
         assert_eq!(used, fresh);
         assert_eq!(a.residual_norm.to_bits(), b.residual_norm.to_bits());
+    }
+}
+
+/// The residual a solve leaves (from sines and cosines turned step by step, see
+/// `kinematics::turned`) against the residual of the design it returns evaluated anew (every
+/// sine and cosine from `sincos`): equal to the rounding of the positions (the four-bar's
+/// lengths are about 10, whose unit in the last place is 1.8e-15), for the paper's two changes and
+/// each kind of unknown.
+#[test]
+fn a_solves_residual_is_that_of_its_design() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, start) = assembled(&opts);
+    let table2 = Change::parse(&m, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).unwrap().0;
+    let table3 = Change::parse(&m, "R43.frame_parent", &TABLE3_MATRIX).unwrap().0;
+    for (change, groups) in [(&table2, &["q", "s", "q,s"][..]), (&table3, &["q", "q,s", "q,s,p"])] {
+        for g in groups {
+            let names: Vec<String> = g.split(',').map(str::to_string).collect();
+            let free = params::free_params(&m, &names, &[]).unwrap();
+            let mut design = start.clone();
+            let s = solve_in_place(&m, &mut ws, &mut design, std::slice::from_ref(change), &free, &opts);
+            assert!(s.converged, "free {g}: {s:?}");
+            let mut anew = Workspace::new(&m);
+            residual(&m, &design, &mut anew);
+            let gap = (&ws.residual - &anew.residual).amax();
+            assert!(gap <= 1e-14, "free {g}: {gap:e} between {} and {}", ws.residual, anew.residual);
+        }
     }
 }

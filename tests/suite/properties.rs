@@ -5,7 +5,8 @@ use nalgebra::Vector3;
 use proptest::prelude::*;
 use reassembly::model::{JointKind, MechanismFile};
 use reassembly::params::Request;
-use reassembly::solver::{solve, SolveOptions};
+use reassembly::kinematics::{turned, SMALL_TURN};
+use reassembly::solver::{solve, SolveOptions, MAX_ROTATIONS};
 use reassembly::{Mechanism, Workspace};
 
 use super::common::{close_at, euler, independent_violation, joint};
@@ -151,5 +152,27 @@ proptest! {
             prop_assert!(out.design.is_none() && out.joint_state.is_none());
         }
         prop_assert!(!resp.message.is_empty() && !resp.message.contains('\n'));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 2048, ..ProptestConfig::default() })]
+
+    /// A sine and cosine turned `MAX_ROTATIONS` times in a row by steps up to `SMALL_TURN`
+    /// (what a solve's evaluations do between two `sincos`) against the standard library's
+    /// `sin_cos` (the platform's libm, not the `libm` crate the solver uses) of the angle reached:
+    /// within 6.7e-16 (three units in the last place of 1) in absolute value, which the poses see as
+    /// rounding (the largest seen was under two).
+    #[test]
+    fn turned_sines_and_cosines_stay_those_of_the_angle(start in -20.0f64..20.0, steps in prop::collection::vec(-1.0f64..1.0, MAX_ROTATIONS)) {
+        let mut at = start;
+        let mut t = at.sin_cos();
+        for u in steps {
+            let a = at + u * SMALL_TURN;
+            t = turned(t, a - at);
+            at = a;
+            let (s, c) = at.sin_cos();
+            prop_assert!((t.0 - s).abs() <= 6.7e-16 && (t.1 - c).abs() <= 6.7e-16, "at {at}: {t:?} against {:?}", (s, c));
+        }
     }
 }
