@@ -54,8 +54,9 @@ pub struct Workspace {
     /// forward kinematics took them (a solve's evaluations take the angles it moves only, see
     /// [`forward_with`]).
     turns: Vec<(f64, f64)>,
-    /// The angle each entry of [`Workspace::turns`] is the sine and cosine of.
-    turned_at: Vec<f64>,
+    /// The angle each entry of [`Workspace::turns`] is the sine and cosine of, and whether they
+    /// are `sincos`'s (not [`turned`]).
+    turned_at: Vec<(f64, bool)>,
 }
 
 impl Workspace {
@@ -74,7 +75,7 @@ impl Workspace {
             solver: Some(Box::new(crate::solver::Scratch::for_joint_coordinates(model))),
             skips: vec![0; model.stages.len()],
             turns: vec![(0.0, 1.0); model.nq],
-            turned_at: vec![0.0; model.nq],
+            turned_at: vec![(0.0, true); model.nq],
         }
     }
 }
@@ -134,11 +135,14 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     let (turns, axes) = (&mut turns[..nq], &mut axes[..nq]);
     // The sines and cosines first, a loop with nothing else live across the calls of `sincos`
     // (which costs fewer instructions than taking each where the stage turns its frame).
-    for (((t, at), &a), &turn) in turns.iter_mut().zip(&mut turned_at[..nq]).zip(&design.q).zip(turning) {
-        if turn {
+    // An angle whose sine and cosine in the workspace are `sincos`'s of its very bits is not
+    // taken again (a held angle at a solve's first evaluation, a coordinate a step leaves).
+    for (((t, (at, exact)), &a), &turn) in turns.iter_mut().zip(&mut turned_at[..nq]).zip(&design.q).zip(turning) {
+        if turn && !(*exact && a.to_bits() == at.to_bits()) {
             let d = a - *at;
-            *t = if rotate && d.abs() <= SMALL_TURN { turned(*t, d) } else { libm::sincos(a) };
-            *at = a;
+            let small = rotate && d.abs() <= SMALL_TURN;
+            *t = if small { turned(*t, d) } else { libm::sincos(a) };
+            (*at, *exact) = (a, !small);
         }
     }
     body_rot[model.ground] = Matrix3::identity();

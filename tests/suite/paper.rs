@@ -319,3 +319,24 @@ fn a_solves_residual_is_that_of_its_design() {
         }
     }
 }
+
+/// An evaluation after a solve (whose last evaluations turned the sines and cosines step by
+/// step) takes every angle's from `sincos` again, even at the very angles the solve ended at:
+/// the same bits as in a new workspace.
+#[test]
+fn an_evaluation_after_a_solve_takes_the_sines_again() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, start) = assembled(&opts);
+    let (change, _) = Change::parse(&m, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).unwrap();
+    let free = params::free_params(&m, &["q".to_string()], &[]).unwrap();
+    let mut design = start.clone();
+    assert!(solve_in_place(&m, &mut ws, &mut design, std::slice::from_ref(&change), &free, &opts).converged);
+    residual(&m, &design, &mut ws);
+    let mut anew = Workspace::new(&m);
+    residual(&m, &design, &mut anew);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(ws.residual.as_slice()), bits(anew.residual.as_slice()));
+    for (a, b) in ws.body_rot.iter().zip(&anew.body_rot) {
+        assert_eq!(bits(a.as_slice()), bits(b.as_slice()));
+    }
+}
