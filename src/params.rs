@@ -253,6 +253,22 @@ pub fn snapshot(model: &Mechanism, design: &Design, p: Param) -> Snapshot {
     }
 }
 
+/// Sets a parameter back to its [`snapshot`].
+pub fn restore(model: &Mechanism, design: &mut Design, p: Param, from: &Snapshot) {
+    let jp = &mut design.joints[p.joint];
+    match (p.field, from) {
+        (Field::Q, Snapshot::Q(a)) => {
+            let (off, n) = (model.joints[p.joint].q_offset, model.joints[p.joint].nq());
+            design.q[off..off + n].copy_from_slice(&a[..n]);
+        }
+        (Field::SParent, Snapshot::Vector(a)) => jp.s_parent = *a,
+        (Field::SChild, Snapshot::Vector(a)) => jp.s_child = *a,
+        (Field::FrameParent, Snapshot::Frame(a)) => jp.frame_parent = *a,
+        (Field::FrameChild, Snapshot::Frame(a)) => jp.frame_child = *a,
+        _ => panic!("a snapshot of another kind for {:?}", p.field),
+    }
+}
+
 /// Sets a parameter to the value a fraction `t` of the way from `from` to `to`: linear for
 /// coordinates and vectors, along the geodesic for frames.
 pub fn set_between(model: &Mechanism, design: &mut Design, p: Param, from: &Snapshot, to: &Value, t: f64) {

@@ -336,9 +336,11 @@ impl Scratch {
             self.phi0 = DVector::zeros(model.nrows);
         }
         self.skips.resize(model.stages.len(), 0);
-        if self.base.q.len() != model.nq || self.base.joints.len() != model.joints.len() {
-            // `Places::copy` into it needs a design of this mechanism.
-            self.base = model.nominal.clone();
+        for d in [&mut self.base, &mut self.trial] {
+            if d.q.len() != model.nq || d.joints.len() != model.joints.len() {
+                // `Places::copy` into it needs a design of this mechanism.
+                *d = model.nominal.clone();
+            }
         }
         if self.planned && self.plan.free == free {
             return;
@@ -408,7 +410,9 @@ impl Solver<'_> {
             return (true, 0, None);
         }
         let (mut t, mut dt, mut stages) = (0.0_f64, 1.0_f64, 0);
-        let mut trial = std::mem::take(&mut self.sc.trial);
+        // A stage runs on `x` itself; where it started is kept in `start`: the unknowns alone
+        // (`Places::copy`), as the changed parameters it holds are put back by `move_design`.
+        let mut start = std::mem::take(&mut self.sc.trial);
         let mut result = None;
         while t < 1.0 {
             let target = if self.opts.continuation { (t + dt).min(1.0) } else { 1.0 };
@@ -418,11 +422,10 @@ impl Solver<'_> {
                 self.sc.phi0.copy_from(&self.ws.residual);
                 self.homotopy = Some(self.sc.phi0.norm() > self.opts.tolerance);
             }
-            trial.clone_from(x);
-            self.move_design(&mut trial, target);
-            match self.corrector(&mut trial, target) {
+            self.sc.plan.places.copy(x, &mut start);
+            self.move_design(x, target);
+            match self.corrector(x, target) {
                 Stage::Converged => {
-                    std::mem::swap(x, &mut trial);
                     t = target;
                     stages += 1;
                     dt = (dt * 2.0).min(1.0);
@@ -438,6 +441,9 @@ impl Solver<'_> {
                     break;
                 }
                 Stage::Failed => {
+                    // Back to the stage's start.
+                    self.sc.plan.places.copy(&start, x);
+                    self.move_design(x, t);
                     dt /= 2.0;
                     if dt < MIN_STAGE || self.iterations * 5 >= self.opts.max_iterations * 3 {
                         break;
@@ -445,15 +451,13 @@ impl Solver<'_> {
                 }
             }
         }
+        self.sc.trial = start;
         if let Some(why) = result {
             // Where the failed stage got to, with the changed parameters at their new values
             // (what the caller asked for), as the closest configuration.
-            self.move_design(&mut trial, 1.0);
-            std::mem::swap(x, &mut trial);
-            self.sc.trial = trial;
+            self.move_design(x, 1.0);
             return (false, stages, Some(why));
         }
-        self.sc.trial = trial;
         if t >= 1.0 {
             return (true, stages, None);
         }
@@ -486,12 +490,15 @@ impl Solver<'_> {
         (false, stages, Some(why))
     }
 
-    /// Puts the changed (held) parameters at fraction `t` of their way.
+    /// Puts the changed (held) parameters at fraction `t` of their way (at `t = 0`: where they
+    /// were).
     fn move_design(&self, x: &mut Design, t: f64) {
         for leg in &self.sc.path {
             let to = &self.changes[leg.change].value;
             if t >= 1.0 {
                 params::set(self.model, x, leg.param, to);
+            } else if t <= 0.0 {
+                params::restore(self.model, x, leg.param, &leg.from);
             } else {
                 params::set_between(self.model, x, leg.param, &leg.from, to, t);
             }
