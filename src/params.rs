@@ -377,6 +377,16 @@ impl Places {
         for &(i, at) in &self.q {
             design.q[at] += step[i];
         }
+        if !self.places.is_empty() {
+            self.apply_others(design, step);
+        }
+    }
+
+    /// [`Places::apply`] for the places other than joint coordinates; out of line, so that a
+    /// step of joint coordinates alone does not set up the registers and stack a frame's turn
+    /// needs.
+    #[inline(never)]
+    fn apply_others(&self, design: &mut Design, step: &[f64]) {
         for &(i, place) in &self.places {
             match place {
                 Place::Q(_) => unreachable!("joint coordinates are kept in Places::q"),

@@ -1054,7 +1054,13 @@ impl Block {
     fn load_residual(&mut self, model: &Mechanism, ws: &Workspace) {
         for &(c, row) in &self.cuts {
             let (from, n) = (model.cuts[c].row, model.cuts[c].equations.len());
-            self.r.as_mut_slice()[row..row + n].copy_from_slice(&ws.residual.as_slice()[from..from + n]);
+            let (to, from) = (&mut self.r.as_mut_slice()[row..row + n], &ws.residual.as_slice()[from..from + n]);
+            // A spherical cut's three rows (the common cut) copied in place, not by a call of
+            // `memcpy`.
+            match (<&mut [f64; 3]>::try_from(&mut *to), <&[f64; 3]>::try_from(from)) {
+                (Ok(to), Ok(from)) => *to = *from,
+                _ => to.copy_from_slice(from),
+            }
         }
     }
 
