@@ -372,14 +372,25 @@ impl Places {
         }
     }
 
-    /// Moves `design` by `step` (one entry per unknown of the list the places were made for).
-    pub fn apply(&self, design: &mut Design, step: &[f64]) {
+    /// Moves `design` by `step` (one entry per unknown of the list the places were made for);
+    /// returns the largest change of an unknown, `max |step[i]|` (a NaN entry left out, as
+    /// `f64::max` does).
+    pub fn apply(&self, design: &mut Design, step: &[f64]) -> f64 {
+        if self.places.is_empty() {
+            // Joint coordinates alone: the largest change found in the same loop.
+            let mut largest = 0.0;
+            for &(i, at) in &self.q {
+                let v = step[i];
+                design.q[at] += v;
+                largest = larger(largest, v);
+            }
+            return largest;
+        }
         for &(i, at) in &self.q {
             design.q[at] += step[i];
         }
-        if !self.places.is_empty() {
-            self.apply_others(design, step);
-        }
+        self.apply_others(design, step);
+        step.iter().fold(0.0, |m, &v| larger(m, v))
     }
 
     /// [`Places::apply`] for the places other than joint coordinates; out of line, so that a
@@ -404,6 +415,13 @@ impl Places {
             }
         }
     }
+}
+
+/// The larger of `m` and `|v|`, `m` when `v` is a NaN (`a > m` ignores a NaN as `f64::max`
+/// does, without its NaN tests).
+#[inline(always)]
+fn larger(m: f64, v: f64) -> f64 {
+    if v.abs() > m { v.abs() } else { m }
 }
 
 /// Most design changes one request may carry.

@@ -243,9 +243,7 @@ pub fn newton_step(model: &Mechanism, ws: &mut Workspace, design: &mut Design, f
 /// `x` moved by the step `dx` of the unknowns at `places`; returns the largest change of an
 /// unknown.
 fn apply(places: &Places, x: &mut Design, dx: &[f64]) -> f64 {
-    places.apply(x, dx);
-    // `a > m` ignores a NaN as `f64::max` does, without its NaN tests (one `maxpd`).
-    dx.iter().fold(0.0, |m, v| if v.abs() > m { v.abs() } else { m })
+    places.apply(x, dx)
 }
 
 /// The solver's memory, out of the workspace while a solve uses both (a pointer moved, not the

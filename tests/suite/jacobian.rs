@@ -137,7 +137,8 @@ fn fourbar_q1_column_is_the_papers_b1_product() {
 
 /// `Places::copy` takes back a step (the solver's rejected chord step): copied from the design
 /// before the step into another design, then back after the step, it gives the design before
-/// the step to the bit, for free lists of coordinates only and of every kind of unknown.
+/// the step to the bit, for free lists of coordinates only and of every kind of unknown; and
+/// `Places::apply` returns the largest change of an unknown.
 #[test]
 fn places_copy_takes_a_step_back() {
     let model = zoo();
@@ -151,8 +152,12 @@ fn places_copy_takes_a_step_back() {
         other.joints.iter_mut().for_each(|p| p.s_parent.x -= 2.0);
         places.copy(&before, &mut other);
         let mut x = before.clone();
-        let step: Vec<f64> = (0..us.len()).map(|i| 0.1 + 0.01 * i as f64).collect();
-        places.apply(&mut x, &step);
+        // Entries of both signs, the largest in magnitude a negative one somewhere inside.
+        let n = us.len() as f64;
+        let mut step: Vec<f64> = (0..us.len()).map(|i| if i % 2 == 0 { 0.1 + 0.5 * i as f64 / n } else { -0.05 }).collect();
+        let k = us.len() / 2;
+        step[k] = -0.9;
+        assert_eq!(places.apply(&mut x, &step), 0.9, "{free:?}: the largest change of an unknown");
         assert_ne!(x, before, "{free:?}: the step moves the design");
         places.copy(&other, &mut x);
         assert_eq!(x, before, "{free:?}");
