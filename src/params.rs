@@ -376,18 +376,15 @@ impl Places {
     /// returns the largest change of an unknown, `max |step[i]|` (a NaN entry left out, as
     /// `f64::max` does).
     pub fn apply(&self, design: &mut Design, step: &[f64]) -> f64 {
-        if self.places.is_empty() {
-            // Joint coordinates alone: the largest change found in the same loop.
-            let mut largest = 0.0;
-            for &(i, at) in &self.q {
-                let v = step[i];
-                design.q[at] += v;
-                largest = larger(largest, v);
-            }
-            return largest;
-        }
+        let mut largest = 0.0;
         for &(i, at) in &self.q {
-            design.q[at] += step[i];
+            let v = step[i];
+            design.q[at] += v;
+            largest = larger(largest, v);
+        }
+        if self.places.is_empty() {
+            // Joint coordinates alone: the largest change found in their loop.
+            return largest;
         }
         self.apply_others(design, step);
         step.iter().fold(0.0, |m, &v| larger(m, v))

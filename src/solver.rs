@@ -240,12 +240,6 @@ pub fn newton_step(model: &Mechanism, ws: &mut Workspace, design: &mut Design, f
     (norm, largest)
 }
 
-/// `x` moved by the step `dx` of the unknowns at `places`; returns the largest change of an
-/// unknown.
-fn apply(places: &Places, x: &mut Design, dx: &[f64]) -> f64 {
-    places.apply(x, dx)
-}
-
 /// The solver's memory, out of the workspace while a solve uses both (a pointer moved, not the
 /// memory; a workspace is never without it between solves).
 fn take_scratch(ws: &mut Workspace) -> Box<Scratch> {
@@ -316,7 +310,7 @@ impl Scratch {
     fn step(&mut self, model: &Mechanism, ws: &Workspace, x: &mut Design, method: Method) -> f64 {
         let Scratch { plan, dx, .. } = self;
         plan.blocks.solve(model, ws, method, dx);
-        apply(&plan.places, x, dx)
+        plan.places.apply(x, dx)
     }
 
     /// A chord step ([`Blocks::chord`]) applied to `x`, or `None` (and `x` as it was) when a
@@ -326,7 +320,7 @@ impl Scratch {
         if !plan.blocks.chord(model, ws, dx) {
             return None;
         }
-        Some(apply(&plan.places, x, dx))
+        Some(plan.places.apply(x, dx))
     }
 
     fn prepare(&mut self, model: &Mechanism, free: &[Param]) {
