@@ -145,8 +145,12 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
             (*at, *exact) = (a, !small);
         }
     }
-    body_rot[model.ground] = Matrix3::identity();
-    body_pos[model.ground] = Vector3::zeros();
+    if !rotate {
+        // The ground's pose (no stage's child, so nothing else writes it): an evaluation that
+        // turns sines follows one of the same solve that did not, and wrote it.
+        body_rot[model.ground] = Matrix3::identity();
+        body_pos[model.ground] = Vector3::zeros();
+    }
     for (st, &skip) in model.stages.iter().zip(skips) {
         let p = &params[st.joint];
         let (o, f) = match st.parent {
@@ -197,18 +201,29 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
 /// The largest change of an angle for which [`turned`] is used.
 pub const SMALL_TURN: f64 = 0.25;
 
+/// The largest change of an angle for which [`turned`] takes the shorter polynomials.
+pub const TINY_TURN: f64 = 1e-3;
+
 /// `(sin(b + d), cos(b + d))` from `t = (sin b, cos b)`, for `|d| <= SMALL_TURN`: `t` turned by
 /// `d`, with `sin d` and `1 - cos d` from their Taylor polynomials to `d^11` and `d^12` (the
-/// first terms left out are below 3e-18 there). It costs fewer instructions than a `sincos`, and
+/// first terms left out are below 3e-18 there; within [`TINY_TURN`], the late steps of a Newton
+/// iteration, to `d^3` and `d^4`, whose first terms left out are below 8.4e-18). It costs fewer instructions than a `sincos`, and
 /// adds a few units of 1e-16 at most to the error of `t` (the absolute error, which is what the
 /// poses see): a solve takes `sincos` again at its first evaluation of an iteration and after
 /// [`MAX_ROTATIONS`](crate::solver::MAX_ROTATIONS) turned ones.
 #[inline]
 pub fn turned(t: (f64, f64), d: f64) -> (f64, f64) {
     let z = d * d;
-    let sin = d + d * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362_880.0 + z * (-1.0 / 39_916_800.0)))));
-    let versine = z
-        * (0.5 + z * (-1.0 / 24.0 + z * (1.0 / 720.0 + z * (-1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (-1.0 / 479_001_600.0))))));
+    let (sin, versine) = if d.abs() <= TINY_TURN {
+        // The late steps of a Newton iteration: to d^3 and d^4 (the first terms left out are
+        // below 8.4e-18 and 1.4e-21 there).
+        (d + d * z * (-1.0 / 6.0), z * (0.5 + z * (-1.0 / 24.0)))
+    } else {
+        (
+            d + d * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362_880.0 + z * (-1.0 / 39_916_800.0))))),
+            z * (0.5 + z * (-1.0 / 24.0 + z * (1.0 / 720.0 + z * (-1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (-1.0 / 479_001_600.0)))))),
+        )
+    };
     let (s, c) = t;
     (s + (c * sin - s * versine), c - (s * sin + c * versine))
 }

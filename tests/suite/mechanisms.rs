@@ -182,3 +182,21 @@ fn shipped_bennett_config_is_the_test_fixture() {
     let fixture = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
     assert_eq!(shipped.nominal, fixture.nominal);
 }
+
+/// A solve sets the ground's pose itself (its later evaluations leave it as the first wrote it):
+/// in a workspace whose ground pose was overwritten, the two-loop mechanism (both cut joints
+/// hang on the ground, whose frame their equations read) assembles to the very design it does
+/// in a new workspace.
+#[test]
+fn a_solve_writes_the_grounds_pose() {
+    let m = Mechanism::from_file(perturbed(two_loop(), 0.05)).unwrap();
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&m);
+    ws.body_rot[m.ground] = reassembly::rotation::exp(&nalgebra::Vector3::new(0.3, -0.2, 0.1));
+    ws.body_pos[m.ground] = nalgebra::Vector3::new(1.0, 2.0, 3.0);
+    let a = assemble(&m, &mut ws, &opts);
+    let b = assemble(&m, &mut Workspace::new(&m), &opts);
+    assert!(a.report.converged && b.report.converged, "{} / {}", a.report.message, b.report.message);
+    assert_eq!(a.design, b.design);
+    assert!(independent_violation(&m, &a.design) < 1e-9);
+}

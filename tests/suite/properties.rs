@@ -164,11 +164,13 @@ proptest! {
     /// within 6.7e-16 (three units in the last place of 1) in absolute value, which the poses see as
     /// rounding (the largest seen was under two).
     #[test]
-    fn turned_sines_and_cosines_stay_those_of_the_angle(start in -20.0f64..20.0, steps in prop::collection::vec(-1.0f64..1.0, MAX_ROTATIONS)) {
+    fn turned_sines_and_cosines_stay_those_of_the_angle(start in -20.0f64..20.0, steps in prop::collection::vec((-1.0f64..1.0, 0..13i32), MAX_ROTATIONS)) {
         let mut at = start;
         let mut t = at.sin_cos();
-        for u in steps {
-            let a = at + u * SMALL_TURN;
+        // Steps of every size a Newton iteration takes, down to 2.5e-13 (both of `turned`'s
+        // polynomials).
+        for (u, k) in steps {
+            let a = at + u * SMALL_TURN * 10f64.powi(-k);
             t = turned(t, a - at);
             at = a;
             let (s, c) = at.sin_cos();
