@@ -199,30 +199,45 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
 }
 
 /// The largest change of an angle for which [`turned`] is used.
-pub const SMALL_TURN: f64 = 0.25;
+pub const SMALL_TURN: f64 = 1.0;
 
-/// The largest change of an angle for which [`turned`] takes the shorter polynomials.
+/// The largest change of an angle for which [`turned`] takes its shortest polynomials.
 pub const TINY_TURN: f64 = 1e-3;
 
+/// The largest change of an angle for which [`turned`] takes its middle polynomials.
+const MEDIUM_TURN: f64 = 0.25;
+
 /// `(sin(b + d), cos(b + d))` from `t = (sin b, cos b)`, for `|d| <= SMALL_TURN`: `t` turned by
-/// `d`, with `sin d` and `1 - cos d` from their Taylor polynomials to `d^11` and `d^12` (the
-/// first terms left out are below 3e-18 there; within [`TINY_TURN`], the late steps of a Newton
-/// iteration, to `d^3` and `d^4`, whose first terms left out are below 8.4e-18). It costs fewer instructions than a `sincos`, and
-/// adds a few units of 1e-16 at most to the error of `t` (the absolute error, which is what the
-/// poses see): a solve takes `sincos` again at its first evaluation of an iteration and after
+/// `d`, with `sin d` and `1 - cos d` from their Taylor polynomials, as long as `|d|` needs for
+/// their first terms left out to stay below 1e-17: to `d^3` and `d^4` within [`TINY_TURN`] (the
+/// late steps of a Newton iteration), to `d^11` and `d^12` within 0.25, to `d^19` and `d^20`
+/// beyond. It costs fewer instructions than a `sincos` and adds a few units of 1e-16 at most to
+/// the error of `t` (the absolute error, which is what the poses see): a solve takes `sincos`
+/// again at its first evaluation of an iteration and after
 /// [`MAX_ROTATIONS`](crate::solver::MAX_ROTATIONS) turned ones.
 #[inline]
 pub fn turned(t: (f64, f64), d: f64) -> (f64, f64) {
     let z = d * d;
-    let (sin, versine) = if d.abs() <= TINY_TURN {
-        // The late steps of a Newton iteration: to d^3 and d^4 (the first terms left out are
-        // below 8.4e-18 and 1.4e-21 there).
+    let a = d.abs();
+    let (sin, versine) = if a <= TINY_TURN {
+        // The first terms left out below 8.4e-18 and 1.4e-21.
         (d + d * z * (-1.0 / 6.0), z * (0.5 + z * (-1.0 / 24.0)))
-    } else {
+    } else if a <= MEDIUM_TURN {
+        // Below 2.4e-18 and 4.3e-20.
         (
             d + d * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362_880.0 + z * (-1.0 / 39_916_800.0))))),
             z * (0.5 + z * (-1.0 / 24.0 + z * (1.0 / 720.0 + z * (-1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (-1.0 / 479_001_600.0)))))),
         )
+    } else {
+        // Below 2e-20 and 9e-22 (1/21! and 1/22!).
+        let sin = 1.0 / 6_227_020_800.0
+            + z * (-1.0 / 1_307_674_368_000.0 + z * (1.0 / 355_687_428_096_000.0 + z * (-1.0 / 121_645_100_408_832_000.0)));
+        let sin = d + d * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362_880.0 + z * (-1.0 / 39_916_800.0 + z * sin)))));
+        let versine = 1.0 / 87_178_291_200.0
+            + z * (-1.0 / 20_922_789_888_000.0 + z * (1.0 / 6_402_373_705_728_000.0 + z * (-1.0 / 2_432_902_008_176_640_000.0)));
+        let versine =
+            z * (0.5 + z * (-1.0 / 24.0 + z * (1.0 / 720.0 + z * (-1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (-1.0 / 479_001_600.0 + z * versine))))));
+        (sin, versine)
     };
     let (s, c) = t;
     (s + (c * sin - s * versine), c - (s * sin + c * versine))
