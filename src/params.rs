@@ -332,7 +332,7 @@ impl Places {
         while i < unknowns.len() {
             let u = unknowns[i];
             let place = match u.field {
-                Field::Q => Place::Q(model.joints[u.joint].q_offset + u.component),
+                Field::Q => Place::Q(coordinate_index(model, &u)),
                 Field::SParent => Place::SParent { joint: u.joint, component: u.component },
                 Field::SChild => Place::SChild { joint: u.joint, component: u.component },
                 Field::FrameParent | Field::FrameChild => {
@@ -414,10 +414,15 @@ impl Places {
     }
 }
 
+/// Where a joint coordinate unknown (`Field::Q`) is in `Design::q`.
+pub(crate) fn coordinate_index(model: &Mechanism, u: &Unknown) -> usize {
+    model.joints[u.joint].q_offset + u.component
+}
+
 /// The larger of `m` and `|v|`, `m` when `v` is a NaN (`a > m` ignores a NaN as `f64::max`
 /// does, without its NaN tests).
 #[inline(always)]
-fn larger(m: f64, v: f64) -> f64 {
+pub(crate) fn larger(m: f64, v: f64) -> f64 {
     if v.abs() > m { v.abs() } else { m }
 }
 

@@ -309,7 +309,10 @@ impl Scratch {
     /// the largest change of an unknown.
     fn step(&mut self, model: &Mechanism, ws: &Workspace, x: &mut Design, method: Method) -> f64 {
         let Scratch { plan, dx, .. } = self;
-        plan.blocks.solve(model, ws, method, dx);
+        if plan.blocks.coordinates {
+            return plan.blocks.solve(model, ws, method, Coordinates(&mut x.q));
+        }
+        plan.blocks.solve(model, ws, method, Step(dx));
         plan.places.apply(x, dx)
     }
 
@@ -317,9 +320,10 @@ impl Scratch {
     /// block has no factor. Returns the largest change of an unknown.
     fn chord_step(&mut self, model: &Mechanism, ws: &Workspace, x: &mut Design) -> Option<f64> {
         let Scratch { plan, dx, .. } = self;
-        if !plan.blocks.chord(model, ws, dx) {
-            return None;
+        if plan.blocks.coordinates {
+            return plan.blocks.chord(model, ws, Coordinates(&mut x.q));
         }
+        plan.blocks.chord(model, ws, Step(dx))?;
         Some(plan.places.apply(x, dx))
     }
 
@@ -682,6 +686,9 @@ struct Block {
     rows: usize,
     /// Its unknowns: indices into the solve's unknowns, and the block's Jacobian columns.
     cols: Vec<usize>,
+    /// When the unknowns are all joint coordinates ([`Blocks::coordinates`]): where each
+    /// column's is in `Design::q`.
+    q_at: Vec<usize>,
     columns: Columns,
     /// `J` of the block (equations x unknowns, column-major: a column's rows are contiguous, as
     /// the Jacobian writes them and the factorisation and `J^T y` read them), `J J^T` (or its
@@ -701,7 +708,10 @@ struct Block {
 }
 
 impl Block {
-    /// The step of this block's unknowns into `self.step`, from `j` and `r`.
+    /// The step of this block's unknowns into `self.step`, from `j` and `r`. Inlined in both
+    /// of [`Blocks::solve`]'s versions (out of line, a Table 2 solve of free s cost 31
+    /// instructions more, of free q, s 96).
+    #[inline(always)]
     fn step(&mut self, method: Method) {
         self.factored = false;
         if self.rows == 0 || self.cols.is_empty() {
@@ -732,17 +742,21 @@ impl Block {
         self.step.copy_from(&step);
     }
 
-    /// The chord step: the minimum-norm step of the last factored `J` for the residual now in
-    /// `r`. False (and nothing done) when the last step was not factored.
-    fn chord_step(&mut self) -> bool {
+    /// Whether the block has a chord step: its last step was factored (or it has no rows or
+    /// no unknowns, and its step is zero).
+    fn has_chord(&self) -> bool {
+        self.rows == 0 || self.cols.is_empty() || self.factored
+    }
+
+    /// The chord step, for a block that [`Block::has_chord`]: the minimum-norm step of the last
+    /// factored `J` for the residual now in `r`.
+    fn chord_step(&mut self) {
+        debug_assert!(self.has_chord(), "a chord step needs the last factor");
         if self.rows == 0 || self.cols.is_empty() {
             self.step.fill(0.0);
-            return true;
+            return;
         }
-        if self.factored {
-            self.factored_step();
-        }
-        self.factored
+        self.factored_step();
     }
 
     /// `step = -J^T (L L^T)^-1 r` with the factor `L` in `jjt`.
@@ -908,6 +922,55 @@ pub struct Blocks {
     /// Whether every unknown belongs to a block (moves a cut), so that the blocks' steps write
     /// every entry of the step (no zeroing before them).
     complete: bool,
+    /// Whether the unknowns are all joint coordinates (the common free list), whose steps the
+    /// blocks add to the design themselves ([`Coordinates`]).
+    coordinates: bool,
+}
+
+/// Where [`Blocks::solve`] puts the blocks' steps (each a type of its own, so that the solve
+/// is compiled for each: the common one, [`Coordinates`], without a test per block).
+trait StepInto {
+    /// Before the blocks put theirs.
+    fn start(&mut self, complete: bool);
+    /// The step of `blk`; returns the largest change it makes (0 when [`Places::apply`] finds
+    /// it).
+    fn put(&mut self, blk: &Block) -> f64;
+}
+
+/// Into the solve's step, an entry per unknown, for [`Places::apply`].
+struct Step<'a>(&'a mut [f64]);
+
+/// Added to these joint coordinates (`Design::q`) at once, when they are all the unknowns
+/// ([`Blocks::coordinates`]): no step vector written and read again.
+struct Coordinates<'a>(&'a mut [f64]);
+
+impl StepInto for Step<'_> {
+    fn start(&mut self, complete: bool) {
+        // Not every unknown's block writes its entry.
+        if !complete {
+            self.0.fill(0.0);
+        }
+    }
+
+    fn put(&mut self, blk: &Block) -> f64 {
+        for (k, &i) in blk.cols.iter().enumerate() {
+            self.0[i] = blk.step[k];
+        }
+        0.0
+    }
+}
+
+impl StepInto for Coordinates<'_> {
+    fn start(&mut self, _complete: bool) {}
+
+    fn put(&mut self, blk: &Block) -> f64 {
+        let mut largest = 0.0;
+        for (&at, &v) in blk.q_at.iter().zip(blk.step.as_slice()) {
+            self.0[at] += v;
+            largest = params::larger(largest, v);
+        }
+        largest
+    }
 }
 
 impl Blocks {
@@ -958,6 +1021,7 @@ impl Blocks {
                 None => complete = false,
             }
         }
+        let coordinates = unknowns.iter().all(|u| u.field == Field::Q);
         let blocks = groups
             .into_iter()
             .enumerate()
@@ -967,12 +1031,14 @@ impl Blocks {
                 let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
                 let columns = Columns::new(model, &own, first_row);
                 let dense = columns.cuts_per_column().all(|n| n == cuts.len());
+                let q_at = if coordinates { own.iter().map(|u| params::coordinate_index(model, u)).collect() } else { Vec::new() };
                 Block {
                     dense,
                     cuts,
                     rows,
                     columns,
                     cols,
+                    q_at,
                     j: DMatrix::zeros(rows, n),
                     jjt: DMatrix::zeros(rows, rows),
                     factored: false,
@@ -983,7 +1049,7 @@ impl Blocks {
                 }
             })
             .collect();
-        Blocks { blocks, complete }
+        Blocks { blocks, complete, coordinates }
     }
 
     pub fn len(&self) -> usize {
@@ -999,12 +1065,12 @@ impl Blocks {
         self.blocks.is_empty()
     }
 
-    /// The step of every block into `dx` (one entry per unknown), at the design whose residual
-    /// is in the workspace.
-    fn solve(&mut self, model: &Mechanism, ws: &Workspace, method: Method, dx: &mut [f64]) {
-        if !self.complete {
-            dx.fill(0.0);
-        }
+    /// The step of every block into `into`, at the design whose residual is in the workspace.
+    /// Returns the largest change of a coordinate for [`Coordinates`] (0 otherwise:
+    /// [`Places::apply`] finds it).
+    fn solve(&mut self, model: &Mechanism, ws: &Workspace, method: Method, mut into: impl StepInto) -> f64 {
+        into.start(self.complete);
+        let mut largest = 0.0;
         for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {
                 continue;
@@ -1017,27 +1083,29 @@ impl Blocks {
             jacobian_into(model, ws, &blk.columns, |r, c, v| j[r + c * m..r + c * m + v.len()].copy_from_slice(v));
             blk.load_residual(model, ws);
             blk.step(method);
-            blk.store_step(dx);
+            largest = params::larger(largest, into.put(blk));
         }
+        largest
     }
 
-    /// The chord step of every block into `dx`: each block's last factored Jacobian with the
-    /// residual in the workspace. False when a block has no factor (its last step took the SVD).
-    fn chord(&mut self, model: &Mechanism, ws: &Workspace, dx: &mut [f64]) -> bool {
-        if !self.complete {
-            dx.fill(0.0);
+    /// The chord step of every block into `into`: each block's last factored Jacobian with the
+    /// residual in the workspace. Returns what [`Blocks::solve`] does, or `None` (and nothing
+    /// put) when a block has no factor (its last step took the SVD).
+    fn chord(&mut self, model: &Mechanism, ws: &Workspace, mut into: impl StepInto) -> Option<f64> {
+        if !self.blocks.iter().all(Block::has_chord) {
+            return None;
         }
+        into.start(self.complete);
+        let mut largest = 0.0;
         for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {
                 continue;
             }
             blk.load_residual(model, ws);
-            if !blk.chord_step() {
-                return false;
-            }
-            blk.store_step(dx);
+            blk.chord_step();
+            largest = params::larger(largest, into.put(blk));
         }
-        true
+        Some(largest)
     }
 }
 
@@ -1053,13 +1121,6 @@ impl Block {
                 (Ok(to), Ok(from)) => *to = *from,
                 _ => to.copy_from_slice(from),
             }
-        }
-    }
-
-    /// The block's step into the solve's step `dx`.
-    fn store_step(&self, dx: &mut [f64]) {
-        for (k, &i) in self.cols.iter().enumerate() {
-            dx[i] = self.step[k];
         }
     }
 }
@@ -1100,6 +1161,7 @@ mod tests {
             cuts: Vec::new(),
             rows: m,
             cols: (0..n).collect(),
+            q_at: Vec::new(),
             columns: Columns::default(),
             j: j.clone(),
             jjt: DMatrix::zeros(m, m),
@@ -1141,7 +1203,8 @@ mod tests {
                 // The chord step: the same J, another residual.
                 let r2 = DVector::from_fn(m, |_, _| next());
                 any.r.copy_from(&r2);
-                assert!(any.chord_step(), "m {m}, n {n}");
+                assert!(any.has_chord(), "m {m}, n {n}");
+                any.chord_step();
                 let expected2 = min_norm_step(&j, &r2, 1e-12);
                 assert!((&any.step - &expected2).norm() < 1e-9 * expected2.norm().max(1.0), "chord, m {m}, n {n}");
                 // Two equal rows: rank m - 1.
@@ -1160,7 +1223,7 @@ mod tests {
                     assert!(!done, "rank-deficient, fixed size, m {m}");
                     // The SVD's step leaves no factor for a chord step.
                     fixed.step(Method::MinimumNorm(1e-12));
-                    assert!(!fixed.chord_step(), "rank-deficient chord, m {m}");
+                    assert!(!fixed.has_chord(), "rank-deficient chord, m {m}");
                 }
             }
         }
