@@ -207,6 +207,41 @@ pub const TINY_TURN: f64 = 1e-3;
 /// The largest change of an angle for which [`turned`] takes its middle polynomials.
 const MEDIUM_TURN: f64 = 0.25;
 
+/// The Taylor coefficients of `(sin d - d) / d^3` and `(1 - cos d) / d^2` in powers of `d^2`.
+const SIN_TERMS: [f64; 9] = [
+    -1.0 / 6.0,
+    1.0 / 120.0,
+    -1.0 / 5040.0,
+    1.0 / 362_880.0,
+    -1.0 / 39_916_800.0,
+    1.0 / 6_227_020_800.0,
+    -1.0 / 1_307_674_368_000.0,
+    1.0 / 355_687_428_096_000.0,
+    -1.0 / 121_645_100_408_832_000.0,
+];
+const VERSINE_TERMS: [f64; 10] = [
+    0.5,
+    -1.0 / 24.0,
+    1.0 / 720.0,
+    -1.0 / 40_320.0,
+    1.0 / 3_628_800.0,
+    -1.0 / 479_001_600.0,
+    1.0 / 87_178_291_200.0,
+    -1.0 / 20_922_789_888_000.0,
+    1.0 / 6_402_373_705_728_000.0,
+    -1.0 / 2_432_902_008_176_640_000.0,
+];
+
+/// `c[0] + z (c[1] + z (c[2] + ...))`, Horner's rule from the last coefficient (on a slice of
+/// constant length, whose loop the compiler unrolls); 0 for no coefficients.
+#[inline(always)]
+fn horner(z: f64, c: &[f64]) -> f64 {
+    match c.split_last() {
+        Some((&last, rest)) => rest.iter().rev().fold(last, |p, &k| k + z * p),
+        None => 0.0,
+    }
+}
+
 /// `(sin(b + d), cos(b + d))` from `t = (sin b, cos b)`, for `|d| <= SMALL_TURN`: `t` turned by
 /// `d`, with `sin d` and `1 - cos d` from their Taylor polynomials, as long as `|d|` needs for
 /// their first terms left out to stay below 1e-17: to `d^3` and `d^4` within [`TINY_TURN`] (the
@@ -219,26 +254,16 @@ const MEDIUM_TURN: f64 = 0.25;
 pub fn turned(t: (f64, f64), d: f64) -> (f64, f64) {
     let z = d * d;
     let a = d.abs();
+    // The first terms left out are below 8.4e-18 and 1.4e-21 within TINY_TURN, 2.4e-18 and
+    // 4.3e-20 within 0.25, 2e-20 and 9e-22 (1/21! and 1/22!) within 1.
     let (sin, versine) = if a <= TINY_TURN {
-        // The first terms left out below 8.4e-18 and 1.4e-21.
-        (d + d * z * (-1.0 / 6.0), z * (0.5 + z * (-1.0 / 24.0)))
+        (horner(z, &SIN_TERMS[..1]), horner(z, &VERSINE_TERMS[..2]))
     } else if a <= MEDIUM_TURN {
-        // Below 2.4e-18 and 4.3e-20.
-        (
-            d + d * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362_880.0 + z * (-1.0 / 39_916_800.0))))),
-            z * (0.5 + z * (-1.0 / 24.0 + z * (1.0 / 720.0 + z * (-1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (-1.0 / 479_001_600.0)))))),
-        )
+        (horner(z, &SIN_TERMS[..5]), horner(z, &VERSINE_TERMS[..6]))
     } else {
-        // Below 2e-20 and 9e-22 (1/21! and 1/22!).
-        let sin = 1.0 / 6_227_020_800.0
-            + z * (-1.0 / 1_307_674_368_000.0 + z * (1.0 / 355_687_428_096_000.0 + z * (-1.0 / 121_645_100_408_832_000.0)));
-        let sin = d + d * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362_880.0 + z * (-1.0 / 39_916_800.0 + z * sin)))));
-        let versine = 1.0 / 87_178_291_200.0
-            + z * (-1.0 / 20_922_789_888_000.0 + z * (1.0 / 6_402_373_705_728_000.0 + z * (-1.0 / 2_432_902_008_176_640_000.0)));
-        let versine =
-            z * (0.5 + z * (-1.0 / 24.0 + z * (1.0 / 720.0 + z * (-1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (-1.0 / 479_001_600.0 + z * versine))))));
-        (sin, versine)
+        (horner(z, &SIN_TERMS), horner(z, &VERSINE_TERMS))
     };
+    let (sin, versine) = (d + d * z * sin, z * versine);
     let (s, c) = t;
     (s + (c * sin - s * versine), c - (s * sin + c * versine))
 }
