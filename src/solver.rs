@@ -692,7 +692,8 @@ struct Block {
     columns: Columns,
     /// `J` of the block (equations x unknowns, column-major: a column's rows are contiguous, as
     /// the Jacobian writes them and the factorisation and `J^T y` read them), `J J^T` (or its
-    /// Cholesky factor, in the lower triangle), the residual, two row vectors and the step.
+    /// Cholesky factor, in the lower triangle with its diagonal inverted: [`invert_diagonal`]),
+    /// the residual, two row vectors and the step.
     j: DMatrix<f64>,
     jjt: DMatrix<f64>,
     /// Whether every column moves every cut of the block, so that the Jacobian writes every
@@ -808,7 +809,6 @@ impl Block {
                 return false;
             }
             let d = d.sqrt();
-            l[b + b * m] = d;
             for a in b + 1..m {
                 let mut v = l[a + b * m];
                 for k in 0..b {
@@ -816,7 +816,9 @@ impl Block {
                 }
                 l[a + b * m] = v / d;
             }
+            l[b + b * m] = d;
         }
+        invert_diagonal(l, m);
         trace * inverse_trace(l, m, z) < CHOLESKY_CONDITION
     }
 }
@@ -834,12 +836,20 @@ fn small_cholesky<const M: usize>(j: &[f64], l: &mut [f64]) -> bool {
     a.fill_upper_triangle_with_lower_triangle();
     let trace = a.trace();
     let Some(chol) = a.cholesky() else { return false };
-    let factor = chol.l_dirty().as_slice();
-    if !(trace * inverse_trace(factor, M, &mut [0.0; M]) < CHOLESKY_CONDITION) {
-        return false;
+    l.copy_from_slice(chol.l_dirty().as_slice());
+    invert_diagonal(l, M);
+    trace * inverse_trace(l, M, &mut [0.0; M]) < CHOLESKY_CONDITION
+}
+
+/// The diagonal of the first `m` x `m` of column-major `l` replaced by its reciprocals, the form
+/// in which a block keeps its Cholesky factor: the triangular solves then multiply where they
+/// would divide, and a step's chain of dependent divisions (about 14 cycles each against 4 of a
+/// product) becomes `m` independent ones here (inlined, so that a constant `m` unrolls).
+#[inline(always)]
+fn invert_diagonal(l: &mut [f64], m: usize) {
+    for a in 0..m {
+        l[a + a * m] = 1.0 / l[a + a * m];
     }
-    l.copy_from_slice(factor);
-    true
 }
 
 /// [`Block::factored_step`] for a block of `M` equations, on arrays whose loops the compiler
@@ -852,8 +862,9 @@ fn small_factored_step<const M: usize>(l: &[f64], j: &[f64], r: &[f64], step: &m
     transpose_times(j, &y, step);
 }
 
-/// `y = -(L L^T)^-1 r` for the lower-triangular `L` in the first `m` x `m` of column-major `l`
-/// (inlined, so that a constant `m` unrolls its loops).
+/// `y = -(L L^T)^-1 r` for the lower-triangular `L` in the first `m` x `m` of column-major `l`,
+/// its diagonal inverted ([`invert_diagonal`]; inlined, so that a constant `m` unrolls its
+/// loops).
 #[inline(always)]
 fn normal_solve(l: &[f64], m: usize, r: &[f64], y: &mut [f64]) {
     for a in 0..m {
@@ -861,14 +872,14 @@ fn normal_solve(l: &[f64], m: usize, r: &[f64], y: &mut [f64]) {
         for k in 0..a {
             v -= l[a + k * m] * y[k];
         }
-        y[a] = v / l[a + a * m];
+        y[a] = v * l[a + a * m];
     }
     for a in (0..m).rev() {
         let mut v = y[a];
         for k in a + 1..m {
             v -= l[k + a * m] * y[k];
         }
-        y[a] = v / l[a + a * m];
+        y[a] = v * l[a + a * m];
     }
 }
 
@@ -885,7 +896,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `trace((L L^T)^-1) = ||L^-1||_F^2` for the lower-triangular `L` in the first `m` x `m` of
-/// column-major `l`, a column of `L^-1` at a time in `z` (`m` long; inlined, so that a constant
+/// column-major `l`, its diagonal inverted, a column of `L^-1` at a time in `z` (`m` long; inlined, so that a constant
 /// `m` unrolls its loops).
 #[inline(always)]
 fn inverse_trace(l: &[f64], m: usize, z: &mut [f64]) -> f64 {
@@ -900,12 +911,12 @@ fn inverse_trace(l: &[f64], m: usize, z: &mut [f64]) -> f64 {
 }
 
 /// Solves `L x = b` in place (`b` into `x`) for the lower-triangular `L` in the first `m` x `m`
-/// of column-major `l`, given that `b` is zero above row `from` (inlined, so that a constant `m`
-/// unrolls its loops).
+/// of column-major `l`, its diagonal inverted, given that `b` is zero above row `from`
+/// (inlined, so that a constant `m` unrolls its loops).
 #[inline(always)]
 fn forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: usize) {
     for b in from..m {
-        let v = x[b] / l[b + b * m];
+        let v = x[b] * l[b + b * m];
         x[b] = v;
         for a in b + 1..m {
             x[a] -= l[a + b * m] * v;
