@@ -809,6 +809,7 @@ impl Block {
                 return false;
             }
             let d = d.sqrt();
+            l[b + b * m] = d;
             for a in b + 1..m {
                 let mut v = l[a + b * m];
                 for k in 0..b {
@@ -816,7 +817,6 @@ impl Block {
                 }
                 l[a + b * m] = v / d;
             }
-            l[b + b * m] = d;
         }
         invert_diagonal(l, m);
         trace * inverse_trace(l, m, z) < CHOLESKY_CONDITION
@@ -843,8 +843,9 @@ fn small_cholesky<const M: usize>(j: &[f64], l: &mut [f64]) -> bool {
 
 /// The diagonal of the first `m` x `m` of column-major `l` replaced by its reciprocals, the form
 /// in which a block keeps its Cholesky factor: the triangular solves then multiply where they
-/// would divide, and a step's chain of dependent divisions (about 14 cycles each against 4 of a
-/// product) becomes `m` independent ones here (inlined, so that a constant `m` unrolls).
+/// would divide, and a step's chain of dependent divisions (a division waits several times as
+/// long as a product) becomes `m` independent ones here (inlined, so that a constant `m`
+/// unrolls).
 #[inline(always)]
 fn invert_diagonal(l: &mut [f64], m: usize) {
     for a in 0..m {
@@ -896,8 +897,8 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `trace((L L^T)^-1) = ||L^-1||_F^2` for the lower-triangular `L` in the first `m` x `m` of
-/// column-major `l`, its diagonal inverted, a column of `L^-1` at a time in `z` (`m` long; inlined, so that a constant
-/// `m` unrolls its loops).
+/// column-major `l`, its diagonal inverted, a column of `L^-1` at a time in `z` (`m` long;
+/// inlined, so that a constant `m` unrolls its loops).
 #[inline(always)]
 fn inverse_trace(l: &[f64], m: usize, z: &mut [f64]) -> f64 {
     let mut sum = 0.0;
