@@ -671,12 +671,12 @@ fn damped_step(j: &DMatrix<f64>, r: &DVector<f64>, mu: f64) -> DVector<f64> {
     vt.transpose() * scaled
 }
 
-/// The Cholesky path of the minimum-norm step is taken when `trace(J J^T) trace((J J^T)^-1)`,
+/// The factored path of the minimum-norm step is taken when `trace(J J^T) trace((J J^T)^-1)`,
 /// which bounds the condition number of `J J^T` from above (and exceeds it at most by the
 /// square of the block's rows), is below this: `J` is then conditioned better than about 1e5,
 /// and the step through the normal equations is accurate to about 1e-6 of itself, which keeps
 /// Newton's convergence. Worse-conditioned or rank-deficient blocks take the SVD.
-const CHOLESKY_CONDITION: f64 = 1e10;
+const FACTOR_CONDITION: f64 = 1e10;
 
 /// One independent block of the Jacobian and the memory its step is computed in.
 #[derive(Clone, Debug)]
@@ -692,15 +692,15 @@ struct Block {
     columns: Columns,
     /// `J` of the block (equations x unknowns, column-major: a column's rows are contiguous, as
     /// the Jacobian writes them and the factorisation and `J^T y` read them), `J J^T` (or its
-    /// Cholesky factor, in the lower triangle with its diagonal inverted: [`invert_diagonal`]),
-    /// the residual, two row vectors and the step.
+    /// factor `L D L^T`, `L` below the diagonal and `D^-1` on it: [`ldl`]), the residual, two
+    /// row vectors and the step.
     j: DMatrix<f64>,
     jjt: DMatrix<f64>,
     /// Whether every column moves every cut of the block, so that the Jacobian writes every
     /// entry of `j` (no zeroing before it).
     dense: bool,
-    /// Whether `jjt` holds the Cholesky factor `L` of the `J J^T` of `j` (the last step of
-    /// this block went through the normal equations), which a chord step can use again.
+    /// Whether `jjt` holds the factor of the `J J^T` of `j` (the last step of this block went
+    /// through the normal equations), which a chord step can use again.
     factored: bool,
     r: DVector<f64>,
     y: DVector<f64>,
@@ -723,13 +723,13 @@ impl Block {
             Method::MinimumNorm(tol) => {
                 let (j, l) = (self.j.as_slice(), self.jjt.as_mut_slice());
                 let done = match self.rows {
-                    1 => small_cholesky::<1>(j, l),
-                    2 => small_cholesky::<2>(j, l),
-                    3 => small_cholesky::<3>(j, l),
-                    4 => small_cholesky::<4>(j, l),
-                    5 => small_cholesky::<5>(j, l),
-                    6 => small_cholesky::<6>(j, l),
-                    _ => self.cholesky(),
+                    1 => small_factor::<1>(j, l),
+                    2 => small_factor::<2>(j, l),
+                    3 => small_factor::<3>(j, l),
+                    4 => small_factor::<4>(j, l),
+                    5 => small_factor::<5>(j, l),
+                    6 => small_factor::<6>(j, l),
+                    _ => self.factor(),
                 };
                 if done {
                     self.factored = true;
@@ -760,7 +760,7 @@ impl Block {
         self.factored_step();
     }
 
-    /// `step = -J^T (L L^T)^-1 r` with the factor `L` in `jjt`.
+    /// `step = -J^T (L D L^T)^-1 r` with the factor in `jjt`.
     fn factored_step(&mut self) {
         let (l, j, r, step) = (self.jjt.as_slice(), self.j.as_slice(), self.r.as_slice(), self.step.as_mut_slice());
         match self.rows {
@@ -778,13 +778,12 @@ impl Block {
         }
     }
 
-    /// The Cholesky factor `L L^T = J J^T` into `jjt`, when the block is well enough
-    /// conditioned for the minimum-norm step through it (see [`CHOLESKY_CONDITION`]); allocates
+    /// The factor `L D L^T = J J^T` into `jjt` ([`ldl`]), when the block is well enough
+    /// conditioned for the minimum-norm step through it (see [`FACTOR_CONDITION`]); allocates
     /// nothing, not even when it fails. Written out on the block's own column-major memory
     /// (nalgebra's dynamic `Cholesky` takes the matrix by value and keeps it on failure). Blocks
-    /// of up to six rows take [`small_cholesky`] instead: on a four-bar's 3 x 3 this one costs
-    /// as many instructions as nalgebra's did, the fixed-size one a fifth fewer a solve.
-    fn cholesky(&mut self) -> bool {
+    /// of up to six rows take [`small_factor`] instead.
+    fn factor(&mut self) -> bool {
         let m = self.rows;
         let j = self.j.as_slice();
         let l = self.jjt.as_mut_slice();
@@ -799,58 +798,59 @@ impl Block {
             }
         }
         let trace = (0..m).map(|b| l[b + b * m]).sum::<f64>();
-        // L in place of A's lower triangle, column by column.
-        for b in 0..m {
-            let mut d = l[b + b * m];
-            for k in 0..b {
-                d -= l[b + k * m] * l[b + k * m];
-            }
-            if !(d > 0.0) {
-                return false;
-            }
-            let d = d.sqrt();
-            l[b + b * m] = d;
-            for a in b + 1..m {
-                let mut v = l[a + b * m];
-                for k in 0..b {
-                    v -= l[a + k * m] * l[b + k * m];
-                }
-                l[a + b * m] = v / d;
-            }
-        }
-        invert_diagonal(l, m);
-        trace * inverse_trace(l, m, z) < CHOLESKY_CONDITION
+        ldl(l, m, z) && trace * inverse_trace(l, m, z) < FACTOR_CONDITION
     }
 }
 
-/// [`Block::cholesky`] for a block of `M` equations (one cut joint has at most six), on the
+/// [`Block::factor`] for a block of `M` equations (one cut joint has at most six), on the
 /// stack with nalgebra's fixed-size types, whose loops the compiler unrolls: `j` is `J`
 /// (column-major, `M` rows); `l` (column-major, `M` x `M`) gets the factor.
-fn small_cholesky<const M: usize>(j: &[f64], l: &mut [f64]) -> bool {
+fn small_factor<const M: usize>(j: &[f64], l: &mut [f64]) -> bool {
     let mut a = SMatrix::<f64, M, M>::zeros();
-    // A = sum over the unknowns c of J[:, c] J[:, c]^T.
+    // A = sum over the unknowns c of J[:, c] J[:, c]^T (`syger` writes the lower triangle).
     for col in j.chunks_exact(M) {
         let v = SVector::<f64, M>::from_column_slice(col);
         a.syger(1.0, &v, &v, 1.0);
     }
-    a.fill_upper_triangle_with_lower_triangle();
     let trace = a.trace();
-    let Some(chol) = a.cholesky() else { return false };
-    l.copy_from_slice(chol.l_dirty().as_slice());
-    invert_diagonal(l, M);
-    trace * inverse_trace(l, M, &mut [0.0; M]) < CHOLESKY_CONDITION
+    if !ldl(a.as_mut_slice(), M, &mut [0.0; M]) {
+        return false;
+    }
+    l.copy_from_slice(a.as_slice());
+    trace * inverse_trace(l, M, &mut [0.0; M]) < FACTOR_CONDITION
 }
 
-/// The diagonal of the first `m` x `m` of column-major `l` replaced by its reciprocals, the form
-/// in which a block keeps its Cholesky factor: the triangular solves then multiply where they
-/// would divide, and a step's chain of dependent divisions (a division waits several times as
-/// long as a product) becomes `m` independent ones here (inlined, so that a constant `m`
-/// unrolls).
+/// `A = L D L^T` in place, the square-root-free Cholesky factorisation: `l`'s first `m` x `m`
+/// (column-major) holds `A`'s lower triangle and gets the unit lower-triangular `L` below the
+/// diagonal and `D^-1` on it, the form in which a block keeps its factor. Row by row: row `b`'s
+/// `v_k = L[b, k] D[k]` by a forward substitution through the rows above, then `L[b, k] = v_k
+/// D[k]^-1` and `D[b] = A[b, b] - sum v_k L[b, k]`. A step's chain of dependent operations is
+/// then one division a row, where the factor `L L^T` has a square root and a division, and the
+/// triangular solves multiply where they would divide. `v` is scratch (`m` long); false, with
+/// `l` part written, when a pivot `D[b]` is not positive (`A` is not positive definite to
+/// rounding). Inlined, so that a constant `m` unrolls its loops.
 #[inline(always)]
-fn invert_diagonal(l: &mut [f64], m: usize) {
-    for a in 0..m {
-        l[a + a * m] = 1.0 / l[a + a * m];
+fn ldl(l: &mut [f64], m: usize, v: &mut [f64]) -> bool {
+    for b in 0..m {
+        for k in 0..b {
+            let mut c = l[b + k * m];
+            for i in 0..k {
+                c -= v[i] * l[k + i * m];
+            }
+            v[k] = c;
+        }
+        let mut d = l[b + b * m];
+        for k in 0..b {
+            let lbk = v[k] * l[k + k * m];
+            l[b + k * m] = lbk;
+            d -= v[k] * lbk;
+        }
+        if !(d > 0.0) {
+            return false;
+        }
+        l[b + b * m] = 1.0 / d;
     }
+    true
 }
 
 /// [`Block::factored_step`] for a block of `M` equations, on arrays whose loops the compiler
@@ -863,9 +863,9 @@ fn small_factored_step<const M: usize>(l: &[f64], j: &[f64], r: &[f64], step: &m
     transpose_times(j, &y, step);
 }
 
-/// `y = -(L L^T)^-1 r` for the lower-triangular `L` in the first `m` x `m` of column-major `l`,
-/// its diagonal inverted ([`invert_diagonal`]; inlined, so that a constant `m` unrolls its
-/// loops).
+/// `y = -(L D L^T)^-1 r` for the factor in the first `m` x `m` of column-major `l` ([`ldl`]:
+/// `L` unit lower-triangular below the diagonal, `D^-1` on it; inlined, so that a constant `m`
+/// unrolls its loops).
 #[inline(always)]
 fn normal_solve(l: &[f64], m: usize, r: &[f64], y: &mut [f64]) {
     for a in 0..m {
@@ -873,14 +873,14 @@ fn normal_solve(l: &[f64], m: usize, r: &[f64], y: &mut [f64]) {
         for k in 0..a {
             v -= l[a + k * m] * y[k];
         }
-        y[a] = v * l[a + a * m];
+        y[a] = v;
     }
     for a in (0..m).rev() {
-        let mut v = y[a];
+        let mut v = y[a] * l[a + a * m];
         for k in a + 1..m {
             v -= l[k + a * m] * y[k];
         }
-        y[a] = v * l[a + a * m];
+        y[a] = v;
     }
 }
 
@@ -896,8 +896,8 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// `trace((L L^T)^-1) = ||L^-1||_F^2` for the lower-triangular `L` in the first `m` x `m` of
-/// column-major `l`, its diagonal inverted, a column of `L^-1` at a time in `z` (`m` long;
+/// `trace((L D L^T)^-1) = sum_i (L^-1 e_i)^T D^-1 (L^-1 e_i)` for the factor in the first
+/// `m` x `m` of column-major `l` ([`ldl`]), a column of `L^-1` at a time in `z` (`m` long;
 /// inlined, so that a constant `m` unrolls its loops).
 #[inline(always)]
 fn inverse_trace(l: &[f64], m: usize, z: &mut [f64]) -> f64 {
@@ -905,20 +905,19 @@ fn inverse_trace(l: &[f64], m: usize, z: &mut [f64]) -> f64 {
     for i in 0..m {
         z.fill(0.0);
         z[i] = 1.0;
-        forward_substitute(l, m, z, i);
-        sum += z[i..].iter().map(|v| v * v).sum::<f64>();
+        unit_forward_substitute(l, m, z, i);
+        sum += (i..m).map(|k| z[k] * z[k] * l[k + k * m]).sum::<f64>();
     }
     sum
 }
 
-/// Solves `L x = b` in place (`b` into `x`) for the lower-triangular `L` in the first `m` x `m`
-/// of column-major `l`, its diagonal inverted, given that `b` is zero above row `from`
-/// (inlined, so that a constant `m` unrolls its loops).
+/// Solves `L x = b` in place (`b` into `x`) for the unit lower-triangular `L` below the diagonal
+/// of the first `m` x `m` of column-major `l` (its diagonal is not read), given that `b` is zero
+/// above row `from` (inlined, so that a constant `m` unrolls its loops).
 #[inline(always)]
-fn forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: usize) {
+fn unit_forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: usize) {
     for b in from..m {
-        let v = x[b] * l[b + b * m];
-        x[b] = v;
+        let v = x[b];
         for a in b + 1..m {
             x[a] -= l[a + b * m] * v;
         }
@@ -1186,18 +1185,50 @@ mod tests {
         }
     }
 
-    /// The Cholesky steps (the fixed-size one up to six rows, the general one at every size)
-    /// against the SVD's minimum-norm step, on pseudo-random full-rank blocks; and both refuse a
-    /// rank-deficient block (which then takes the SVD).
-    #[test]
-    fn cholesky_steps_are_the_svd_minimum_norm_step() {
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
+    /// Pseudo-random numbers uniform in [-1, 1) (xorshift64), the same on every run.
+    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             seed ^= seed << 13;
             seed ^= seed >> 7;
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        }
+    }
+
+    /// The factor `L D L^T` that a block keeps, against `A` itself, and the condition bound's
+    /// `trace(A^-1)` against nalgebra's inverse, on pseudo-random positive definite `A = J J^T`
+    /// of every size the blocks take (1 to 9 rows).
+    #[test]
+    fn ldl_factors_and_inverse_trace() {
+        let mut next = uniform(0x9e37_79b9_7f4a_7c15);
+        for m in 1..=9 {
+            let j = DMatrix::from_fn(m, m + 2, |_, _| next());
+            let a = &j * j.transpose();
+            let mut l = a.clone();
+            assert!(ldl(l.as_mut_slice(), m, &mut vec![0.0; m]), "m {m}");
+            let unit = DMatrix::from_fn(m, m, |r, c| match r.cmp(&c) {
+                std::cmp::Ordering::Greater => l[(r, c)],
+                std::cmp::Ordering::Equal => 1.0,
+                std::cmp::Ordering::Less => 0.0,
+            });
+            let d = DMatrix::from_diagonal(&DVector::from_fn(m, |r, _| 1.0 / l[(r, r)]));
+            let back = &unit * d * unit.transpose();
+            assert!((&back - &a).norm() < 1e-13 * a.norm(), "L D L^T, m {m}");
+            let expected = a.clone().try_inverse().expect("invertible").trace();
+            let got = inverse_trace(l.as_slice(), m, &mut vec![0.0; m]);
+            assert!((got - expected).abs() < 1e-10 * expected, "trace, m {m}: {got} against {expected}");
+        }
+        // Not positive definite: refused.
+        let mut l = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        assert!(!ldl(l.as_mut_slice(), 2, &mut [0.0; 2]));
+    }
+
+    /// The factored steps (the fixed-size one up to six rows, the general one at every size)
+    /// against the SVD's minimum-norm step, on pseudo-random full-rank blocks; and both refuse a
+    /// rank-deficient block (which then takes the SVD).
+    #[test]
+    fn factored_steps_are_the_svd_minimum_norm_step() {
+        let mut next = uniform(0x2545_f491_4f6c_dd1d);
         for m in 1..=9 {
             for extra in [0, 1, 4] {
                 let n = m + extra;
@@ -1206,7 +1237,7 @@ mod tests {
                 let expected = min_norm_step(&j, &r, 1e-12);
                 let scale = expected.norm().max(1.0);
                 let mut general = block(&j, &r);
-                assert!(general.cholesky(), "m {m}, n {n}");
+                assert!(general.factor(), "m {m}, n {n}");
                 general.factored_step();
                 assert!((&general.step - &expected).norm() < 1e-9 * scale, "general, m {m}, n {n}");
                 let mut any = block(&j, &r);
@@ -1225,11 +1256,11 @@ mod tests {
                     let row = jd.row(0).into_owned();
                     jd.set_row(1, &row);
                     let mut b = block(&jd, &r);
-                    assert!(!b.cholesky(), "rank-deficient, m {m}");
+                    assert!(!b.factor(), "rank-deficient, m {m}");
                     let mut fixed = block(&jd, &r);
                     let done = match m {
-                        2 => small_cholesky::<2>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
-                        6 => small_cholesky::<6>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                        2 => small_factor::<2>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                        6 => small_factor::<6>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
                         _ => false,
                     };
                     assert!(!done, "rank-deficient, fixed size, m {m}");
