@@ -824,11 +824,11 @@ fn small_factor<const M: usize>(j: &[f64], l: &mut [f64]) -> bool {
 /// (column-major) holds `A`'s lower triangle and gets the unit lower-triangular `L` below the
 /// diagonal and `D^-1` on it, the form in which a block keeps its factor. Row by row: row `b`'s
 /// `v_k = L[b, k] D[k]` by a forward substitution through the rows above, then `L[b, k] = v_k
-/// D[k]^-1` and `D[b] = A[b, b] - sum v_k L[b, k]`. A step's chain of dependent operations is
-/// then one division a row, where the factor `L L^T` has a square root and a division, and the
-/// triangular solves multiply where they would divide. `v` is scratch (`m` long); false, with
-/// `l` part written, when a pivot `D[b]` is not positive (`A` is not positive definite to
-/// rounding). Inlined, so that a constant `m` unrolls its loops.
+/// D[k]^-1` and `D[b] = A[b, b] - sum v_k L[b, k]`. The factorisation's chain of dependent
+/// operations is then one division a row, where the factor `L L^T` has a square root and a
+/// division, and the triangular solves multiply where they would divide. `v` is scratch (`m`
+/// long); false, with `l` part written, when a pivot `D[b]` is not positive (`A` is not
+/// positive definite to rounding). Inlined, so that a constant `m` unrolls its loops.
 #[inline(always)]
 fn ldl(l: &mut [f64], m: usize, v: &mut [f64]) -> bool {
     for b in 0..m {
