@@ -76,12 +76,18 @@ class Harness:
             rclpy.spin_once(self.node, timeout_sec=0.01)
         raise TimeoutError(f"service {client.srv_name} not discovered")
 
-    def latest(self, topic, msg_type, qos, timeout, cond=lambda m: True):
+    def latest(self, topic, msg_type, qos, timeout, cond=lambda m: True, settle=0.0):
+        """The last message on `topic` (that meets `cond`) once one has come and `settle` seconds
+        more have passed. A late subscriber to a latched topic can be handed an older sample
+        first (seen once in CI: ~/markers of the design before the last change, which the
+        service had already acknowledged), so checks of a latched topic settle before reading."""
         box = []
         sub = self.node.create_subscription(msg_type, topic, lambda m: box.append(m) if cond(m) else None, qos)
         try:
             if not self.spin_until(lambda: box, timeout):
                 raise TimeoutError(f"nothing on {topic} in {timeout} s")
+            if settle > 0.0:
+                self.spin_until(lambda: False, settle)
             return box[-1]
         finally:
             self.node.destroy_subscription(sub)

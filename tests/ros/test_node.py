@@ -84,7 +84,7 @@ def main():
 
     @check("a late subscriber gets the latched design")
     def latched():
-        d = h.latest("/reassembly/design", MechanismDesign, reliable(1, latched=True), 5.0)
+        d = h.latest("/reassembly/design", MechanismDesign, reliable(1, latched=True), 5.0, settle=0.5)
         s23 = [j for j in d.joints if j.name == "S23"][0]
         assert s23.s_parent.y == -10.0, s23.s_parent
         assert d.residual_norm < 1e-9
@@ -92,7 +92,7 @@ def main():
 
     @check("~/markers: RViz markers of the held design agree with /tf")
     def markers():
-        m = h.latest("/reassembly/markers", MarkerArray, reliable(1, latched=True), 5.0)
+        m = h.latest("/reassembly/markers", MarkerArray, reliable(1, latched=True), 5.0, settle=0.5)
         kinds = sorted(k.type for k in m.markers)
         assert kinds == [Marker.LINE_LIST, Marker.SPHERE_LIST] + [Marker.TEXT_VIEW_FACING] * 4, kinds
         assert all(k.header.frame_id == "ground" for k in m.markers)
