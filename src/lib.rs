@@ -11,6 +11,7 @@
 pub mod analysis;
 pub mod error;
 pub mod generate;
+pub mod import;
 pub mod kinematics;
 pub mod model;
 pub mod paper;

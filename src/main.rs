@@ -29,13 +29,43 @@ enum Command {
     Sweep(SweepArgs),
     /// Draw the mechanism before and after a design change in three views (SVG).
     Render(RenderArgs),
+    /// Write the re-assembled design back in the mechanism file's format (SDF, URDF) or YAML.
+    Export(ExportArgs),
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
+    /// four-bar.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
+    #[arg(long)]
+    loops: Option<std::path::PathBuf>,
+    /// sdf, urdf or yaml (default: the format of --config).
+    #[arg(long)]
+    format: Option<String>,
+    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled file).
+    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
+    set: Vec<String>,
+    /// Free unknowns (groups q, s, p and parameter names).
+    #[arg(long, default_value = "q")]
+    free: String,
+    /// The file to write (default: standard output). A URDF's loop-closure file goes beside it,
+    /// as FILE.loops.yaml.
+    #[arg(long, short)]
+    output: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
 struct RenderArgs {
-    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
+    /// four-bar.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
+    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
+    #[arg(long)]
+    loops: Option<std::path::PathBuf>,
     /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled design alone).
     #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
     set: Vec<String>,
@@ -59,9 +89,13 @@ struct GenerateArgs {
 
 #[derive(clap::Args)]
 struct SweepArgs {
-    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
+    /// four-bar.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
+    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
+    #[arg(long)]
+    loops: Option<std::path::PathBuf>,
     /// The driven joint (one coordinate).
     #[arg(long)]
     drive: String,
@@ -81,9 +115,13 @@ struct SweepArgs {
 
 #[derive(clap::Args)]
 struct NodeArgs {
-    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
+    /// four-bar.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
+    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
+    #[arg(long)]
+    loops: Option<std::path::PathBuf>,
     /// Resume from this design file and write every accepted design to it (atomically).
     #[arg(long)]
     state_file: Option<std::path::PathBuf>,
@@ -91,9 +129,13 @@ struct NodeArgs {
 
 #[derive(clap::Args)]
 struct SolveArgs {
-    /// Mechanism file (YAML); default: the paper's spatial four-bar.
+    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
+    /// four-bar.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
+    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
+    #[arg(long)]
+    loops: Option<std::path::PathBuf>,
     /// A design change JOINT.FIELD=v1,v2,... (FIELD: q, s_parent, s_child, frame_parent,
     /// frame_child; q in radians, frames as 4 Euler parameters or 9 row-major entries).
     #[arg(long = "set", value_name = "JOINT.FIELD=V,..")]
@@ -154,6 +196,7 @@ fn main() -> ExitCode {
         Command::Sweep(a) => sweep(a),
         Command::Render(a) => render(a),
         Command::Generate(a) => generate(a),
+        Command::Export(a) => export(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),
@@ -164,16 +207,27 @@ fn main() -> ExitCode {
     }
 }
 
-fn load(config: Option<&std::path::Path>) -> Result<Mechanism, String> {
+fn load(config: Option<&std::path::Path>, loops: Option<&std::path::Path>) -> Result<Mechanism, String> {
+    load_with_source(config, loops).map(|(m, _)| m)
+}
+
+/// The mechanism of `--config` (any format) and where it came from, for export.
+fn load_with_source(
+    config: Option<&std::path::Path>,
+    loops: Option<&std::path::Path>,
+) -> Result<(Mechanism, reassembly::import::Source), String> {
+    let read = |p: &std::path::Path| std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
     let text = match config {
         None => reassembly::SPATIAL_FOURBAR_YAML.to_string(),
-        Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+        Some(p) => read(p)?,
     };
-    let model = Mechanism::from_yaml(&text).map_err(|e| e.to_string())?;
+    let loops = loops.map(read).transpose()?;
+    let imported = reassembly::import::import(config, &text, loops.as_deref()).map_err(|e| e.to_string())?;
+    let model = Mechanism::from_file(imported.file).map_err(|e| e.to_string())?;
     for w in &model.warnings {
         log::warn!("{w}");
     }
-    Ok(model)
+    Ok((model, imported.source))
 }
 
 fn parse_set(s: &str) -> Result<(String, Vec<f64>), String> {
@@ -211,7 +265,7 @@ fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
 
 fn solve(args: SolveArgs) -> Result<u8, String> {
     let opts = options(&args)?;
-    let model = load(args.config.as_deref())?;
+    let model = load(args.config.as_deref(), args.loops.as_deref())?;
     let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
     let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
@@ -330,14 +384,56 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
 
 fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
     let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
-    let model = load(args.config.as_deref())?;
+    let model = load(args.config.as_deref(), args.loops.as_deref())?;
     reassembly::ros::node::run(model, ros, args.state_file)?;
+    Ok(0)
+}
+
+fn export(args: ExportArgs) -> Result<u8, String> {
+    use reassembly::import::{self, Format};
+    let (model, source) = load_with_source(args.config.as_deref(), args.loops.as_deref())?;
+    let format = match &args.format {
+        None => source.format(),
+        Some(f) => Format::parse(f).ok_or_else(|| format!("--format {f}: sdf, urdf or yaml"))?,
+    };
+    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &opts);
+    if !initial.report.converged {
+        return Err(format!("initial assembly failed: {}", initial.report.message));
+    }
+    let result = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
+    if !result.report.converged {
+        eprintln!("error: not exported: {}", result.report.message);
+        return Ok(1);
+    }
+    let out = import::export::export(&model, &source, &result.design, format).map_err(|e| e.to_string())?;
+    let write = |p: &std::path::Path, text: &str| std::fs::write(p, text).map_err(|e| format!("cannot write {}: {e}", p.display()));
+    match &args.output {
+        Some(p) => {
+            write(p, &out.text)?;
+            if let Some(loops) = &out.loops {
+                let mut name = p.as_os_str().to_owned();
+                name.push(".loops.yaml");
+                write(std::path::Path::new(&name), loops)?;
+            }
+        }
+        None => {
+            print!("{}", out.text);
+            if out.loops.is_some() {
+                log::warn!("the loop-closure joints are written only with -o FILE (as FILE.loops.yaml)");
+            }
+        }
+    }
     Ok(0)
 }
 
 fn render(args: RenderArgs) -> Result<u8, String> {
     use reassembly::render;
-    let model = load(args.config.as_deref())?;
+    let model = load(args.config.as_deref(), args.loops.as_deref())?;
     let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
     let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
@@ -372,7 +468,7 @@ fn render(args: RenderArgs) -> Result<u8, String> {
 }
 
 fn sweep(args: SweepArgs) -> Result<u8, String> {
-    let model = load(args.config.as_deref())?;
+    let model = load(args.config.as_deref(), args.loops.as_deref())?;
     let j = model.joint_index(&args.drive).ok_or_else(|| format!("--drive: unknown joint '{}'", args.drive))?;
     if model.joints[j].nq() != 1 {
         return Err(format!("--drive: joint {} has {} coordinates; drive a joint with one", args.drive, model.joints[j].nq()));

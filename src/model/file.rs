@@ -99,6 +99,11 @@ impl Frame {
 pub const MAX_FILE_BYTES: usize = 64 << 20;
 
 pub fn parse(text: &str) -> Result<MechanismFile, String> {
+    parse_as(text)
+}
+
+/// A YAML document of the schema's kind `T` (the mechanism file, a URDF's loop-closure file).
+pub fn parse_as<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
     if text.len() > MAX_FILE_BYTES {
         return Err(format!("file is larger than {MAX_FILE_BYTES} bytes"));
     }

@@ -1,0 +1,152 @@
+//! A design written back in the format its model was read from, into the file's own text: only
+//! the elements that carry the design (poses, origins, axes) are rewritten, everything else
+//! (inertials, visuals, collisions, plugins, comments) stays as it was.
+//!
+//! - SDFormat states a configuration: every link's pose is written at the design's configuration
+//!   (so the exported file's q = 0 is the design as solved, and its loops close there), every
+//!   joint's pose from `s_child` / `frame_child`, and an axis the file expresses in the model
+//!   frame turned with its joint.
+//! - URDF states the design at q = 0 (the configuration is the joint state): every joint's
+//!   `<origin>` from `s_parent` / `frame_parent`; its child link's frame is the joint frame, so
+//!   `s_child` and `frame_child` of a tree joint cannot change. The loop-closure joints go to
+//!   the loop-closure file.
+//! - YAML: the project's schema ([`Mechanism::to_file`]), from any format.
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+use super::pose::{self, Pose};
+use super::urdf::LoopsFile;
+use super::{Format, Source};
+use crate::kinematics::{self, Workspace};
+use crate::model::{Design, Mechanism};
+
+/// The files an export writes: the description, and for a URDF with loops its loop-closure file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Exported {
+    pub text: String,
+    pub loops: Option<String>,
+}
+
+fn rotation(m: &Matrix3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*m))
+}
+
+fn iso(t: &Vector3<f64>, r: &Matrix3<f64>) -> Pose {
+    Isometry3::from_parts(Translation3::from(*t), rotation(r))
+}
+
+/// Replaces the byte ranges of `text` by their new text (ranges do not overlap; an empty range
+/// inserts).
+fn splice(text: &str, mut edits: Vec<(std::ops::Range<usize>, String)>) -> String {
+    edits.sort_by_key(|(r, _)| (r.start, r.end));
+    let mut out = String::with_capacity(text.len() + 256);
+    let mut at = 0;
+    for (r, new) in edits {
+        out.push_str(&text[at..r.start]);
+        out.push_str(&new);
+        at = r.end;
+    }
+    out.push_str(&text[at..]);
+    out
+}
+
+/// The design in `format` (the model's own format, or YAML from any).
+pub fn export(model: &Mechanism, source: &Source, design: &Design, format: Format) -> crate::Result<Exported> {
+    let refuse = |m: String| crate::Error::Request(m);
+    match (format, source) {
+        (Format::Yaml, _) => {
+            let text = crate::model::file::to_yaml(&model.to_file(design)).map_err(refuse)?;
+            Ok(Exported { text, loops: None })
+        }
+        (Format::Sdf, Source::Sdf(s)) => Ok(Exported { text: sdf(model, s, design)?, loops: None }),
+        (Format::Urdf, Source::Urdf(u)) => urdf(model, u, design),
+        (f, s) => Err(refuse(format!(
+            "export: a model read from {} is written as {} or yaml, not {}",
+            s.format().name(),
+            s.format().name(),
+            f.name()
+        ))),
+    }
+}
+
+fn joint(model: &Mechanism, name: &str) -> crate::Result<usize> {
+    model.joint_index(name).ok_or_else(|| crate::Error::Request(format!("export: joint '{name}' is not in the model")))
+}
+
+fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design) -> crate::Result<String> {
+    let mut ws = Workspace::new(model);
+    kinematics::forward(model, design, &mut ws);
+    let body = |name: &str| -> crate::Result<Pose> {
+        let b = model.bodies.iter().position(|b| b == name).ok_or_else(|| crate::Error::Request(format!("export: link '{name}' is not in the model")))?;
+        Ok(s.ground_in_model * iso(&ws.body_pos[b], &ws.body_rot[b]))
+    };
+    let new = s.version >= (1, 7);
+    let pose_element = |relative_to: &str, p: &Pose| {
+        if new {
+            format!("<pose relative_to=\"{relative_to}\">{}</pose>", pose::format(p))
+        } else {
+            format!("<pose>{}</pose>", pose::format(p))
+        }
+    };
+    let mut edits = Vec::new();
+    for l in &s.links {
+        let element = pose_element("__model__", &body(&l.name)?);
+        match &l.pose {
+            Some(r) => edits.push((r.clone(), element)),
+            None => edits.push((l.insert_at..l.insert_at, element)),
+        }
+    }
+    for j in &s.joints {
+        let p = &design.joints[joint(model, &j.name)?];
+        let in_child = iso(&p.s_child, &(p.frame_child * j.axes_frame.transpose()));
+        let element = pose_element(&j.child, &in_child);
+        match &j.pose {
+            Some(r) => edits.push((r.clone(), element)),
+            None => edits.push((j.insert_at..j.insert_at, element)),
+        }
+        let joint_in_model = body(&j.child)? * in_child;
+        for a in &j.axes {
+            let written = if a.in_model { joint_in_model.rotation * a.in_joint } else { a.in_joint };
+            let element = format!("<xyz>{}</xyz>", pose::format_vector(&written));
+            match &a.xyz {
+                Some(r) => edits.push((r.clone(), element)),
+                // No <xyz>: the default z, in the joint frame from 1.5 on, which does not turn.
+                None if a.in_model => edits.push((a.insert_at..a.insert_at, element)),
+                None => {}
+            }
+        }
+    }
+    Ok(splice(&s.text, edits))
+}
+
+fn urdf(model: &Mechanism, u: &super::urdf::UrdfSource, design: &Design) -> crate::Result<Exported> {
+    let mut edits = Vec::new();
+    for j in &u.joints {
+        let p = &design.joints[joint(model, &j.name)?];
+        if p.s_child.norm() > 1e-12 || (p.frame_child - j.axes_frame).norm() > 1e-12 {
+            return Err(crate::Error::Request(format!(
+                "export: joint '{}': a URDF puts the child link's frame at the joint, so its s_child and frame_child cannot change (change s_parent or frame_parent)",
+                j.name
+            )));
+        }
+        let origin = iso(&p.s_parent, &(p.frame_parent * j.axes_frame.transpose()));
+        let (r, pi, y) = origin.rotation.euler_angles();
+        let element = format!(
+            "<origin xyz=\"{}\" rpy=\"{}\"/>",
+            pose::format_vector(&origin.translation.vector),
+            pose::format_vector(&Vector3::new(r, pi, y))
+        );
+        match &j.origin {
+            Some(r) => edits.push((r.clone(), element)),
+            None => edits.push((j.insert_at..j.insert_at, element)),
+        }
+    }
+    let loops = if u.loops.is_empty() {
+        None
+    } else {
+        let all = model.to_file(design);
+        let joints = all.joints.into_iter().filter(|j| u.loops.contains(&j.name)).collect();
+        Some(serde_saphyr::to_string(&LoopsFile { joints }).map_err(|e| crate::Error::Request(format!("export: {e}")))?)
+    };
+    Ok(Exported { text: splice(&u.text, edits), loops })
+}

@@ -1,0 +1,202 @@
+//! Robot descriptions in: SDFormat (1.4 to 1.11) and URDF (with loop closures beside it) read
+//! into the project's mechanism schema ([`MechanismFile`]), so that every entrance (CLI, node,
+//! library) treats them as it treats the YAML format; and back out ([`export`]) with a design's
+//! changes written into the file's own elements.
+//!
+//! The contract of an imported model: every joint keeps its file name; a body is a link and its
+//! frame the link frame; q = 0 is the file's pose; a joint's frames have their z axis on the
+//! joint axis (a universal joint's y axis on its second axis), so that q is the rotation about
+//! or the translation along the file's axis; `s_child` / `frame_child` are the joint origin and
+//! frame in the child link's frame, `s_parent` / `frame_parent` in the parent link's frame at the
+//! file's pose. Lengths stay in the file's unit (metres).
+//!
+//! XML is read with `roxmltree` (a well-kept, read-only DOM that keeps every node's position):
+//! errors name the line, and export rewrites the file's own text at the elements it changes,
+//! leaving everything else (inertials, visuals, plugins, comments) as it was. `urdf-rs` is not
+//! used for URDF: its data model keeps neither positions nor the elements it does not know
+//! (`<transmission>`, `<gazebo>`), which export must keep.
+
+pub mod export;
+mod pose;
+pub mod sdf;
+pub mod urdf;
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Matrix3, Vector3};
+
+use crate::model::{Frame, JointFile, MechanismFile};
+
+pub use pose::Pose;
+
+/// The formats a mechanism file may be in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// The project's own schema (`config/*.yaml`).
+    Yaml,
+    /// SDFormat: `<sdf>` with one `<model>`, or a `<world>` holding one.
+    Sdf,
+    /// URDF: `<robot>`, a tree; loops come from a loop-closure file beside it.
+    Urdf,
+}
+
+impl Format {
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Yaml => "yaml",
+            Format::Sdf => "sdf",
+            Format::Urdf => "urdf",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Format> {
+        [Format::Yaml, Format::Sdf, Format::Urdf].into_iter().find(|f| f.name() == s)
+    }
+
+    /// The format of a file: by its extension (`.sdf`, `.world`, `.urdf`, `.yaml`, `.yml`), else
+    /// by its XML root element (`<sdf>`, `<robot>`), else YAML.
+    pub fn detect(path: Option<&Path>, text: &str) -> Format {
+        let ext = path.and_then(|p| p.extension()).and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("sdf" | "world") => return Format::Sdf,
+            Some("urdf") => return Format::Urdf,
+            Some("yaml" | "yml") => return Format::Yaml,
+            _ => {}
+        }
+        let body = strip_xml_prolog(text);
+        if body.starts_with("<sdf") {
+            Format::Sdf
+        } else if body.starts_with("<robot") {
+            Format::Urdf
+        } else {
+            Format::Yaml
+        }
+    }
+}
+
+/// The text after the XML declaration, comments and white space that may precede the root.
+fn strip_xml_prolog(mut text: &str) -> &str {
+    loop {
+        text = text.trim_start();
+        let end = if text.starts_with("<?") {
+            text.find("?>").map(|i| i + 2)
+        } else if text.starts_with("<!--") {
+            text.find("-->").map(|i| i + 3)
+        } else if text.starts_with("<!DOCTYPE") {
+            text.find('>').map(|i| i + 1)
+        } else {
+            return text;
+        };
+        match end {
+            Some(i) => text = &text[i..],
+            None => return text,
+        }
+    }
+}
+
+/// A mechanism file read from any format: the schema every entrance builds its model from, and
+/// what [`export`] needs to write a design back in the same format.
+#[derive(Clone, Debug)]
+pub struct Imported {
+    pub file: MechanismFile,
+    pub source: Source,
+}
+
+/// Where a model came from, for writing it back.
+#[derive(Clone, Debug)]
+pub enum Source {
+    Yaml,
+    Sdf(sdf::SdfSource),
+    Urdf(urdf::UrdfSource),
+}
+
+impl Source {
+    pub fn format(&self) -> Format {
+        match self {
+            Source::Yaml => Format::Yaml,
+            Source::Sdf(_) => Format::Sdf,
+            Source::Urdf(_) => Format::Urdf,
+        }
+    }
+}
+
+/// Reads a mechanism file in any format; `loops` is the loop-closure file of a URDF (joints in
+/// the YAML joint syntax whose bodies are link names). `path` names the file in errors and gives
+/// its extension; the text is `text`.
+pub fn import(path: Option<&Path>, text: &str, loops: Option<&str>) -> crate::Result<Imported> {
+    let name = path.map(|p| p.display().to_string()).unwrap_or_else(|| "mechanism file".into());
+    let format = Format::detect(path, text);
+    if loops.is_some() && format != Format::Urdf {
+        return Err(crate::Error::Parse(format!(
+            "{name}: a loop-closure file goes with a URDF (SDFormat states its loops itself, YAML too)"
+        )));
+    }
+    match format {
+        Format::Yaml => {
+            let file = crate::model::file::parse(text).map_err(crate::Error::Parse)?;
+            Ok(Imported { file, source: Source::Yaml })
+        }
+        Format::Sdf => sdf::import(&name, text)
+            .map(|(file, s)| Imported { file, source: Source::Sdf(s) })
+            .map_err(crate::Error::Parse),
+        Format::Urdf => urdf::import(&name, text, loops)
+            .map(|(file, s)| Imported { file, source: Source::Urdf(s) })
+            .map_err(crate::Error::Parse),
+    }
+}
+
+/// `file:LINE:` for a node of a parsed document.
+pub(crate) fn at(name: &str, doc: &roxmltree::Document, node: roxmltree::Node) -> String {
+    let pos = doc.text_pos_at(node.range().start);
+    format!("{name}:{}", pos.row)
+}
+
+/// The rotation whose z axis is `axis` (unit) and, when given, whose y axis is `second` (unit,
+/// perpendicular to `axis`): a joint frame's orientation in the frame the axes are expressed in.
+/// Without a second axis it is the smallest rotation taking z to `axis`.
+pub(crate) fn axis_frame(axis: &Vector3<f64>, second: Option<&Vector3<f64>>) -> Matrix3<f64> {
+    let z = Vector3::z();
+    if let Some(y) = second {
+        let x = y.cross(axis);
+        return Matrix3::from_columns(&[x, *y, *axis]);
+    }
+    let c = z.dot(axis);
+    let w = z.cross(axis);
+    let s = w.norm();
+    if s < 1e-15 {
+        return if c > 0.0 { Matrix3::identity() } else { crate::rotation::rot_x(std::f64::consts::PI) };
+    }
+    // Rodrigues with the unnormalised axis w = z x a (|w| = sin): R = I + [w] + [w]^2 (1 - c) / s^2.
+    let k = crate::rotation::skew(&w);
+    Matrix3::identity() + k + k * k * ((1.0 - c) / (s * s))
+}
+
+/// A unit axis from an element's text: three finite numbers, not all zero.
+pub(crate) fn unit_axis(v: Vector3<f64>) -> Result<Vector3<f64>, String> {
+    let n = v.norm();
+    if !(n.is_finite() && n > 1e-12) {
+        return Err(format!("axis ({} {} {}) has no direction", v.x, v.y, v.z));
+    }
+    Ok(v / n)
+}
+
+/// A joint of the schema with its attachments and frames from the joint's pose in the parent and
+/// child frames and the rotation from the joint frame to the axis frame.
+pub(crate) fn joint_file(
+    name: &str,
+    kind: &str,
+    parent: &str,
+    child: &str,
+    in_parent: &Isometry3<f64>,
+    in_child: &Isometry3<f64>,
+    axes: &Matrix3<f64>,
+) -> JointFile {
+    let mut j = JointFile::new(name, kind, parent, child);
+    let rows = |m: Matrix3<f64>| Frame::Matrix((0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect()).collect());
+    let vec = |v: &Vector3<f64>| Some(vec![v.x, v.y, v.z]);
+    j.s_parent = vec(&in_parent.translation.vector);
+    j.s_child = vec(&in_child.translation.vector);
+    j.frame_parent = Some(rows(in_parent.rotation.to_rotation_matrix().into_inner() * axes));
+    j.frame_child = Some(rows(in_child.rotation.to_rotation_matrix().into_inner() * axes));
+    j
+}
