@@ -9,5 +9,6 @@ mod mechanisms;
 mod paper;
 mod properties;
 mod render;
+mod robots;
 mod state;
 mod topology;
