@@ -130,11 +130,10 @@ fn urdf(model: &Mechanism, u: &super::urdf::UrdfSource, design: &Design) -> crat
             )));
         }
         let origin = iso(&p.s_parent, &(p.frame_parent * j.axes_frame.transpose()));
-        let (r, pi, y) = origin.rotation.euler_angles();
         let element = format!(
             "<origin xyz=\"{}\" rpy=\"{}\"/>",
             pose::format_vector(&origin.translation.vector),
-            pose::format_vector(&Vector3::new(r, pi, y))
+            pose::format_vector(&pose::rpy(&origin.rotation.to_rotation_matrix().into_inner()))
         );
         match &j.origin {
             Some(r) => edits.push((r.clone(), element)),

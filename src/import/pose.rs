@@ -71,8 +71,21 @@ pub(crate) fn parse(text: &str, rotation_format: Option<&str>, degrees: Option<&
 /// same bits.
 pub(crate) fn format(p: &Pose) -> String {
     let t = p.translation.vector;
-    let (r, pi, y) = p.rotation.euler_angles();
-    [t.x, t.y, t.z, r, pi, y].iter().map(|v| format_number(*v)).collect::<Vec<_>>().join(" ")
+    let a = rpy(&p.rotation.to_rotation_matrix().into_inner());
+    [t.x, t.y, t.z, a.x, a.y, a.z].iter().map(|v| format_number(*v)).collect::<Vec<_>>().join(" ")
+}
+
+/// `(roll, pitch, yaw)` of a rotation `R = Rz(yaw) Ry(pitch) Rx(roll)`, each to the rounding of
+/// `R` even near pitch = +-90 degrees (Cassie's links sit at 1.5708): yaw from the first column,
+/// then pitch and roll from `Rz(-yaw) R = Ry(pitch) Rx(roll)`, whose entries they are read from
+/// are not small there. (An `asin` of the pitch's sine, as nalgebra's `euler_angles` takes,
+/// loses half the digits there: 3e-11 in a Cassie round trip.)
+pub(crate) fn rpy(r: &nalgebra::Matrix3<f64>) -> Vector3<f64> {
+    let yaw = r[(1, 0)].atan2(r[(0, 0)]);
+    let rest = crate::rotation::rot_z(-yaw) * r;
+    let pitch = (-rest[(2, 0)]).atan2(rest[(0, 0)]);
+    let roll = (-rest[(1, 2)]).atan2(rest[(1, 1)]);
+    Vector3::new(roll, pitch, yaw)
 }
 
 /// `x y z` of a vector.

@@ -314,3 +314,49 @@ fn cassie_knee_driven_closes_its_loops() {
         assert!(worst < 1e-9, "{knee}: {worst}");
     }
 }
+
+#[test]
+fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
+    let path = cassie("cassie_simple.sdf");
+    let dir = std::env::temp_dir().join(format!("reassembly-robots-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (same, changed_file) = (dir.join("same.sdf"), dir.join("changed.sdf"));
+    let original = std::fs::read_to_string(&path).unwrap();
+    // Without a change: the same design read back.
+    let (code, _, err) = run(&["export", "--config", path.to_str().unwrap(), "-o", same.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let a = solve_json(&["solve", "--config", path.to_str().unwrap(), "--json"]);
+    let b = solve_json(&["solve", "--config", same.to_str().unwrap(), "--json"]);
+    let vals = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+    for (name, j) in a["initial_assembly"]["joints"].as_object().unwrap() {
+        for f in ["s_parent", "s_child", "frame_parent", "frame_child", "q"] {
+            let (x, y) = (vals(&j[f]), vals(&b["initial_assembly"]["joints"][name][f]));
+            let d = x.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+            assert!(d < 1e-12, "{name}.{f}: {d}");
+        }
+    }
+    // The achilles rod 1 cm longer: the exported file's pose closes its loops as it stands.
+    let sdf = read_sdf(&path);
+    let spring = sdf.joint("left-achilles-spring-joint");
+    assert!(spring.child.ends_with("achilles-rod"));
+    let new = spring.in_child.fixed_view::<3, 1>(0, 3).into_owned() + Vector3::new(0.01, 0.0, 0.0);
+    let change = set(&spring.name, "s_child", &new);
+    let (code, _, err) = run(&["export", "--config", path.to_str().unwrap(), "--set", &change, "-o", changed_file.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&changed_file).unwrap();
+    for element in ["<inertial>", "<visual", "<collision", "<limit>", "<mesh>"] {
+        assert_eq!(text.matches(element).count(), original.matches(element).count(), "{element} kept");
+    }
+    let exported = read_sdf(&changed_file);
+    let rest = solve_json(&["solve", "--config", changed_file.to_str().unwrap(), "--json"]);
+    assert_eq!(rest["initial_assembly"]["iterations"], 0);
+    let at = world(&exported, &exported.joints, &rest["initial_assembly"]);
+    let (worst, cuts) = worst_cut(&exported.joints, &at, &rest["initial_assembly"]);
+    assert_eq!(cuts, 4);
+    assert!(worst < 1e-9, "{worst}");
+    let moved = exported.joint("left-achilles-spring-joint").in_child.fixed_view::<3, 1>(0, 3).into_owned();
+    assert!((moved - new).norm() < 1e-12, "{moved:?}");
+    // The rod moved against the pelvis (the file's pose is the re-assembled one).
+    let rod = "left-achilles-rod";
+    assert!((exported.links[rod] - sdf.links[rod]).norm() > 1e-3);
+}

@@ -1,0 +1,263 @@
+//! SDFormat and URDF read as their specifications say, and designs written back: small files
+//! written here, each checked against values worked out from the file by hand or by 4x4
+//! transforms in the test.
+
+use std::process::Command;
+
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+fn tmp(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("reassembly-import-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let (code, out, err) = run(args);
+    assert_eq!(code, 0, "{args:?}: {err}");
+    serde_json::from_str(&out).unwrap()
+}
+
+fn v3(v: &serde_json::Value) -> Vector3<f64> {
+    Vector3::new(v[0].as_f64().unwrap(), v[1].as_f64().unwrap(), v[2].as_f64().unwrap())
+}
+
+/// A JSON frame (Euler parameters e0 e1 e2 e3) as a matrix.
+fn frame(v: &serde_json::Value) -> Matrix3<f64> {
+    let e: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(e[0], e[1], e[2], e[3])).to_rotation_matrix().into_inner()
+}
+
+fn rpy(r: f64, p: f64, y: f64) -> Matrix3<f64> {
+    Rotation3::from_euler_angles(r, p, y).into_inner()
+}
+
+/// A planar four-bar in URDF: ground pivots at the origin and at (d, 0, 0), crank a, coupler b,
+/// rocker c, all turning about z; the coupler-rocker pin closes the loop in the loop-closure
+/// file. The file's pose is the closed one at crank angle `t`, worked out here.
+const A: f64 = 1.0;
+const B: f64 = 3.5;
+const C: f64 = 3.0;
+const D: f64 = 4.0;
+
+/// The coupler's and the rocker's angles (global) of the closed four-bar at crank angle `t`
+/// (the elbow-up assembly), by intersecting two circles.
+fn closed(t: f64) -> (f64, f64) {
+    let p = Vector3::new(A * t.cos(), A * t.sin(), 0.0);
+    let o = Vector3::new(D, 0.0, 0.0);
+    let e = o - p;
+    let l = e.norm();
+    let x = (B * B - C * C + l * l) / (2.0 * l);
+    let h = (B * B - x * x).sqrt();
+    let u = e / l;
+    let n = Vector3::new(-u.y, u.x, 0.0);
+    let j = p + u * x + n * h;
+    ((j - p).y.atan2((j - p).x), (j - o).y.atan2((j - o).x))
+}
+
+fn fourbar_urdf(t: f64) -> String {
+    let (phi, psi) = closed(t);
+    format!(
+        r#"<?xml version="1.0"?>
+<robot name="planar_fourbar">
+  <!-- a comment export keeps -->
+  <link name="ground"/>
+  <link name="crank"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
+  <link name="coupler"/>
+  <link name="rocker"/>
+  <joint name="crank_joint" type="revolute">
+    <origin xyz="0 0 0" rpy="0 0 {t}"/>
+    <parent link="ground"/><child link="crank"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/>
+  </joint>
+  <joint name="coupler_joint" type="continuous">
+    <origin xyz="{A} 0 0" rpy="0 0 {}"/>
+    <parent link="crank"/><child link="coupler"/><axis xyz="0 0 1"/>
+  </joint>
+  <joint name="rocker_joint" type="continuous">
+    <origin xyz="{D} 0 0" rpy="0 0 {psi}"/>
+    <parent link="ground"/><child link="rocker"/><axis xyz="0 0 1"/>
+  </joint>
+  <transmission name="t1"><type>transmission_interface/SimpleTransmission</type></transmission>
+</robot>
+"#,
+        phi - t
+    )
+}
+
+const FOURBAR_LOOPS: &str = "joints:\n  - {name: pin, type: spherical, parent: coupler, child: rocker, s_parent: [3.5, 0, 0], s_child: [3.0, 0, 0]}\n";
+
+#[test]
+fn urdf_fourbar_with_a_loop_closure_file_follows_its_crank() {
+    let t0 = 0.9;
+    let urdf = tmp("fourbar.urdf", &fourbar_urdf(t0));
+    let loops = tmp("fourbar.loops.yaml", FOURBAR_LOOPS);
+    let (u, l) = (urdf.to_str().unwrap(), loops.to_str().unwrap());
+    let v = json(&["solve", "--config", u, "--loops", l, "--json"]);
+    let init = &v["initial_assembly"];
+    assert_eq!(init["iterations"], 0, "the file's pose is closed");
+    assert_eq!(v["loops"][0]["cut"], "pin");
+    // URDF: the origin is the joint frame in the parent link, the child link's frame the joint's.
+    let cj = &init["joints"]["coupler_joint"];
+    assert!((v3(&cj["s_parent"]) - Vector3::new(A, 0.0, 0.0)).norm() < 1e-15);
+    assert!(v3(&cj["s_child"]).norm() == 0.0);
+    // Driven: the crank at t0 + 0.3, the rest from the closed form.
+    let t = t0 + 0.3;
+    let v = json(&["solve", "--config", u, "--loops", l, "--set", &format!("crank_joint.q={}", t - t0), "--json"]);
+    let r = &v["result"];
+    assert_eq!(r["converged"], true);
+    let q = |n: &str| r["joints"][n]["q"][0].as_f64().unwrap();
+    let (phi, psi) = closed(t);
+    let (phi0, psi0) = closed(t0);
+    assert!((q("crank_joint") - (t - t0)).abs() < 1e-15);
+    // Global angles: the coupler's is the crank's plus its own joint's.
+    assert!((t + (phi0 - t0) + q("coupler_joint") - phi).abs() < 1e-9, "coupler");
+    assert!((psi0 + q("rocker_joint") - psi).abs() < 1e-9, "rocker");
+}
+
+#[test]
+fn urdf_export_writes_the_design_into_the_file_and_its_loops_beside_it() {
+    let urdf = tmp("fourbar_export.urdf", &fourbar_urdf(0.9));
+    let loops = tmp("fourbar_export.loops.yaml", FOURBAR_LOOPS);
+    let out = std::env::temp_dir().join(format!("reassembly-import-{}/exported.urdf", std::process::id()));
+    let (u, l, o) = (urdf.to_str().unwrap(), loops.to_str().unwrap(), out.to_str().unwrap());
+    // The coupler's pivot on the crank moved, and the pin on the rocker: a design change.
+    let sets = ["--set", "coupler_joint.s_parent=1.1,0,0", "--set", "pin.s_child=2.9,0,0"];
+    let (code, _, err) = run(&[&["export", "--config", u, "--loops", l, "-o", o][..], &sets[..]].concat());
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("<!-- a comment export keeps -->") && text.contains("<transmission name=\"t1\">") && text.contains("<mass value=\"1\"/>"));
+    assert!(text.contains("<origin xyz=\"1.1 0 0\""), "{text}");
+    let loops_out = format!("{o}.loops.yaml");
+    let back = json(&["solve", "--config", o, "--loops", &loops_out, "--json"]);
+    let b = &back["initial_assembly"]["joints"];
+    assert!((v3(&b["coupler_joint"]["s_parent"]) - Vector3::new(1.1, 0.0, 0.0)).norm() < 1e-12);
+    assert!((v3(&b["pin"]["s_child"]) - Vector3::new(2.9, 0.0, 0.0)).norm() < 1e-12);
+    // The same design as the export was made of.
+    let direct = json(&[&["solve", "--config", u, "--loops", l, "--json"][..], &sets[..]].concat());
+    for j in ["crank_joint", "coupler_joint", "rocker_joint", "pin"] {
+        for f in ["s_parent", "s_child"] {
+            assert!((v3(&b[j][f]) - v3(&direct["result"]["joints"][j][f])).norm() < 1e-12, "{j}.{f}");
+        }
+        for f in ["frame_parent", "frame_child"] {
+            assert!((frame(&b[j][f]) - frame(&direct["result"]["joints"][j][f])).norm() < 1e-12, "{j}.{f}");
+        }
+    }
+}
+
+#[test]
+fn urdf_refusals_name_the_link_and_the_joint() {
+    let two_parents = r#"<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+<joint name="j1" type="revolute"><parent link="a"/><child link="c"/></joint>
+<joint name="j2" type="revolute"><parent link="b"/><child link="c"/></joint></robot>"#;
+    let (code, out, err) = run(&["solve", "--config", tmp("two.urdf", two_parents).to_str().unwrap()]);
+    assert_eq!((code, out.as_str()), (2, ""));
+    assert_eq!(err.lines().count(), 1);
+    assert!(err.contains("two.urdf:3:") && err.contains("'c'") && err.contains("'j1'") && err.contains("'j2'"), "{err}");
+    let floating = r#"<robot name="r"><link name="a"/><link name="b"/>
+<joint name="free" type="floating"><parent link="a"/><child link="b"/></joint></robot>"#;
+    let (code, _, err) = run(&["solve", "--config", tmp("floating.urdf", floating).to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("floating.urdf:2:") && err.contains("'free'") && err.contains("floating"), "{err}");
+    let (code, _, err) = run(&["solve", "--config", tmp("broken.urdf", "<robot name='r'><link name='a'></robot>").to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert_eq!(err.lines().count(), 1, "{err}");
+}
+
+/// A two-link arm: base, then `arm` 1 m up turned 90 degrees about y, on a revolute joint whose
+/// axis the file writes as `axis`, and a child link offset along its own x.
+fn arm_sdf(version: &str, axis_element: &str) -> String {
+    format!(
+        r#"<sdf version="{version}"><model name="arm">
+  <link name="base"><pose>0 0 0 0 0 0</pose></link>
+  <link name="arm"><pose>0 0 1 0 1.5707963267948966 0</pose></link>
+  <joint name="shoulder" type="revolute"><parent>base</parent><child>arm</child>
+    <pose>0.5 0 0 0 0 0</pose>{axis_element}</joint>
+</model></sdf>"#
+    )
+}
+
+#[test]
+fn sdf_axes_are_read_in_the_frame_each_version_says() {
+    // The arm's frame is turned +90 degrees about y: its x axis is global -z, its z axis global x.
+    let arm = rpy(0.0, std::f64::consts::FRAC_PI_2, 0.0);
+    let cases = [
+        // 1.4: in the model frame; 1.6: in the joint frame, or the model's with use_parent_model_frame.
+        ("1.4", "<axis><xyz>1 0 0</xyz></axis>", Vector3::x()),
+        ("1.6", "<axis><xyz>1 0 0</xyz></axis>", arm * Vector3::x()),
+        ("1.6", "<axis><xyz>1 0 0</xyz><use_parent_model_frame>true</use_parent_model_frame></axis>", Vector3::x()),
+        ("1.7", "<axis><xyz>1 0 0</xyz></axis>", arm * Vector3::x()),
+        ("1.7", "<axis><xyz expressed_in=\"__model__\">1 0 0</xyz></axis>", Vector3::x()),
+        ("1.9", "<axis><xyz expressed_in=\"base\">0 1 0</xyz></axis>", Vector3::y()),
+    ];
+    for (version, axis, global) in cases {
+        let v = json(&["solve", "--config", tmp("arm.sdf", &arm_sdf(version, axis)).to_str().unwrap(), "--json"]);
+        let j = &v["initial_assembly"]["joints"]["shoulder"];
+        // The base is the ground at the model frame; the joint frame's z is the axis.
+        let z = frame(&j["frame_parent"]) * Vector3::z();
+        assert!((z - global).norm() < 1e-12, "{version} {axis}: {z:?}");
+        // The joint origin: 0.5 along the arm's x, from the arm's origin 1 m up.
+        assert!((v3(&j["s_parent"]) - (Vector3::new(0.0, 0.0, 1.0) + arm * Vector3::new(0.5, 0.0, 0.0))).norm() < 1e-12);
+        assert!((v3(&j["s_child"]) - Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-15);
+    }
+}
+
+#[test]
+fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
+    // The same arm with its poses chained through a frame and relative_to.
+    let v17 = r#"<sdf version="1.8"><model name="arm">
+  <frame name="shoulder_mount" attached_to="base"><pose relative_to="base">0 0 0.5 0 0 0</pose></frame>
+  <link name="base"/>
+  <link name="arm"><pose relative_to="shoulder_mount" degrees="true">0 0 0.5 0 90 0</pose></link>
+  <joint name="shoulder" type="revolute"><parent>base</parent><child>arm</child>
+    <pose relative_to="arm">0.5 0 0 0 0 0</pose><axis><xyz>1 0 0</xyz></axis></joint>
+</model></sdf>"#;
+    let a = json(&["solve", "--config", tmp("arm17.sdf", v17).to_str().unwrap(), "--json"]);
+    let b = json(&["solve", "--config", tmp("arm16.sdf", &arm_sdf("1.6", "<axis><xyz>1 0 0</xyz></axis>")).to_str().unwrap(), "--json"]);
+    let (ja, jb) = (&a["initial_assembly"]["joints"]["shoulder"], &b["initial_assembly"]["joints"]["shoulder"]);
+    for f in ["s_parent", "s_child"] {
+        assert!((v3(&ja[f]) - v3(&jb[f])).norm() < 1e-12, "{f}");
+    }
+    for f in ["frame_parent", "frame_child"] {
+        assert!((frame(&ja[f]) - frame(&jb[f])).norm() < 1e-12, "{f}");
+    }
+    let cycle = r#"<sdf version="1.7"><model name="m">
+  <frame name="f1" attached_to="a"><pose relative_to="f2"/></frame>
+  <frame name="f2" attached_to="a"><pose relative_to="f1"/></frame>
+  <link name="a"/><link name="b"><pose relative_to="f1"/></link>
+  <joint name="j" type="fixed"><parent>a</parent><child>b</child></joint></model></sdf>"#;
+    let (code, _, err) = run(&["solve", "--config", tmp("cycle.sdf", cycle).to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("cycle"), "{err}");
+}
+
+#[test]
+fn sdf_world_joint_is_the_ground_and_unsupported_types_are_named() {
+    // A world file: the static model is left out; the joint from world pins the link.
+    let world = r#"<?xml version="1.0"?><sdf version="1.6"><world name="w">
+  <model name="floor"><static>true</static><link name="plane"/></model>
+  <model name="slider"><pose>0 0 2 0 0 0</pose>
+    <link name="carriage"><pose>1 0 0 0 0 0</pose></link>
+    <joint name="rail" type="prismatic"><parent>world</parent><child>carriage</child><axis><xyz>0 1 0</xyz></axis></joint>
+  </model></world></sdf>"#;
+    let v = json(&["solve", "--config", tmp("world.sdf", world).to_str().unwrap(), "--json"]);
+    let j = &v["initial_assembly"]["joints"]["rail"];
+    // The world's frame is the global one: the carriage is 1 along x of the model, 2 up.
+    assert!((v3(&j["s_parent"]) - Vector3::new(1.0, 0.0, 2.0)).norm() < 1e-12);
+    assert!((frame(&j["frame_parent"]) * Vector3::z() - Vector3::y()).norm() < 1e-12);
+    let screw = r#"<sdf version="1.6"><model name="m"><link name="a"/><link name="b"/>
+<joint name="lead" type="screw"><parent>a</parent><child>b</child></joint></model></sdf>"#;
+    let (code, _, err) = run(&["solve", "--config", tmp("screw.sdf", screw).to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("screw.sdf:2:") && err.contains("'lead'") && err.contains("screw"), "{err}");
+    // No extension: the root element tells.
+    let v = json(&["solve", "--config", tmp("world_no_extension", world).to_str().unwrap(), "--json"]);
+    assert_eq!(v["mechanism"], "slider");
+}
