@@ -1,5 +1,7 @@
 //! `cargo bench --bench solve`: the paper's design changes, one Newton iteration, the initial
-//! assembly, building a workspace, and the scale mechanisms of `reassembly generate`.
+//! assembly, building a workspace, the scale mechanisms of `reassembly generate`, and Cassie
+//! (example-robot-data's cassie_simple.sdf: `bash tests/robots/setup.sh` installs it; the
+//! folder it prints may be given as REASSEMBLY_ROBOTS).
 //! (Kept under tests/ so that the top level stays as the project's design card has it.)
 
 mod handwritten;
@@ -105,5 +107,34 @@ fn scale(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, paper, scale);
+/// Cassie from the file's pose: the left achilles rod 1 cm longer, and the left knee driven by
+/// 0.3 rad, free q (the passive joints of both loops of the leg, and every other coordinate).
+fn cassie(c: &mut Criterion) {
+    let dir = std::env::var_os("REASSEMBLY_ROBOTS").map(std::path::PathBuf::from).unwrap_or_else(|| {
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/robots/example-robot-data-6.0.0/cmeel.prefix/share/example-robot-data/robots")
+    });
+    let path = dir.join("cassie_description/robots/cassie_simple.sdf");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run bash tests/robots/setup.sh)", path.display()));
+    let m = Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap();
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&m);
+    let start = assemble(&m, &mut ws, &opts).design;
+    let spring = m.joint_index("left-achilles-spring-joint").unwrap();
+    let s = start.joints[spring].s_child + nalgebra::Vector3::new(0.01, 0.0, 0.0);
+    let rod = vec![("left-achilles-spring-joint.s_child".to_string(), vec![s.x, s.y, s.z])];
+    let knee = vec![("left-knee-op.q".to_string(), vec![0.3])];
+    for (name, sets) in [("cassie/achilles rod +1 cm, q", &rod), ("cassie/knee 0.3 rad, q", &knee)] {
+        let r = request(&m, sets, &["q"]);
+        assert!(solve(&m, &mut ws, &start, &r.changes, &r.free, &opts).report.converged);
+        let mut design = start.clone();
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                design.clone_from(&start);
+                solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, paper, scale, cassie);
 criterion_main!(benches);
