@@ -33,8 +33,9 @@ enum Command {
     Export(ExportArgs),
 }
 
+/// The mechanism of a command: `--config` in any format, with a URDF's `--loops`.
 #[derive(clap::Args)]
-struct ExportArgs {
+struct ModelArgs {
     /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
     /// four-bar.
     #[arg(long)]
@@ -42,6 +43,12 @@ struct ExportArgs {
     /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
     #[arg(long)]
     loops: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    #[command(flatten)]
+    model: ModelArgs,
     /// sdf, urdf or yaml (default: the format of --config).
     #[arg(long)]
     format: Option<String>,
@@ -59,13 +66,8 @@ struct ExportArgs {
 
 #[derive(clap::Args)]
 struct RenderArgs {
-    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
-    /// four-bar.
-    #[arg(long)]
-    config: Option<std::path::PathBuf>,
-    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
-    #[arg(long)]
-    loops: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
     /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled design alone).
     #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
     set: Vec<String>,
@@ -89,13 +91,8 @@ struct GenerateArgs {
 
 #[derive(clap::Args)]
 struct SweepArgs {
-    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
-    /// four-bar.
-    #[arg(long)]
-    config: Option<std::path::PathBuf>,
-    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
-    #[arg(long)]
-    loops: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
     /// The driven joint (one coordinate).
     #[arg(long)]
     drive: String,
@@ -115,13 +112,8 @@ struct SweepArgs {
 
 #[derive(clap::Args)]
 struct NodeArgs {
-    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
-    /// four-bar.
-    #[arg(long)]
-    config: Option<std::path::PathBuf>,
-    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
-    #[arg(long)]
-    loops: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
     /// Resume from this design file and write every accepted design to it (atomically).
     #[arg(long)]
     state_file: Option<std::path::PathBuf>,
@@ -129,13 +121,8 @@ struct NodeArgs {
 
 #[derive(clap::Args)]
 struct SolveArgs {
-    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
-    /// four-bar.
-    #[arg(long)]
-    config: Option<std::path::PathBuf>,
-    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
-    #[arg(long)]
-    loops: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
     /// A design change JOINT.FIELD=v1,v2,... (FIELD: q, s_parent, s_child, frame_parent,
     /// frame_child; q in radians, frames as 4 Euler parameters or 9 row-major entries).
     #[arg(long = "set", value_name = "JOINT.FIELD=V,..")]
@@ -207,15 +194,13 @@ fn main() -> ExitCode {
     }
 }
 
-fn load(config: Option<&std::path::Path>, loops: Option<&std::path::Path>) -> Result<Mechanism, String> {
-    load_with_source(config, loops).map(|(m, _)| m)
+fn load(args: &ModelArgs) -> Result<Mechanism, String> {
+    load_with_source(args).map(|(m, _)| m)
 }
 
 /// The mechanism of `--config` (any format) and where it came from, for export.
-fn load_with_source(
-    config: Option<&std::path::Path>,
-    loops: Option<&std::path::Path>,
-) -> Result<(Mechanism, reassembly::import::Source), String> {
+fn load_with_source(args: &ModelArgs) -> Result<(Mechanism, reassembly::import::Source), String> {
+    let (config, loops) = (args.config.as_deref(), args.loops.as_deref());
     let read = |p: &std::path::Path| std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
     let text = match config {
         None => reassembly::SPATIAL_FOURBAR_YAML.to_string(),
@@ -265,7 +250,7 @@ fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
 
 fn solve(args: SolveArgs) -> Result<u8, String> {
     let opts = options(&args)?;
-    let model = load(args.config.as_deref(), args.loops.as_deref())?;
+    let model = load(&args.model)?;
     let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
     let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
@@ -384,14 +369,14 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
 
 fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
     let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
-    let model = load(args.config.as_deref(), args.loops.as_deref())?;
+    let model = load(&args.model)?;
     reassembly::ros::node::run(model, ros, args.state_file)?;
     Ok(0)
 }
 
 fn export(args: ExportArgs) -> Result<u8, String> {
     use reassembly::import::{self, Format};
-    let (model, source) = load_with_source(args.config.as_deref(), args.loops.as_deref())?;
+    let (model, source) = load_with_source(&args.model)?;
     let format = match &args.format {
         None => source.format(),
         Some(f) => Format::parse(f).ok_or_else(|| format!("--format {f}: sdf, urdf or yaml"))?,
@@ -433,7 +418,7 @@ fn export(args: ExportArgs) -> Result<u8, String> {
 
 fn render(args: RenderArgs) -> Result<u8, String> {
     use reassembly::render;
-    let model = load(args.config.as_deref(), args.loops.as_deref())?;
+    let model = load(&args.model)?;
     let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
     let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
@@ -468,7 +453,7 @@ fn render(args: RenderArgs) -> Result<u8, String> {
 }
 
 fn sweep(args: SweepArgs) -> Result<u8, String> {
-    let model = load(args.config.as_deref(), args.loops.as_deref())?;
+    let model = load(&args.model)?;
     let j = model.joint_index(&args.drive).ok_or_else(|| format!("--drive: unknown joint '{}'", args.drive))?;
     if model.joints[j].nq() != 1 {
         return Err(format!("--drive: joint {} has {} coordinates; drive a joint with one", args.drive, model.joints[j].nq()));
