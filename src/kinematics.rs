@@ -153,6 +153,10 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     }
     for (st, &skip) in model.stages.iter().zip(skips) {
         let p = &params[st.joint];
+        if st.reversed {
+            reversed_stage(st, p, &design.q, turns, axes, body_rot, body_pos, origin_parent, origin_child);
+            continue;
+        }
         let (o, f) = match st.parent {
             None => (p.s_parent, p.frame_parent),
             Some(b) => {
@@ -196,6 +200,44 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
             };
         }
     }
+}
+
+/// A tree joint crossed from its child `j` (placed) to its parent `i`: with `F_j = A_j C_ji`
+/// and the joint's motion `A''(q)`, `d''(q)`, the parent side is `F_i = F_j A''^T` at
+/// `P_i = P_j - F_i d''`, so `A_i = F_i C_ij^T`, `r_i = P_i - A_i s'_ij`. The bodies beyond it
+/// turn with the parent relative to the child, so the axes of its coordinates are the joint
+/// axes negated (`q` keeps its meaning, the child's motion relative to the parent).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn reversed_stage(
+    st: &crate::model::Stage,
+    p: &crate::model::JointParams,
+    q: &[f64],
+    turns: &[(f64, f64)],
+    axes: &mut [Vector3<f64>],
+    body_rot: &mut [Matrix3<f64>],
+    body_pos: &mut [Vector3<f64>],
+    origin_parent: &mut [Vector3<f64>],
+    origin_child: &mut [Vector3<f64>],
+) {
+    let (aj, rj) = match st.parent {
+        None => (Matrix3::identity(), Vector3::zeros()),
+        Some(b) => (body_rot[b], body_pos[b]),
+    };
+    let pj = rj + aj * p.s_child;
+    let fj = aj * p.frame_child;
+    // The motion in the parent-side joint frame (its axes there, written into `axes`).
+    let (local, d) = st.kind.pose_in(&Matrix3::identity(), q, turns, axes, st.q);
+    let fi = fj * local.transpose();
+    for a in &mut axes[st.q..st.q + st.kind.nq()] {
+        *a = -(fi * *a);
+    }
+    let pi = pj - fi * d;
+    let ai = fi * p.frame_parent.transpose();
+    body_rot[st.child] = ai;
+    body_pos[st.child] = pi - ai * p.s_parent;
+    origin_parent[st.joint] = pi;
+    origin_child[st.joint] = pj;
 }
 
 /// The largest change of an angle for which [`turned`] is used.
@@ -367,7 +409,9 @@ fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown, source: Source) -
     let k = u.joint;
     let j = &model.joints[k];
     let l = u.component;
-    match u.field {
+    // A joint crossed from its child moves the bodies on its parent's side: the opposite motion.
+    let sign = if j.reversed { -1.0 } else { 1.0 };
+    let (lin, ang) = match u.field {
         Field::Q => unreachable!("joint coordinates have their source"),
         Field::SParent => (ws.body_rot[j.parent].column(l).into_owned(), Vector3::zeros()),
         Field::SChild => (-ws.body_rot[j.child].column(l).into_owned(), Vector3::zeros()),
@@ -377,7 +421,8 @@ fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown, source: Source) -
         Field::FrameChild => {
             rotation_about(ws.origin_child[k], -ws.body_rot[j.child].column(l).into_owned())
         }
-    }
+    };
+    (lin * sign, ang * sign)
 }
 
 /// How a tree joint's unknown moves the bodies beyond it, resolved once for a column.

@@ -137,6 +137,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
             child,
             cut: jf.cut,
             auto_cut: false,
+            reversed: false,
             q_offset: 0,
             coordinate_names,
         });
@@ -144,43 +145,53 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
 
     // Spanning tree from the ground (Prim's order): among the joints leading from a reached body
     // to a new one, take the one least preferred as a cut first; joints closing a loop are cut.
+    // A joint is traversed from its parent to its child, or, when no such joint is left, from
+    // its child to its parent (a joint written pointing towards the ground): a file whose joints
+    // all point away from the ground gets the tree it would get without the second direction.
     let nb = file.bodies.len();
-    let mut outgoing: Vec<Vec<usize>> = vec![Vec::new(); nb];
+    let mut outgoing: Vec<Vec<(bool, usize)>> = vec![Vec::new(); nb];
     for (k, j) in joints.iter().enumerate() {
         if !j.cut {
-            outgoing[j.parent].push(k);
+            outgoing[j.parent].push((false, k));
+            outgoing[j.child].push((true, k));
         }
     }
+    let preference: Vec<u8> = joints.iter().map(|j| j.kind.cut_preference()).collect();
+    let mut reversed_in_tree = vec![false; joints.len()];
     let mut reached = vec![false; nb];
     let mut body_joint = vec![None; nb];
+    let mut tree_parent = vec![ground; nb];
     let mut in_tree = vec![false; joints.len()];
     let mut tree = Vec::new();
+    // The bodies in the order the tree places them.
+    let mut placed = Vec::new();
     let mut heap = BinaryHeap::new();
     reached[ground] = true;
     let push = |heap: &mut BinaryHeap<_>, body: usize| {
-        for &k in &outgoing[body] {
-            heap.push(Reverse((joints[k].kind.cut_preference(), k)));
+        for &(reversed, k) in &outgoing[body] {
+            heap.push(Reverse((reversed, preference[k], k)));
         }
     };
     push(&mut heap, ground);
-    while let Some(Reverse((_, k))) = heap.pop() {
-        let c = joints[k].child;
-        if reached[c] {
+    while let Some(Reverse((reversed, _, k))) = heap.pop() {
+        let (from, to) = if reversed { (joints[k].child, joints[k].parent) } else { (joints[k].parent, joints[k].child) };
+        if reached[to] || in_tree[k] {
             continue;
         }
-        reached[c] = true;
-        body_joint[c] = Some(k);
+        reached[to] = true;
+        body_joint[to] = Some(k);
+        tree_parent[to] = from;
         in_tree[k] = true;
+        reversed_in_tree[k] = reversed;
         tree.push(k);
-        push(&mut heap, c);
+        placed.push(to);
+        push(&mut heap, to);
     }
     if let Some(b) = (0..nb).find(|&b| !reached[b]) {
-        let hint = if joints.iter().any(|j| !j.cut && (j.parent == b || j.child == b)) {
-            " (tree joints go from the ground outwards: a joint's parent must be the body nearer the ground)"
-        } else {
-            ""
-        };
-        return Err(format!("body '{}' is not connected to the ground{hint}", file.bodies[b]));
+        return Err(format!("body '{}' is not connected to the ground", file.bodies[b]));
+    }
+    for (j, &r) in joints.iter_mut().zip(&reversed_in_tree) {
+        j.reversed = r;
     }
     for (k, j) in joints.iter_mut().enumerate() {
         if !j.cut && !in_tree[k] {
@@ -205,8 +216,8 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
 
     // Loops: the chains from the junction body to the two bodies of each cut joint.
     let mut depth = vec![0usize; nb];
-    for &k in &tree {
-        depth[joints[k].child] = depth[joints[k].parent] + 1;
+    for &to in &placed {
+        depth[to] = depth[tree_parent[to]] + 1;
     }
     let mut cuts = Vec::new();
     let mut effects = vec![Vec::new(); joints.len()];
@@ -222,11 +233,11 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
             if depth[a] >= depth[b] {
                 let t = body_joint[a].expect("non-ground body has a tree joint");
                 chain_a.push(t);
-                a = joints[t].parent;
+                a = tree_parent[a];
             } else {
                 let t = body_joint[b].expect("non-ground body has a tree joint");
                 chain_b.push(t);
-                b = joints[t].parent;
+                b = tree_parent[b];
             }
         }
         chain_a.reverse();
@@ -257,7 +268,8 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         .iter()
         .map(|&k| {
             let j = &joints[k];
-            Stage { joint: k, parent: (j.parent != ground).then_some(j.parent), child: j.child, q: j.q_offset, kind: j.kind }
+            let (from, to) = if j.reversed { (j.child, j.parent) } else { (j.parent, j.child) };
+            Stage { joint: k, parent: (from != ground).then_some(from), child: to, q: j.q_offset, kind: j.kind, reversed: j.reversed }
         })
         .collect();
     let mut angles = vec![false; nq];

@@ -32,6 +32,10 @@ pub struct Joint {
     pub cut: bool,
     /// Cut chosen automatically (not marked in the file).
     pub auto_cut: bool,
+    /// A tree joint that the spanning tree crosses from its child to its parent (the child is
+    /// the body nearer the ground). Its q keeps its meaning: the child's motion relative to the
+    /// parent.
+    pub reversed: bool,
     /// Offset of this joint's coordinates in [`Design::q`] (tree joints; cut joints have none).
     pub q_offset: usize,
     /// Names of the coordinates in sensor_msgs/JointState.
@@ -49,9 +53,13 @@ impl Joint {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Stage {
     pub joint: usize,
-    /// The parent body, `None` for the ground (whose pose is the identity).
+    /// The body the tree reaches the joint from (the joint's parent, or its child when
+    /// `reversed`), `None` for the ground (whose pose is the identity).
     pub parent: Option<usize>,
+    /// The body the joint places (its child, or its parent when `reversed`).
     pub child: usize,
+    /// [`Joint::reversed`].
+    pub reversed: bool,
     /// [`Joint::q_offset`].
     pub q: usize,
     pub kind: JointKind,
@@ -88,7 +96,7 @@ pub struct Mechanism {
     /// Whether each joint coordinate (at [`Joint::q_offset`]) is an angle, whose sine and cosine
     /// forward kinematics takes first.
     pub(crate) angles: Vec<bool>,
-    /// For each body, the tree joint whose child it is (none for the ground).
+    /// For each body, the tree joint that places it (none for the ground).
     pub body_joint: Vec<Option<usize>>,
     pub cuts: Vec<Cut>,
     /// Joint indices by name.

@@ -62,11 +62,17 @@ fn independent_world(model: &Mechanism, design: &Design) -> Vec<Option<Matrix4<f
                 continue;
             }
             let (i, j) = (body[jf.parent.as_str()], body[jf.child.as_str()]);
-            if let (Some(wi), None) = (world[i], world[j]) {
-                let (pp, pc) = placement(design, k);
-                world[j] = Some(wi * pp * joint_motion(&jf.kind, &q_of[k]) * pc.try_inverse().unwrap());
-                progress = true;
+            let (pp, pc) = placement(design, k);
+            let motion = joint_motion(&jf.kind, &q_of[k]);
+            match (world[i], world[j]) {
+                (Some(wi), None) => world[j] = Some(wi * pp * motion * pc.try_inverse().unwrap()),
+                // A joint written towards the ground: its child is placed first.
+                (None, Some(wj)) => {
+                    world[i] = Some(wj * pc * motion.try_inverse().unwrap() * pp.try_inverse().unwrap())
+                }
+                _ => continue,
             }
+            progress = true;
         }
         if !progress {
             break;

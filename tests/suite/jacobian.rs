@@ -13,6 +13,12 @@ use reassembly::model::MechanismFile;
 /// Every joint kind in the tree and every kind as a cut, with arbitrary attachments and frames
 /// on both sides (the Jacobian holds anywhere, assembled or not).
 fn zoo() -> Mechanism {
+    zoo_towards(false)
+}
+
+/// [`zoo`], with its tree joints written pointing away from the ground or, `towards`, towards
+/// it (each joint's parent the body farther from the ground).
+fn zoo_towards(towards: bool) -> Mechanism {
     let kinds_tree = ["spherical", "universal", "cylindrical", "prismatic", "revolute", "fixed", "revolute"];
     let bodies: Vec<String> = (0..=kinds_tree.len()).map(|i| if i == 0 { "ground".into() } else { format!("b{i}") }).collect();
     let mut joints = Vec::new();
@@ -26,7 +32,8 @@ fn zoo() -> Mechanism {
         euler(&reassembly::rotation::exp(&w))
     };
     for (k, kind) in kinds_tree.iter().enumerate() {
-        let mut j = joint(&format!("T{k}"), kind, &bodies[k], &bodies[k + 1]);
+        let (near, far) = (&bodies[k], &bodies[k + 1]);
+        let mut j = if towards { joint(&format!("T{k}"), kind, far, near) } else { joint(&format!("T{k}"), kind, near, far) };
         j.s_parent = Some(vec![next(), next(), next()]);
         j.s_child = Some(vec![next(), next(), next()]);
         j.frame_parent = Some(random_frame(&mut next));
@@ -106,6 +113,14 @@ fn every_column_of_every_joint_and_cut_kind_matches_finite_differences() {
     let m = zoo();
     assert_eq!(m.cuts.len(), 6);
     assert_eq!(m.nrows, 3 + 4 + 5 + 4 + 5 + 6);
+    check_all_columns(&m);
+}
+
+#[test]
+fn every_column_of_joints_written_towards_the_ground_matches_finite_differences() {
+    let m = zoo_towards(true);
+    assert!(m.tree.iter().all(|&k| m.joints[k].reversed), "the tree crosses every joint from its child");
+    assert_eq!(m.cuts.len(), 6);
     check_all_columns(&m);
 }
 

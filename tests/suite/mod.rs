@@ -2,6 +2,7 @@ pub mod common;
 mod allocation;
 mod analysis;
 mod cli;
+mod directions;
 mod import;
 mod interfaces;
 mod node_core;

@@ -81,7 +81,6 @@ fn validation_errors() {
         (file(vec![joint("R1", "revolute", "ground", "zz")], &["ground", "a"]), "unknown body"),
         (file(vec![joint("R1", "hinge", "ground", "a")], &["ground", "a"]), "unknown type"),
         (file(ok(), &["ground", "a", "lonely"]), "not connected"),
-        (file(vec![joint("R1", "revolute", "a", "ground")], &["ground", "a"]), "not connected"),
         (file(vec![joint("R1", "revolute", "ground", "ground")], &["ground"]), "same body"),
         (file(vec![], &[]), "ground"),
     ];
