@@ -369,8 +369,8 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
 
 fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
     let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
-    let model = load(&args.model)?;
-    reassembly::ros::node::run(model, ros, args.state_file)?;
+    let (model, source) = load_with_source(&args.model)?;
+    reassembly::ros::node::run(model, source, ros, args.state_file)?;
     Ok(0)
 }
 
@@ -395,7 +395,7 @@ fn export(args: ExportArgs) -> Result<u8, String> {
         eprintln!("error: not exported: {}", result.report.message);
         return Ok(1);
     }
-    let out = import::export::export(&model, &source, &result.design, format).map_err(|e| e.to_string())?;
+    let out = import::export::export(&model, &source, &result.design, format, import::export::Placement::Solved).map_err(|e| e.to_string())?;
     let write = |p: &std::path::Path, text: &str| std::fs::write(p, text).map_err(|e| format!("cannot write {}: {e}", p.display()));
     match &args.output {
         Some(p) => {

@@ -403,6 +403,8 @@ impl Solver<'_> {
     /// accepted, reason of a failure).
     fn run(&mut self, x: &mut Design) -> (bool, usize, Option<Failure>) {
         if self.model.nrows == 0 {
+            // No loop: nothing to close, the changes are the design.
+            self.move_design(x, 1.0);
             return (true, 0, None);
         }
         let (mut t, mut dt, mut stages) = (0.0_f64, 1.0_f64, 0);

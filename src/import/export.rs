@@ -20,6 +20,18 @@ use super::{Format, Source};
 use crate::kinematics::{self, Workspace};
 use crate::model::{Design, Mechanism};
 
+/// Which configuration an SDFormat export writes its link poses at (URDF always states the
+/// design at q = 0).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Placement {
+    /// At the design's configuration: the written file's q = 0 is the solved design, and its
+    /// loops close at its own pose (`reassembly export`).
+    Solved,
+    /// At q = 0 of the design: the file's joint coordinates keep their zero, so the design's q
+    /// (the joint state published beside it) places the links (the node's `robot_description`).
+    Reference,
+}
+
 /// The files an export writes: the description, and for a URDF with loops its loop-closure file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Exported {
@@ -50,15 +62,16 @@ fn splice(text: &str, mut edits: Vec<(std::ops::Range<usize>, String)>) -> Strin
     out
 }
 
-/// The design in `format` (the model's own format, or YAML from any).
-pub fn export(model: &Mechanism, source: &Source, design: &Design, format: Format) -> crate::Result<Exported> {
+/// The design in `format` (the model's own format, or YAML from any), its SDFormat link poses at
+/// `placement`.
+pub fn export(model: &Mechanism, source: &Source, design: &Design, format: Format, placement: Placement) -> crate::Result<Exported> {
     let refuse = |m: String| crate::Error::Request(m);
     match (format, source) {
         (Format::Yaml, _) => {
             let text = crate::model::file::to_yaml(&model.to_file(design)).map_err(refuse)?;
             Ok(Exported { text, loops: None })
         }
-        (Format::Sdf, Source::Sdf(s)) => Ok(Exported { text: sdf(model, s, design)?, loops: None }),
+        (Format::Sdf, Source::Sdf(s)) => Ok(Exported { text: sdf(model, s, design, placement)?, loops: None }),
         (Format::Urdf, Source::Urdf(u)) => urdf(model, u, design),
         (f, s) => Err(refuse(format!(
             "export: a model read from {} is written as {} or yaml, not {}",
@@ -73,9 +86,16 @@ fn joint(model: &Mechanism, name: &str) -> crate::Result<usize> {
     model.joint_index(name).ok_or_else(|| crate::Error::Request(format!("export: joint '{name}' is not in the model")))
 }
 
-fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design) -> crate::Result<String> {
+fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement: Placement) -> crate::Result<String> {
     let mut ws = Workspace::new(model);
-    kinematics::forward(model, design, &mut ws);
+    match placement {
+        Placement::Solved => kinematics::forward(model, design, &mut ws),
+        Placement::Reference => {
+            let mut at_zero = design.clone();
+            at_zero.q.iter_mut().for_each(|q| *q = 0.0);
+            kinematics::forward(model, &at_zero, &mut ws);
+        }
+    }
     let body = |name: &str| -> crate::Result<Pose> {
         let b = model.bodies.iter().position(|b| b == name).ok_or_else(|| crate::Error::Request(format!("export: link '{name}' is not in the model")))?;
         Ok(s.ground_in_model * iso(&ws.body_pos[b], &ws.body_rot[b]))

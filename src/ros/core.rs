@@ -13,9 +13,11 @@ use crate::solver::{self, SolveOptions, MAX_ITERATIONS};
 
 use super::msg::{
     marker, status, AnalyzeRequest, AnalyzeResponse, ColorRgba, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
-    Marker, MarkerArray, Point, Pose, ReassembleRequest, ReassembleResponse, Sensitivity, TfMessage, Time, Transform, TransformStamped, TriggerResponse,
-    Vector3,
+    Marker, MarkerArray, Point, Pose, ReassembleRequest, ReassembleResponse, Sensitivity, StringMsg, TfMessage, Time, Transform, TransformStamped,
+    TriggerResponse, Vector3,
 };
+use crate::import::export::{export, Placement};
+use crate::import::Source;
 
 /// A parameter value as ROS carries it (the subset the node's parameters use).
 #[derive(Clone, Debug, PartialEq)]
@@ -137,6 +139,9 @@ pub struct Outputs {
     pub tf: Option<TfMessage>,
     /// The held design for RViz: links as lines, joints as spheres, joint names.
     pub markers: Option<MarkerArray>,
+    /// The held design in the robot description's own format (SDFormat or URDF), for
+    /// `robot_description`: a model read from YAML has none.
+    pub robot_description: Option<StringMsg>,
 }
 
 /// The mechanism the node holds and the design it has accepted.
@@ -157,6 +162,9 @@ pub struct NodeCore {
     ws: Workspace,
     /// Where every accepted design is written (atomically) before it is applied.
     state_file: Option<PathBuf>,
+    /// The robot description the model was read from (SDFormat, URDF), written anew for every
+    /// accepted design.
+    source: Option<Source>,
 }
 
 impl NodeCore {
@@ -212,7 +220,24 @@ impl NodeCore {
             model,
             ws,
             state_file,
+            source: None,
         })
+    }
+
+    /// Publishes the held design as a robot description in the format `source` was read in
+    /// (none for YAML), and accepts only designs that format can state.
+    pub fn describe_as(&mut self, source: Source) {
+        self.source = match source {
+            Source::Yaml => None,
+            s => Some(s),
+        };
+    }
+
+    /// The held design as a robot description (joint coordinates at zero: the joint state
+    /// places the links).
+    fn description(&self, design: &Design) -> Option<crate::Result<StringMsg>> {
+        let s = self.source.as_ref()?;
+        Some(export(&self.model, s, design, s.format(), Placement::Reference).map(|e| StringMsg { data: e.text }))
     }
 
     /// Persists a design about to be accepted (nothing to do without a state file).
@@ -269,6 +294,15 @@ impl NodeCore {
         };
         let mut message = r.message.clone();
         let mut outputs = Outputs::default();
+        if success {
+            // A design the robot description cannot state (a URDF child link's frame moved) is
+            // refused, dry run or not.
+            if let Some(Err(e)) = self.description(&o.design) {
+                success = false;
+                code = status::INVALID_REQUEST;
+                message = format!("{message}; not applied: {e}");
+            }
+        }
         if success && !req.dry_run {
             if let Err(e) = self.persist(&o.design) {
                 success = false;
@@ -276,7 +310,7 @@ impl NodeCore {
                 message = format!("{message}; not applied: {e}");
             }
         }
-        if code == status::STORAGE_ERROR {
+        if code == status::STORAGE_ERROR || code == status::INVALID_REQUEST {
             // Refused above: the held design stays.
         } else if success && req.dry_run {
             message.push_str("; dry run: not applied");
@@ -473,6 +507,7 @@ impl NodeCore {
             design: Some(self.design_msg()),
             tf: Some(self.tf(stamp)),
             markers: Some(self.markers(stamp)),
+            robot_description: self.description(&self.design).and_then(Result::ok),
         }
     }
 

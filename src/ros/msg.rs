@@ -148,6 +148,12 @@ pub struct ReassembleResponse {
     pub nearest_feasible: Vec<DesignChange>,
 }
 
+/// std_msgs/String (`robot_description`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StringMsg {
+    pub data: String,
+}
+
 /// A request with no fields (GetDesign, std_srvs/Trigger): the C generators add this member,
 /// so it is on the wire.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

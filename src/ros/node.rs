@@ -22,6 +22,7 @@ use ros2_client::{
 use super::args::RosArgs;
 use super::core::{NodeCore, Outputs, ParamValue, Settings};
 use super::msg::*;
+use crate::import::Source;
 use crate::Mechanism;
 
 impl Message for JointState {}
@@ -33,6 +34,7 @@ impl Message for Empty {}
 impl Message for GetDesignResponse {}
 impl Message for TriggerResponse {}
 impl Message for MarkerArray {}
+impl Message for StringMsg {}
 impl Message for AnalyzeRequest {}
 impl Message for AnalyzeResponse {}
 
@@ -105,7 +107,7 @@ fn warn_if_refused(resp: &ReassembleResponse) {
 }
 
 /// Starts the node and serves until SIGINT or SIGTERM.
-pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<(), String> {
+pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<(), String> {
     ros.load_params_files()?;
     let mut settings = Settings::default();
     for (n, v) in &ros.params {
@@ -127,6 +129,8 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
     );
     let mut core = NodeCore::open(model, settings.clone(), wall, state_file.clone())?;
+    let described = !matches!(source, Source::Yaml);
+    core.describe_as(source);
     let shared = Arc::new(Mutex::new(settings.clone()));
 
     let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
@@ -194,6 +198,14 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
     let design = node.create_publisher::<MechanismDesign>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?;
     let t = topic(&mut node, "~/markers", "visualization_msgs", "MarkerArray", &latched)?;
     let markers = node.create_publisher::<MarkerArray>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?;
+    // robot_description as robot_state_publisher, RViz and MoveIt read it (relative: in the
+    // node's namespace), for a model read from SDFormat or URDF.
+    let robot_description = if described {
+        let t = topic(&mut node, "robot_description", "std_msgs", "String", &latched)?;
+        Some(node.create_publisher::<StringMsg>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?)
+    } else {
+        None
+    };
     let tf_qos = reliable(100, Durability::Volatile);
     let t = topic(&mut node, "/tf", "tf2_msgs", "TFMessage", &tf_qos)?;
     let tf = node.create_publisher::<TfMessage>(&t, Some(tf_qos)).map_err(|e| format!("{e:?}"))?;
@@ -239,6 +251,11 @@ pub fn run(model: Mechanism, mut ros: RosArgs, mut state_file: Option<std::path:
         }
         if let Some(m) = &out.markers {
             let _ = markers.publish(m.clone());
+        }
+        if let (Some(p), Some(m)) = (&robot_description, &out.robot_description) {
+            if let Err(e) = p.publish(m.clone()) {
+                log::warn!("publishing robot_description: {e:?}");
+            }
         }
     };
 

@@ -56,3 +56,23 @@ fn a_body_reached_by_no_joint_is_refused() {
     let e = Mechanism::from_file(f).unwrap_err().to_string();
     assert!(e.contains("'loose' is not connected to the ground"), "{e}");
 }
+
+/// A tree with no loop (a serial arm, a URDF without loop closures): nothing to close, and a
+/// change is the design at once.
+#[test]
+fn a_mechanism_without_loops_takes_its_changes() {
+    let mut f = file::parse(reassembly::SPATIAL_FOURBAR_YAML).unwrap();
+    f.joints.retain(|j| j.name != "S23");
+    let m = Mechanism::from_file(f).unwrap();
+    assert_eq!(m.nrows, 0);
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&m);
+    let start = assemble(&m, &mut ws, &opts).design;
+    let sets = [("U12.s_parent".to_string(), vec![2.5, 0.0, 0.0]), ("R41.q".to_string(), vec![0.3])];
+    let r = Request::parse(&m, &sets, &["q".to_string()]).unwrap();
+    let o = solve(&m, &mut ws, &start, &r.changes, &r.free, &opts);
+    assert!(o.report.converged);
+    let u12 = m.joint_index("U12").unwrap();
+    assert_eq!(o.design.joints[u12].s_parent, nalgebra::Vector3::new(2.5, 0.0, 0.0));
+    assert_eq!(m.q_of(&o.design, m.joint_index("R41").unwrap()), [0.3]);
+}

@@ -353,3 +353,58 @@ fn analyze_reports_another_assembly_mode() {
     assert!(a.success && a.branch_changed, "{a:?}");
     assert!(a.branch_note.contains("S23") && a.branch_note.contains("another assembly mode"), "{}", a.branch_note);
 }
+
+/// A node on a robot description publishes it anew after an accepted change, in its own format,
+/// with the change in it: read back, the published text is the held design.
+#[test]
+fn robot_description_carries_each_accepted_design() {
+    let sdf = r#"<sdf version="1.6"><model name="pendulum">
+  <link name="base"/>
+  <link name="arm"><pose>0 0 1 0 0 0</pose><visual name="v"><geometry><box><size>1 1 1</size></box></geometry></visual></link>
+  <link name="tip"><pose>1 0 1 0 0 0</pose></link>
+  <joint name="hinge" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>0 1 0</xyz></axis></joint>
+  <joint name="wrist" type="revolute"><parent>arm</parent><child>tip</child><axis><xyz>0 1 0</xyz></axis></joint>
+</model></sdf>"#;
+    let imported = reassembly::import::import(Some(std::path::Path::new("pendulum.sdf")), sdf, None).unwrap();
+    let mut c = NodeCore::new(Mechanism::from_file(imported.file).unwrap(), Settings::default(), T0).unwrap();
+    c.describe_as(imported.source);
+    let first = c.outputs(T0).robot_description.expect("a description at start-up");
+    assert!(first.data.contains("<visual name=\"v\">"), "the file's other elements kept");
+    // The wrist moved 0.5 along the arm and the hinge turned: the description states the new
+    // attachment, its links at the joints' zero (the joint state places them).
+    let (resp, out) = c.reassemble(&req(&[("wrist.s_parent", &[1.5, 0.0, 0.0]), ("hinge.q", &[0.4])], &["q"]), T1);
+    assert!(resp.success, "{}", resp.message);
+    let text = out.robot_description.expect("published after an accepted change").data;
+    let back = reassembly::import::import(Some(std::path::Path::new("p.sdf")), &text, None).unwrap();
+    let wrist = back.file.joints.iter().find(|j| j.name == "wrist").unwrap();
+    let s = wrist.s_parent.as_ref().unwrap();
+    assert!((s[0] - 1.5).abs() < 1e-12 && s[1].abs() < 1e-12 && s[2].abs() < 1e-12, "{s:?}");
+    assert!(text.contains("<pose>1.5 0 1 0 0 0</pose>"), "the tip at the hinge's zero: {text}");
+    // A model from YAML has no description.
+    assert!(core().outputs(T0).robot_description.is_none());
+}
+
+/// A URDF's child link frame is its joint frame: a change it cannot state is refused, dry run
+/// or not, and the held design stays.
+#[test]
+fn a_change_a_urdf_cannot_state_is_refused() {
+    let urdf = r#"<robot name="arm"><link name="base"/><link name="arm"/>
+<joint name="hinge" type="revolute"><origin xyz="0 0 1"/><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/></joint></robot>"#;
+    let imported = reassembly::import::import(Some(std::path::Path::new("arm.urdf")), urdf, None).unwrap();
+    let mut c = NodeCore::new(Mechanism::from_file(imported.file).unwrap(), Settings::default(), T0).unwrap();
+    c.describe_as(imported.source);
+    let before = c.design().clone();
+    for dry_run in [false, true] {
+        let mut r = req(&[("hinge.s_child", &[0.1, 0.0, 0.0])], &["q"]);
+        r.dry_run = dry_run;
+        let (resp, out) = c.reassemble(&r, T1);
+        assert!(!resp.success);
+        assert_eq!(resp.status, status::INVALID_REQUEST);
+        assert!(resp.message.contains("hinge") && resp.message.contains("s_child"), "{}", resp.message);
+        assert_eq!(out, Default::default());
+        assert_eq!(c.design(), &before);
+    }
+    let (resp, out) = c.reassemble(&req(&[("hinge.s_parent", &[0.0, 0.0, 1.2])], &["q"]), T1);
+    assert!(resp.success, "{}", resp.message);
+    assert!(out.robot_description.unwrap().data.contains("<origin xyz=\"0 0 1.2\" rpy=\"0 0 0\"/>"));
+}
