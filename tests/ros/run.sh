@@ -7,6 +7,8 @@ set -euo pipefail
 repo=$(cd "$(dirname "$0")/../.." && pwd)
 work=${REASSEMBLY_ROS_WORK:-$repo/target/ros}
 bash "$repo/tests/ros/setup.sh" "$work"
+# The robot files (example-robot-data from PyPI) for the checks on a real robot.
+robots=${REASSEMBLY_ROBOTS:-$(bash "$repo/tests/robots/setup.sh")}
 # shellcheck disable=SC1091
 source "$work/env.sh"
 cargo build --locked --bin reassembly --manifest-path "$repo/Cargo.toml"
@@ -15,7 +17,7 @@ bin="$repo/target/debug/reassembly"
 domain=$(( (RANDOM % 97) + 1 ))
 cd "$work"
 status=0
-"$PY" "$repo/tests/ros/test_node.py" --binary "$bin" --domain "$domain" 2>&1 | tee "$work/node-suite.log" || status=1
+"$PY" "$repo/tests/ros/test_node.py" --binary "$bin" --domain "$domain" --robots "$robots" 2>&1 | tee "$work/node-suite.log" || status=1
 "$PY" "$repo/tests/ros/test_reliability.py" --binary "$bin" --domain $((domain + 2)) --work "$work/reliability" \
   2>&1 | tee "$work/reliability-suite.log" || status=1
 if pgrep -f "$bin node" >/dev/null; then

@@ -11,6 +11,7 @@ import math
 import os
 import sys
 import time
+import xml.etree.ElementTree as ET
 
 import rclpy
 from rclpy.parameter import Parameter
@@ -21,6 +22,7 @@ from harness import cleanup, client_on, Harness, change, check, joint_dict, reli
 from reassembly_interfaces.msg import DesignChange, DesignRequest, MechanismDesign, ReassembleResult
 from reassembly_interfaces.srv import Analyze, GetDesign, Reassemble
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
@@ -32,6 +34,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--binary", required=True)
     ap.add_argument("--domain", type=int, required=True)
+    ap.add_argument("--robots", required=True, help="example-robot-data's robots/ (tests/robots/setup.sh)")
     args = ap.parse_args()
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     procs = []
@@ -261,13 +264,40 @@ def main():
             h2.node.destroy_subscription(sub)
             assert stop_node(other) == 0
 
+    @check("Cassie (SDFormat): an achilles rod change, and robot_description carries it to a late subscriber")
+    def cassie():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        path = os.path.join(args.robots, "cassie_description", "robots", "cassie_simple.sdf")
+        joint = "left-achilles-spring-joint"
+        # The joint's pose in its child link (the rod), from the file: its origin 1 cm along the rod.
+        pose = [float(v) for v in [j for j in ET.parse(path).getroot().iter("joint")
+                                   if j.get("name") == joint][0].find("pose").text.split()]
+        new = [pose[0] + 0.01, pose[1], pose[2]]
+        other = start_node(args.binary, domain, ["-r", "__ns:=/cassie"], node_args=["--config", path])
+        procs.append(other)
+        with client_on(domain, "cassie_client") as h2:
+            c = h2.node.create_client(Reassemble, "/cassie/reassembly/reassemble")
+            h2.wait_service(c)
+            assert h2.call(c, Reassemble.Request(dry_run=True), retries=5).success
+            r = h2.call(c, Reassemble.Request(changes=[change(f"{joint}.s_child", new)], free=["q"]))
+            assert r.success and r.residual_norm < 1e-9, r.message
+            assert "left-knee-op" in r.joint_state.name, r.joint_state.name
+            d = h2.latest("/cassie/robot_description", String, reliable(1, latched=True), 5.0, settle=0.5)
+            root = ET.fromstring(d.data)
+            assert root.tag == "sdf" and root.find("model").get("name") == "cassie"
+            got = [float(v) for v in [j for j in root.iter("joint") if j.get("name") == joint][0].find("pose").text.split()]
+            for a, b in zip(got[:3], new):
+                assert abs(a - b) < 1e-12, (got, new)
+            assert len(list(root.iter("link"))) == len(list(ET.parse(path).getroot().iter("link")))
+            assert stop_node(other) == 0
+
     @check("SIGINT stops the node cleanly")
     def shutdown():
         assert stop_node(proc) == 0, proc.returncode
 
     try:
         for t in (discovered, paper_change, joint_states, latched, markers, refused, parameters, tf,
-                  topic_request, reset_design, analysis, nearest, remapped, drive, shutdown):
+                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, shutdown):
             t()
     finally:
         cleanup(procs, node)

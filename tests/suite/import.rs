@@ -261,3 +261,172 @@ fn sdf_world_joint_is_the_ground_and_unsupported_types_are_named() {
     let v = json(&["solve", "--config", tmp("world_no_extension", world).to_str().unwrap(), "--json"]);
     assert_eq!(v["mechanism"], "slider");
 }
+
+/// A URDF's `<origin>` as a 4x4 transform, and the motion of its joint about its axis.
+struct UrdfJoint {
+    name: String,
+    parent: String,
+    child: String,
+    origin: nalgebra::Matrix4<f64>,
+    axis: Vector3<f64>,
+}
+
+fn iso(r: Matrix3<f64>, t: Vector3<f64>) -> nalgebra::Matrix4<f64> {
+    let mut m = nalgebra::Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+    m
+}
+
+/// The joints of a URDF as its text says (origin in the parent link, child frame = joint frame).
+fn read_urdf(text: &str) -> Vec<UrdfJoint> {
+    let doc = roxmltree::Document::parse(text).unwrap();
+    let three = |s: Option<&str>| -> Vector3<f64> {
+        let v: Vec<f64> = s.unwrap_or("0 0 0").split_whitespace().map(|t| t.parse().unwrap()).collect();
+        Vector3::new(v[0], v[1], v[2])
+    };
+    doc.root_element()
+        .children()
+        .filter(|n| n.has_tag_name("joint"))
+        .map(|j| {
+            let o = j.children().find(|c| c.has_tag_name("origin"));
+            let (xyz, r) = (three(o.and_then(|o| o.attribute("xyz"))), three(o.and_then(|o| o.attribute("rpy"))));
+            let axis = three(j.children().find(|c| c.has_tag_name("axis")).and_then(|a| a.attribute("xyz")).or(Some("1 0 0")));
+            let link = |tag: &str| j.children().find(|c| c.has_tag_name(tag)).unwrap().attribute("link").unwrap().to_string();
+            UrdfJoint { name: j.attribute("name").unwrap().into(), parent: link("parent"), child: link("child"), origin: iso(rpy(r.x, r.y, r.z), xyz), axis }
+        })
+        .collect()
+}
+
+/// Every link's pose at the joint coordinates of a `solve --json` section.
+fn urdf_world(joints: &[UrdfJoint], root: &str, section: &serde_json::Value) -> std::collections::HashMap<String, nalgebra::Matrix4<f64>> {
+    let mut at = std::collections::HashMap::new();
+    at.insert(root.to_string(), nalgebra::Matrix4::identity());
+    while at.len() <= joints.len() {
+        for j in joints {
+            if let (Some(p), false) = (at.get(&j.parent).copied(), at.contains_key(&j.child)) {
+                let q = section["joints"][&j.name]["q"][0].as_f64().unwrap();
+                let turn = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(j.axis), q).into_inner();
+                at.insert(j.child.clone(), p * j.origin * iso(turn, Vector3::zeros()));
+            }
+        }
+    }
+    at
+}
+
+/// A delta robot: three arms on the base, each carrying a parallelogram of two rods (a
+/// universal joint at the top, two revolutes, and a ball at the bottom), on one platform. In the
+/// URDF the platform hangs from one rod (its ball as three revolutes); the loop-closure file
+/// closes the other five rods' balls. The file's pose is closed, worked out here.
+struct Delta {
+    urdf: String,
+    loops: String,
+}
+
+const BASE_R: f64 = 1.0;
+const ARM: f64 = 1.0;
+const ROD: f64 = 2.5;
+const WIDTH: f64 = 0.2;
+const PLATFORM_R: f64 = 0.3;
+
+fn radial(i: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let t = i as f64 * 2.0 * std::f64::consts::PI / 3.0;
+    (Vector3::new(t.cos(), t.sin(), 0.0), Vector3::new(-t.sin(), t.cos(), 0.0))
+}
+
+fn height() -> f64 {
+    let d = BASE_R + ARM - PLATFORM_R;
+    (ROD * ROD - d * d).sqrt()
+}
+
+/// `roll pitch yaw` of a rotation, for writing a file (accurate away from pitch 90 degrees).
+fn angles(r: &Matrix3<f64>) -> String {
+    let (a, b, c) = Rotation3::from_matrix_unchecked(*r).euler_angles();
+    format!("{a} {b} {c}")
+}
+
+fn delta() -> Delta {
+    let h = height();
+    let mut links = vec!["base".to_string(), "platform".to_string()];
+    let mut joints = String::new();
+    let mut loops = String::from("joints:\n");
+    let mut joint = |name: &str, parent: &str, child: &str, xyz: Vector3<f64>, r: &Matrix3<f64>, axis: &str| {
+        joints.push_str(&format!(
+            "  <joint name=\"{name}\" type=\"continuous\"><origin xyz=\"{} {} {}\" rpy=\"{}\"/><parent link=\"{parent}\"/><child link=\"{child}\"/><axis xyz=\"{axis}\"/></joint>\n",
+            xyz.x, xyz.y, xyz.z, angles(r)
+        ));
+    };
+    for i in 0..3 {
+        let (u, t) = radial(i);
+        let arm = format!("arm{i}");
+        links.push(arm.clone());
+        // The arm's frame: x radial, y tangent, z up; it turns about its y.
+        let arm_frame = Matrix3::from_columns(&[u, t, Vector3::z()]);
+        joint(&format!("shoulder{i}"), "base", &arm, u * BASE_R, &arm_frame, "0 1 0");
+        // A rod's frame: x the tangent, z along the rod down to the platform.
+        let d = (-u * (BASE_R + ARM - PLATFORM_R) - Vector3::z() * h).normalize();
+        let rod_frame = Matrix3::from_columns(&[t, d.cross(&t), d]);
+        for (side, offset) in [("a", WIDTH / 2.0), ("b", -WIDTH / 2.0)] {
+            let (yoke, rod) = (format!("yoke{i}{side}"), format!("rod{i}{side}"));
+            links.extend([yoke.clone(), rod.clone()]);
+            let top = Vector3::new(ARM, offset, 0.0);
+            joint(&format!("elbow{i}{side}_1"), &arm, &yoke, top, &(arm_frame.transpose() * rod_frame), "1 0 0");
+            joint(&format!("elbow{i}{side}_2"), &yoke, &rod, Vector3::zeros(), &Matrix3::identity(), "0 1 0");
+            // The ball at the bottom, on the platform (whose frame is at rod 0a's ball, unturned).
+            let on_platform = u * PLATFORM_R + t * offset - (radial(0).0 * PLATFORM_R + radial(0).1 * (WIDTH / 2.0));
+            if i == 0 && side == "a" {
+                links.extend(["wrist1".to_string(), "wrist2".to_string()]);
+                joint("ball_x", &rod, "wrist1", Vector3::new(0.0, 0.0, ROD), &Matrix3::identity(), "1 0 0");
+                joint("ball_y", "wrist1", "wrist2", Vector3::zeros(), &Matrix3::identity(), "0 1 0");
+                joint("ball_z", "wrist2", "platform", Vector3::zeros(), &rod_frame.transpose(), "0 0 1");
+            } else {
+                loops.push_str(&format!(
+                    "  - {{name: ball{i}{side}, type: spherical, parent: {rod}, child: platform, s_parent: [0, 0, {ROD}], s_child: [{}, {}, {}]}}\n",
+                    on_platform.x, on_platform.y, on_platform.z
+                ));
+            }
+        }
+    }
+    let links: String = links.iter().map(|l| format!("  <link name=\"{l}\"/>\n")).collect();
+    Delta { urdf: format!("<robot name=\"delta\">\n{links}{joints}</robot>\n"), loops }
+}
+
+#[test]
+fn urdf_delta_robot_keeps_its_platform_level_and_on_its_three_spheres() {
+    let d = delta();
+    let (u, l) = (tmp("delta.urdf", &d.urdf), tmp("delta.loops.yaml", &d.loops));
+    let (u, l) = (u.to_str().unwrap(), l.to_str().unwrap());
+    let v = json(&["solve", "--config", u, "--loops", l, "--set", "shoulder0.q=0.2", "--set", "shoulder1.q=-0.1", "--json"]);
+    assert_eq!(v["initial_assembly"]["iterations"], 0, "the file's pose is closed");
+    assert_eq!(v["loops"].as_array().unwrap().len(), 5);
+    let r = &v["result"];
+    assert_eq!(r["converged"], true);
+    let joints = read_urdf(&d.urdf);
+    let at = urdf_world(&joints, "base", r);
+    // Every ball of the loop-closure file closed: the rod's end on the platform's point.
+    for line in d.loops.lines().skip(1) {
+        let f: Vec<&str> = line.split(['{', '}', ',', ':', '[', ']']).map(str::trim).filter(|s| !s.is_empty()).collect();
+        let rod = f[f.iter().position(|s| *s == "parent").unwrap() + 1];
+        let k = f.iter().position(|s| *s == "s_child").unwrap();
+        let p: Vec<f64> = f[k + 1..k + 4].iter().map(|s| s.parse().unwrap()).collect();
+        let end = (at[rod] * nalgebra::Vector4::new(0.0, 0.0, ROD, 1.0)).xyz();
+        let on = (at["platform"] * nalgebra::Vector4::new(p[0], p[1], p[2], 1.0)).xyz();
+        assert!((end - on).norm() < 1e-9, "{rod}: {}", (end - on).norm());
+    }
+    // The parallelograms keep the platform level (a delta's platform only translates).
+    let platform = at["platform"];
+    assert!((platform.fixed_view::<3, 3>(0, 0) - Matrix3::identity()).norm() < 1e-9);
+    // Its centre on the three spheres about the arms' ends (closed form of the arm angles).
+    let centre = platform.fixed_view::<3, 1>(0, 3).into_owned() - (radial(0).0 * PLATFORM_R + radial(0).1 * (WIDTH / 2.0));
+    // Two arms held where the request sets them, the third free (moved by the minimum-norm steps).
+    for i in 0..3 {
+        let q = r["joints"][format!("shoulder{i}")]["q"][0].as_f64().unwrap();
+        if i < 2 {
+            assert_eq!(q, [0.2, -0.1][i]);
+        }
+        let (u, _) = radial(i);
+        let elbow = u * BASE_R + (u * q.cos() - Vector3::z() * q.sin()) * ARM;
+        assert!(((centre + u * PLATFORM_R - elbow).norm() - ROD).abs() < 1e-9, "leg {i}");
+    }
+    assert!((centre.z + height()).abs() > 1e-3, "the platform moved");
+}
