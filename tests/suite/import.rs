@@ -430,3 +430,119 @@ fn urdf_delta_robot_keeps_its_platform_level_and_on_its_three_spheres() {
     }
     assert!((centre.z + height()).abs() > 1e-3, "the platform moved");
 }
+
+/// `roll pitch yaw` of a rotation, written out here: yaw from the first column, then pitch and
+/// roll from `Rz(-yaw) R` (accurate at any pitch).
+fn rpy_of(r: &Matrix3<f64>) -> Vector3<f64> {
+    let yaw = r[(1, 0)].atan2(r[(0, 0)]);
+    let m = Rotation3::from_axis_angle(&Vector3::z_axis(), -yaw).into_inner() * r;
+    Vector3::new((-m[(1, 2)]).atan2(m[(1, 1)]), (-m[(2, 0)]).atan2(m[(0, 0)]), yaw)
+}
+
+/// The paper's joint frames (Table 1, Eqs. 52-56), C12 as printed, made a rotation here (the
+/// nearest one, by the SVD's polar factor).
+fn paper_frames() -> [Matrix3<f64>; 3] {
+    let c41 = Matrix3::new(0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0);
+    let printed = Matrix3::new(0.9293, 0.3693, 0.0, -0.2768, 0.6967, 0.6618, 0.2444, -0.6150, 0.7497);
+    let svd = printed.svd(true, true);
+    let c12 = svd.u.unwrap() * svd.v_t.unwrap();
+    let c43 = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
+    [c41, c12, c43]
+}
+
+fn paper_urdf() -> String {
+    let [c41, c12, c43] = paper_frames();
+    let v = |r: &Matrix3<f64>| {
+        let a = rpy_of(r);
+        format!("{} {} {}", a.x, a.y, a.z)
+    };
+    // The universal joint U12 (Rz then Ry) as two revolutes with a cross between them.
+    format!(
+        r#"<robot name="spatial_fourbar">
+  <link name="ground"/><link name="crank"/><link name="cross"/><link name="coupler"/><link name="rocker"/>
+  <joint name="R41" type="continuous"><origin xyz="0 0 0" rpy="{}"/><parent link="ground"/><child link="crank"/><axis xyz="0 0 1"/></joint>
+  <joint name="U12_1" type="continuous"><origin xyz="2 0 0" rpy="{}"/><parent link="crank"/><child link="cross"/><axis xyz="0 0 1"/></joint>
+  <joint name="U12_2" type="continuous"><parent link="cross"/><child link="coupler"/><axis xyz="0 1 0"/></joint>
+  <joint name="R43" type="continuous"><origin xyz="-4 -8.5 0" rpy="{}"/><parent link="ground"/><child link="rocker"/><axis xyz="0 0 1"/></joint>
+</robot>"#,
+        v(&c41),
+        v(&c12),
+        v(&c43)
+    )
+}
+
+const PAPER_LOOPS: &str = "joints:\n  - {name: S23, type: spherical, parent: coupler, child: rocker, s_parent: [0, -12.2, 0], s_child: [0, -7.4, 0]}\n";
+
+/// Table 2, column 4 (q only, s'23 -> [0, -10, 0]): q1, q2, q4 in degrees.
+const TABLE2_Q: [(&str, f64); 3] = [("R41", 28.9745), ("U12_1", 142.6831), ("R43", 175.4225)];
+
+fn degrees_apart(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+#[test]
+fn the_papers_fourbar_as_urdf_gives_table2() {
+    let (u, l) = (tmp("paper.urdf", &paper_urdf()), tmp("paper.loops.yaml", PAPER_LOOPS));
+    let v = json(&["solve", "--config", u.to_str().unwrap(), "--loops", l.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
+    let r = &v["result"];
+    assert_eq!(r["converged"], true);
+    for (j, want) in TABLE2_Q {
+        let q = r["joints"][j]["q"][0].as_f64().unwrap().to_degrees();
+        assert!(degrees_apart(q, want) < 0.005, "{j}: {q} vs the paper's {want}");
+    }
+}
+
+/// The paper's four-bar in SDFormat: the links where the paper's initial assembly (Table 2,
+/// column 3) puts them, worked out here with its frames, so that q = 0 is that assembly.
+fn paper_sdf() -> String {
+    let [c41, c12, c43] = paper_frames();
+    let [q1, q2, q3, q4] = [0.0764_f64, 179.8572, 227.6018, 208.1882].map(f64::to_radians);
+    let rz = |t: f64| Rotation3::from_axis_angle(&Vector3::z_axis(), t).into_inner();
+    let ry = |t: f64| Rotation3::from_axis_angle(&Vector3::y_axis(), t).into_inner();
+    let crank = c41 * rz(q1);
+    let coupler = crank * c12 * rz(q2) * ry(q3);
+    let rocker = c43 * rz(q4);
+    let pose = |t: Vector3<f64>, r: &Matrix3<f64>| {
+        let a = rpy_of(r);
+        format!("<pose>{} {} {} {} {} {}</pose>", t.x, t.y, t.z, a.x, a.y, a.z)
+    };
+    // U12's first axis, in the coupler's frame: Ry(q3)^T z.
+    let first = ry(q3).transpose() * Vector3::z();
+    format!(
+        r#"<sdf version="1.6"><model name="spatial_fourbar">
+  <link name="ground"/>
+  <link name="crank">{}</link>
+  <link name="coupler">{}</link>
+  <link name="rocker">{}</link>
+  <joint name="R41" type="revolute"><parent>ground</parent><child>crank</child><axis><xyz>0 0 1</xyz></axis></joint>
+  <joint name="U12" type="universal"><parent>crank</parent><child>coupler</child>
+    <axis><xyz>{} {} {}</xyz></axis><axis2><xyz>0 1 0</xyz></axis2></joint>
+  <joint name="R43" type="revolute"><parent>ground</parent><child>rocker</child><axis><xyz>0 0 1</xyz></axis></joint>
+  <joint name="S23" type="ball"><parent>coupler</parent><child>rocker</child><pose>0 -7.4 0 0 0 0</pose></joint>
+</model></sdf>"#,
+        pose(Vector3::zeros(), &crank),
+        pose(crank * Vector3::new(2.0, 0.0, 0.0), &coupler),
+        pose(Vector3::new(-4.0, -8.5, 0.0), &rocker),
+        first.x,
+        first.y,
+        first.z
+    )
+}
+
+#[test]
+fn the_papers_fourbar_as_sdf_gives_table2() {
+    let path = tmp("paper.sdf", &paper_sdf());
+    let v = json(&["solve", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
+    assert_eq!(v["initial_assembly"]["iterations"], 0, "the file's pose is the paper's assembly");
+    let s23 = v3(&v["initial_assembly"]["joints"]["S23"]["s_parent"]);
+    assert!((s23 - Vector3::new(0.0, -12.2, 0.0)).norm() < 1e-3, "S23 on the coupler from the file's pose: {s23:?}");
+    let r = &v["result"];
+    assert_eq!(r["converged"], true);
+    // SDFormat's q counts from the file's pose: the paper's angle is the assembly's plus q.
+    // (U12 is one joint here: U12_1 of the URDF is its first coordinate.)
+    for ((j, want), start) in TABLE2_Q.iter().zip([0.0764, 179.8572, 208.1882]) {
+        let q = r["joints"][j.trim_end_matches("_1")]["q"][0].as_f64().unwrap().to_degrees() + start;
+        assert!(degrees_apart(q, *want) < 0.005, "{j}: {q} vs the paper's {want}");
+    }
+}
