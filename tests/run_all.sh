@@ -8,6 +8,8 @@ cd "$(dirname "$0")/.."
 REASSEMBLY_ROBOTS=$(bash tests/robots/setup.sh)
 export REASSEMBLY_ROBOTS
 cargo test --locked
+# The patched RustDDS (vendor/README.md): its own unit tests, the fix's among them.
+CARGO_TARGET_DIR=target/rustdds cargo test --locked --manifest-path vendor/rustdds/Cargo.toml --lib
 # The benchmarks are not run here (they are measurements, not tests), but they must build.
 cargo build --locked --benches
 bash tests/ros/run.sh
