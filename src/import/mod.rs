@@ -125,6 +125,10 @@ impl Source {
 /// its extension; the text is `text`.
 pub fn import(path: Option<&Path>, text: &str, loops: Option<&str>) -> crate::Result<Imported> {
     let name = path.map(|p| p.display().to_string()).unwrap_or_else(|| "mechanism file".into());
+    let limit = crate::model::file::MAX_FILE_BYTES;
+    if text.len() > limit {
+        return Err(crate::Error::Parse(format!("{name}: file is larger than {limit} bytes")));
+    }
     let format = Format::detect(path, text);
     if loops.is_some() && format != Format::Urdf {
         return Err(crate::Error::Parse(format!(

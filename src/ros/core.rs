@@ -310,7 +310,7 @@ impl NodeCore {
                 message = format!("{message}; not applied: {e}");
             }
         }
-        if code == status::STORAGE_ERROR || code == status::INVALID_REQUEST {
+        if code == status::STORAGE_ERROR {
             // Refused above: the held design stays.
         } else if success && req.dry_run {
             message.push_str("; dry run: not applied");

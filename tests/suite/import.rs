@@ -546,3 +546,130 @@ fn the_papers_fourbar_as_sdf_gives_table2() {
         assert!(degrees_apart(q, *want) < 0.005, "{j}: {q} vs the paper's {want}");
     }
 }
+
+#[test]
+fn a_robot_file_over_the_size_limit_is_refused_before_it_is_parsed() {
+    let limit = reassembly::model::file::MAX_FILE_BYTES;
+    let text = format!("<sdf version=\"1.6\">{}</sdf>", " ".repeat(limit));
+    let e = reassembly::import::import(Some(std::path::Path::new("big.sdf")), &text, None).unwrap_err().to_string();
+    assert!(e.contains("big.sdf") && e.contains(&format!("larger than {limit} bytes")), "{e}");
+    let ok = format!("<sdf version=\"1.6\"><model name=\"m\"><link name=\"a\"/></model>{}</sdf>", " ".repeat(limit - 100));
+    assert!(reassembly::import::import(Some(std::path::Path::new("big.sdf")), &ok, None).is_ok());
+}
+
+fn shoulder_of(sdf: &str) -> Result<serde_json::Value, String> {
+    let (code, out, err) = run(&["solve", "--config", tmp("pose.sdf", sdf).to_str().unwrap(), "--json"]);
+    if code != 0 {
+        return Err(err);
+    }
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    Ok(v["initial_assembly"]["joints"]["shoulder"].clone())
+}
+
+#[test]
+fn sdf_pose_formats_and_their_refusals() {
+    // The arm's link turned 90 degrees about y, written three ways: radians, degrees, quaternion.
+    let with = |link_pose: &str| {
+        format!(
+            r#"<sdf version="1.9"><model name="arm"><link name="base"/><link name="arm">{link_pose}</link>
+<joint name="shoulder" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>1 0 0</xyz></axis></joint></model></sdf>"#
+        )
+    };
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let radians = shoulder_of(&with("<pose>0 0 1 0 1.5707963267948966 0</pose>")).unwrap();
+    let degrees = shoulder_of(&with("<pose degrees=\"true\">0 0 1 0 90 0</pose>")).unwrap();
+    let quat = shoulder_of(&with(&format!("<pose rotation_format=\"quat_xyzw\">0 0 1 0 {h} 0 {h}</pose>"))).unwrap();
+    for other in [&degrees, &quat] {
+        for f in ["frame_parent", "frame_child"] {
+            assert!((frame(&radians[f]) - frame(&other[f])).norm() < 1e-12, "{f}");
+        }
+        assert!((v3(&radians["s_parent"]) - v3(&other["s_parent"])).norm() < 1e-12);
+    }
+    // The axis, x in the joint frame, is global -z there.
+    assert!((frame(&quat["frame_parent"]) * Vector3::z() - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+    for (pose, why) in [
+        ("<pose rotation_format=\"quat_xyzw\">0 0 1 0 0.7 0 0.7</pose>", "norm"),
+        ("<pose rotation_format=\"quat_xyzw\">0 0 1 0 0 0</pose>", "7 numbers"),
+        ("<pose>0 0 1 0 0 0 1</pose>", "6 numbers"),
+        ("<pose>0 0 nan 0 0 0</pose>", "finite"),
+        ("<pose>0 0 inf 0 0 0</pose>", "finite"),
+        ("<pose>0 0 one 0 0 0</pose>", "not a number"),
+        ("<pose rotation_format=\"euler_xyz\">0 0 1 0 0 0</pose>", "rotation_format"),
+        ("<pose degrees=\"maybe\">0 0 1 0 0 0</pose>", "degrees"),
+    ] {
+        let e = shoulder_of(&with(pose)).unwrap_err();
+        assert!(e.contains(why) && e.contains("pose.sdf:1:") && e.lines().count() == 1, "{pose}: {e}");
+    }
+    // A unit quaternion to the rounding of its printed digits is taken as it is.
+    assert!(shoulder_of(&with("<pose rotation_format=\"quat_xyzw\">0 0 1 0 0.7071 0 0.7071</pose>")).is_ok());
+}
+
+/// Axes that SDFormat 1.4 states in the model frame turn with their joints when the design is
+/// exported at a new configuration: read back, every joint's axis, attachments and frames on
+/// the parent and the child are those of the solved design (a revolute joint's axis in its
+/// parent's frame does not depend on q).
+#[test]
+fn sdf_export_turns_model_frame_axes_with_their_joints() {
+    let sdf = r#"<sdf version="1.4"><model name="chain">
+  <link name="base"/>
+  <link name="l1"><pose>0 0 1 0.3 0 0</pose></link>
+  <link name="l2"><pose>0 0.5 1.2 0.3 0.4 0</pose></link>
+  <joint name="j1" type="revolute"><parent>base</parent><child>l1</child><pose>0 0.1 0 0 0 0.7</pose><axis><xyz>0 1 0</xyz></axis></joint>
+  <joint name="j2" type="revolute"><parent>l1</parent><child>l2</child><pose>0.1 0 0 0.2 0 0</pose><axis></axis></joint>
+</model></sdf>"#;
+    let path = tmp("chain14.sdf", sdf);
+    let out = std::env::temp_dir().join(format!("reassembly-import-{}/chain14-out.sdf", std::process::id()));
+    let (p, o) = (path.to_str().unwrap(), out.to_str().unwrap());
+    let (code, _, err) = run(&["export", "--config", p, "--set", "j1.q=0.5", "-o", o]);
+    assert_eq!(code, 0, "{err}");
+    let solved = json(&["solve", "--config", p, "--set", "j1.q=0.5", "--json"]);
+    let back = json(&["solve", "--config", o, "--json"]);
+    for j in ["j1", "j2"] {
+        let (a, b) = (&solved["result"]["joints"][j], &back["initial_assembly"]["joints"][j]);
+        for f in ["s_parent", "s_child"] {
+            assert!((v3(&a[f]) - v3(&b[f])).norm() < 1e-12, "{j}.{f}");
+        }
+        let axis = |v: &serde_json::Value| frame(&v["frame_parent"]) * Vector3::z();
+        assert!((axis(a) - axis(b)).norm() < 1e-12, "{j}: axis {:?} read back as {:?}", axis(a), axis(b));
+        assert!((frame(&a["frame_child"]) - frame(&b["frame_child"])).norm() < 1e-12, "{j}.frame_child");
+    }
+}
+
+/// A slider-crank in URDF: crank a about z at the origin, rod b, the slider on a rail (a fixed
+/// mount, then a prismatic joint along the rail's x); the rod's pin on the slider closes the
+/// loop. Against the closed form x = a cos t + sqrt(b^2 - (a sin t)^2).
+#[test]
+fn urdf_slider_crank_with_prismatic_and_fixed_joints_follows_its_closed_form() {
+    let (a, b, t0) = (1.0_f64, 3.0_f64, 0.6_f64);
+    let x = |t: f64| a * t.cos() + (b * b - (a * t.sin()).powi(2)).sqrt();
+    let phi = -(a * t0.sin() / b).asin() - t0;
+    let urdf = format!(
+        r#"<robot name="slider_crank">
+  <link name="ground"/><link name="crank"/><link name="rod"/><link name="rail"/><link name="slider"/>
+  <joint name="crank_joint" type="revolute"><origin rpy="0 0 {t0}"/><parent link="ground"/><child link="crank"/><axis xyz="0 0 1"/><limit lower="-4" upper="4" effort="1" velocity="1"/></joint>
+  <joint name="rod_joint" type="continuous"><origin xyz="{a} 0 0" rpy="0 0 {phi}"/><parent link="crank"/><child link="rod"/><axis xyz="0 0 1"/></joint>
+  <joint name="mount" type="fixed"><origin xyz="0 0 0" rpy="0 0 1.5707963267948966"/><parent link="ground"/><child link="rail"/></joint>
+  <joint name="slide" type="prismatic"><origin xyz="0 {} 0" rpy="0 0 -1.5707963267948966"/><parent link="rail"/><child link="slider"/><axis xyz="1 0 0"/><limit lower="0" upper="5" effort="1" velocity="1"/></joint>
+</robot>"#,
+        -x(t0)
+    );
+    // The slider's frame is the ground's turned and back, at x(t0) along the ground's x (the
+    // rail's -y): the file's pose is closed.
+    let loops = format!("joints:\n  - {{name: pin, type: revolute, parent: rod, child: slider, s_parent: [{b}, 0, 0], s_child: [0, 0, 0]}}\n");
+    let (u, l) = (tmp("slider.urdf", &urdf), tmp("slider.loops.yaml", &loops));
+    let (u, l) = (u.to_str().unwrap(), l.to_str().unwrap());
+    let v = json(&["solve", "--config", u, "--loops", l, "--set", "crank_joint.q=0.4", "--json"]);
+    assert_eq!(v["initial_assembly"]["iterations"], 0, "the file's pose is closed");
+    let slide = |s: &serde_json::Value| s["joints"]["slide"]["q"][0].as_f64().unwrap();
+    assert_eq!(v["result"]["converged"], true);
+    // q of the slide counts from the file's pose, along +x of the ground.
+    let want = x(t0 + 0.4) - x(t0);
+    assert!((slide(&v["result"]) - want).abs() < 1e-9, "{} vs {want}", slide(&v["result"]));
+    let mount = &v["result"]["joints"]["mount"];
+    assert_eq!(mount["type"], "fixed");
+    assert!((frame(&mount["frame_parent"]) - rpy(0.0, 0.0, std::f64::consts::FRAC_PI_2)).norm() < 1e-12);
+    let s = &v["result"]["joints"]["slide"];
+    assert_eq!(s["type"], "prismatic");
+    // The rail's x, in the rail's frame, is the slide's axis.
+    assert!((frame(&s["frame_parent"]) * Vector3::z() - rpy(0.0, 0.0, -std::f64::consts::FRAC_PI_2) * Vector3::x()).norm() < 1e-12);
+}

@@ -394,13 +394,16 @@ fn a_change_a_urdf_cannot_state_is_refused() {
     let mut c = NodeCore::new(Mechanism::from_file(imported.file).unwrap(), Settings::default(), T0).unwrap();
     c.describe_as(imported.source);
     let before = c.design().clone();
-    for dry_run in [false, true] {
-        let mut r = req(&[("hinge.s_child", &[0.1, 0.0, 0.0])], &["q"]);
+    // The child-side attachment moved, or the child-side frame turned (0.1 rad about x).
+    let turned = [(0.05_f64).cos(), (0.05_f64).sin(), 0.0, 0.0];
+    for (dry_run, change) in [(false, ("hinge.s_child", &[0.1, 0.0, 0.0][..])), (true, ("hinge.s_child", &[0.1, 0.0, 0.0])), (false, ("hinge.frame_child", &turned))] {
+        let mut r = req(&[change], &["q"]);
         r.dry_run = dry_run;
         let (resp, out) = c.reassemble(&r, T1);
-        assert!(!resp.success);
+        assert!(!resp.success, "{change:?}");
         assert_eq!(resp.status, status::INVALID_REQUEST);
         assert!(resp.message.contains("hinge") && resp.message.contains("s_child"), "{}", resp.message);
+        assert!(resp.message.ends_with("the held design is unchanged"), "{}", resp.message);
         assert_eq!(out, Default::default());
         assert_eq!(c.design(), &before);
     }
