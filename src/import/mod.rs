@@ -155,6 +155,22 @@ pub(crate) fn at(name: &str, doc: &roxmltree::Document, node: roxmltree::Node) -
     format!("{name}:{}", pos.row)
 }
 
+/// Just after the start tag of element `n` (its `>`, quotes respected).
+pub(crate) fn after_start_tag(source: &str, n: roxmltree::Node) -> usize {
+    let r = n.range();
+    let bytes = source.as_bytes();
+    let mut quote = None;
+    for i in r.start..r.end {
+        match (quote, bytes[i]) {
+            (None, b'"' | b'\'') => quote = Some(bytes[i]),
+            (Some(q), b) if b == q => quote = None,
+            (None, b'>') => return i + 1,
+            _ => {}
+        }
+    }
+    r.end
+}
+
 /// The rotation whose z axis is `axis` (unit) and, when given, whose y axis is `second` (unit,
 /// perpendicular to `axis`): a joint frame's orientation in the frame the axes are expressed in.
 /// Without a second axis it is the smallest rotation taking z to `axis`.

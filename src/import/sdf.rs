@@ -16,7 +16,7 @@ use nalgebra::{Matrix3, Vector3};
 use roxmltree::{Document, Node};
 
 use super::pose::{self, Pose};
-use super::{at, axis_frame, joint_file, unit_axis};
+use super::{after_start_tag, at, axis_frame, joint_file, unit_axis};
 use crate::model::MechanismFile;
 
 /// The name SDFormat gives the world frame.
@@ -84,22 +84,6 @@ fn text<'a>(n: Node<'a, '_>) -> &'a str {
 
 fn truthy(s: &str) -> bool {
     matches!(s.trim(), "true" | "1")
-}
-
-/// Just after the start tag of element `n` (its `>`, quotes respected).
-pub(crate) fn after_start_tag(source: &str, n: Node) -> usize {
-    let r = n.range();
-    let bytes = source.as_bytes();
-    let mut quote = None;
-    for i in r.start..r.end {
-        match (quote, bytes[i]) {
-            (None, b'"' | b'\'') => quote = Some(bytes[i]),
-            (Some(q), b) if b == q => quote = None,
-            (None, b'>') => return i + 1,
-            _ => {}
-        }
-    }
-    r.end
 }
 
 struct Reader<'a, 'i> {

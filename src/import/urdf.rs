@@ -16,8 +16,7 @@ use roxmltree::{Document, Node};
 use serde::{Deserialize, Serialize};
 
 use super::pose::{self, Pose};
-use super::sdf::after_start_tag;
-use super::{at, axis_frame, joint_file, unit_axis};
+use super::{after_start_tag, at, axis_frame, joint_file, unit_axis};
 use crate::model::{JointFile, MechanismFile};
 
 /// What export needs of the file it was read from.

@@ -157,7 +157,6 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         }
     }
     let preference: Vec<u8> = joints.iter().map(|j| j.kind.cut_preference()).collect();
-    let mut reversed_in_tree = vec![false; joints.len()];
     let mut reached = vec![false; nb];
     let mut body_joint = vec![None; nb];
     let mut tree_parent = vec![ground; nb];
@@ -175,23 +174,20 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
     push(&mut heap, ground);
     while let Some(Reverse((reversed, _, k))) = heap.pop() {
         let (from, to) = if reversed { (joints[k].child, joints[k].parent) } else { (joints[k].parent, joints[k].child) };
-        if reached[to] || in_tree[k] {
+        if reached[to] {
             continue;
         }
         reached[to] = true;
         body_joint[to] = Some(k);
         tree_parent[to] = from;
         in_tree[k] = true;
-        reversed_in_tree[k] = reversed;
+        joints[k].reversed = reversed;
         tree.push(k);
         placed.push(to);
         push(&mut heap, to);
     }
     if let Some(b) = (0..nb).find(|&b| !reached[b]) {
         return Err(format!("body '{}' is not connected to the ground", file.bodies[b]));
-    }
-    for (j, &r) in joints.iter_mut().zip(&reversed_in_tree) {
-        j.reversed = r;
     }
     for (k, j) in joints.iter_mut().enumerate() {
         if !j.cut && !in_tree[k] {
