@@ -8,7 +8,7 @@
 
 use std::fs;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -171,15 +171,23 @@ pub fn remove_stale_temporaries(path: &Path) {
     }
 }
 
-/// Writes the design atomically: temporary file, fsync, rename, fsync of the folder.
-pub fn save(model: &Mechanism, design: &Design, path: &Path) -> Result<()> {
-    let io = |what: &str, e: std::io::Error| Error::Io(format!("state file {}: {what}: {e}", path.display()));
+/// The folder of `path` and the temporary file a [`save`] writes there before the rename: in the
+/// state file's own folder, so that the rename is atomic (same file system) and the folder's
+/// fsync is the one that makes it durable.
+fn temporary_beside(path: &Path) -> Result<(PathBuf, PathBuf)> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => Path::new(".").to_path_buf(),
+        _ => PathBuf::from("."),
     };
     let name = path.file_name().ok_or_else(|| Error::Io(format!("state file {}: not a file name", path.display())))?;
     let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    Ok((dir, tmp))
+}
+
+/// Writes the design atomically: temporary file, fsync, rename, fsync of the folder.
+pub fn save(model: &Mechanism, design: &Design, path: &Path) -> Result<()> {
+    let io = |what: &str, e: std::io::Error| Error::Io(format!("state file {}: {what}: {e}", path.display()));
+    let (dir, tmp) = temporary_beside(path)?;
     let text = to_text(model, design);
     let mut f = fs::File::create(&tmp).map_err(|e| io("create", e))?;
     f.write_all(text.as_bytes()).map_err(|e| io("write", e))?;
@@ -191,4 +199,23 @@ pub fn save(model: &Mechanism, design: &Design, path: &Path) -> Result<()> {
     })?;
     fs::File::open(&dir).and_then(|d| d.sync_all()).map_err(|e| io("fsync of the folder", e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_temporary_file_is_in_the_state_files_own_folder() {
+        let pid = std::process::id();
+        let abs = std::env::temp_dir().join("a").join("design.json");
+        let (dir, tmp) = temporary_beside(&abs).unwrap();
+        assert_eq!(dir, std::env::temp_dir().join("a"));
+        assert_eq!(tmp, std::env::temp_dir().join("a").join(format!(".design.json.tmp{pid}")));
+        let (dir, tmp) = temporary_beside(Path::new("sub/design.json")).unwrap();
+        assert_eq!((dir.as_path(), tmp), (Path::new("sub"), PathBuf::from(format!("sub/.design.json.tmp{pid}"))));
+        let (dir, tmp) = temporary_beside(Path::new("design.json")).unwrap();
+        assert_eq!((dir.as_path(), tmp), (Path::new("."), PathBuf::from(format!("./.design.json.tmp{pid}"))));
+        assert!(temporary_beside(Path::new("/")).is_err(), "a folder is not a state file");
+    }
 }

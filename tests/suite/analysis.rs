@@ -171,3 +171,15 @@ fn nearest_feasible_design_for_the_impossible_change() {
         .sqrt();
     assert!(change <= o.report.residual_norm + 1e-9, "change {change} vs gap {}", o.report.residual_norm);
 }
+
+/// The names of the unknowns that the JSON sensitivities and the node's Analyze response carry:
+/// `J.q` for a joint with one coordinate, `J.q[i]` for several, `J.field[i]` for every vector.
+#[test]
+fn unknowns_are_named_by_joint_field_and_component() {
+    let m = fourbar();
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    let free = [Param::parse(&m, "R41.q").unwrap(), Param::parse(&m, "U12.q").unwrap(), Param::parse(&m, "R43.s_parent").unwrap()];
+    let (names, _) = sensitivity(&m, &mut ws, &a.design, &free, Param::parse(&m, "S23.s_parent").unwrap(), 1e-9);
+    assert_eq!(names, ["R41.q", "U12.q[0]", "U12.q[1]", "R43.s_parent[0]", "R43.s_parent[1]", "R43.s_parent[2]"]);
+}

@@ -411,3 +411,52 @@ fn a_change_a_urdf_cannot_state_is_refused() {
     assert!(resp.success, "{}", resp.message);
     assert!(out.robot_description.unwrap().data.contains("<origin xyz=\"0 0 1.2\" rpy=\"0 0 0\"/>"));
 }
+
+/// Both ends of every parameter's range as README states them: the last value inside is
+/// accepted, the first outside refused.
+#[test]
+fn parameter_ranges_are_closed_or_open_as_documented() {
+    let tiny = f64::MIN_POSITIVE;
+    let above = |x: f64| x * (1.0 + f64::EPSILON);
+    let cases = [
+        ("solver.tolerance", ParamValue::Double(tiny), true),
+        ("solver.tolerance", ParamValue::Double(1.0), true),
+        ("solver.tolerance", ParamValue::Double(0.0), false),
+        ("solver.tolerance", ParamValue::Double(above(1.0)), false),
+        ("solver.max_iterations", ParamValue::Integer(1), true),
+        ("solver.max_iterations", ParamValue::Integer(100_000), true),
+        ("solver.max_iterations", ParamValue::Integer(0), false),
+        ("solver.max_iterations", ParamValue::Integer(100_001), false),
+        ("solver.timeout", ParamValue::Double(tiny), true),
+        ("solver.timeout", ParamValue::Double(3600.0), true),
+        ("solver.timeout", ParamValue::Double(0.0), false),
+        ("solver.timeout", ParamValue::Double(above(3600.0)), false),
+        ("publish_rate", ParamValue::Double(0.0), true),
+        ("publish_rate", ParamValue::Double(1000.0), true),
+        ("publish_rate", ParamValue::Double(-tiny), false),
+        ("publish_rate", ParamValue::Double(above(1000.0)), false),
+    ];
+    for (name, value, accepted) in &cases {
+        let mut s = Settings::default();
+        let before = s.clone();
+        let r = s.set(name, value);
+        assert_eq!(r.is_ok(), *accepted, "{name} = {value:?}: {r:?}");
+        if *accepted {
+            let mut applied = Settings::default();
+            let v = match value {
+                ParamValue::Double(v) => *v,
+                ParamValue::Integer(n) => *n as f64,
+                other => panic!("not a number: {other:?}"),
+            };
+            match *name {
+                "solver.tolerance" => applied.tolerance = v,
+                "solver.max_iterations" => applied.max_iterations = v as u32,
+                "solver.timeout" => applied.timeout = v,
+                _ => applied.publish_rate = v,
+            }
+            assert_eq!(s, applied, "{name} = {value:?} is held");
+        } else {
+            assert_eq!(s, before, "{name} = {value:?} changes nothing");
+        }
+    }
+}

@@ -127,3 +127,23 @@ fn cli_reads_and_writes_the_node_format() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("corrupt"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_save_leaves_only_the_state_file_and_stale_temporaries_are_removed() {
+    let dir = temp_dir("tmp");
+    let path = dir.join("design.json");
+    let m = fourbar();
+    state::save(&m, &m.nominal, &path).unwrap();
+    let names = |d: &std::path::Path| {
+        let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&dir), ["design.json"], "the temporary file was renamed over the state file");
+    // What an interrupted save leaves (any process id), beside an unrelated file.
+    std::fs::write(dir.join(".design.json.tmp4242"), "partial").unwrap();
+    std::fs::write(dir.join("other.json"), "kept").unwrap();
+    state::remove_stale_temporaries(&path);
+    assert_eq!(names(&dir), ["design.json", "other.json"]);
+    assert_eq!(state::load(&m, &path).unwrap().as_ref(), Some(&m.nominal));
+}
