@@ -76,21 +76,36 @@ class Harness:
             rclpy.spin_once(self.node, timeout_sec=0.01)
         raise TimeoutError(f"service {client.srv_name} not discovered")
 
-    def latest(self, topic, msg_type, qos, timeout, cond=lambda m: True, settle=0.0):
-        """The last message on `topic` (that meets `cond`) once one has come and `settle` seconds
-        more have passed. A late subscriber to a latched topic can be handed an older sample
-        first (seen once in CI: ~/markers of the design before the last change, which the
-        service had already acknowledged), so checks of a latched topic settle before reading."""
+    def latest(self, topic, msg_type, qos, timeout, cond=lambda m: True):
+        """The last message on `topic` (that meets `cond`) once one has come."""
         box = []
         sub = self.node.create_subscription(msg_type, topic, lambda m: box.append(m) if cond(m) else None, qos)
         try:
             if not self.spin_until(lambda: box, timeout):
                 raise TimeoutError(f"nothing on {topic} in {timeout} s")
-            if settle > 0.0:
-                self.spin_until(lambda: False, settle)
             return box[-1]
         finally:
             self.node.destroy_subscription(sub)
+
+    def samples(self, topic, msg_type, qos, timeout, quiet=1.0):
+        """Every message a new subscriber to `topic` receives: it waits up to `timeout` for the
+        first, then `quiet` seconds for any other (for a latched topic there must be none: a late
+        subscriber gets the latest sample only)."""
+        box = []
+        sub = self.node.create_subscription(msg_type, topic, box.append, qos)
+        try:
+            if not self.spin_until(lambda: box, timeout):
+                raise TimeoutError(f"nothing on {topic} in {timeout} s")
+            self.spin_until(lambda: False, quiet)
+            return list(box)
+        finally:
+            self.node.destroy_subscription(sub)
+
+    def latched(self, topic, msg_type, timeout=5.0, depth=1):
+        """The one sample a late subscriber to a latched topic receives (an error if it gets more)."""
+        got = self.samples(topic, msg_type, reliable(depth, latched=True), timeout)
+        assert len(got) == 1, f"a late subscriber (depth {depth}) to {topic} received {len(got)} samples"
+        return got[0]
 
 
 def start_node(binary, domain, extra=(), node_args=(), quiet=False):

@@ -16,6 +16,7 @@ import xml.etree.ElementTree as ET
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from harness import cleanup, client_on, Harness, change, check, joint_dict, reliable, start_node, stop_node, summary
 
@@ -87,7 +88,7 @@ def main():
 
     @check("a late subscriber gets the latched design")
     def latched():
-        d = h.latest("/reassembly/design", MechanismDesign, reliable(1, latched=True), 5.0, settle=0.5)
+        d = h.latched("/reassembly/design", MechanismDesign)
         s23 = [j for j in d.joints if j.name == "S23"][0]
         assert s23.s_parent.y == -10.0, s23.s_parent
         assert d.residual_norm < 1e-9
@@ -95,7 +96,7 @@ def main():
 
     @check("~/markers: RViz markers of the held design agree with /tf")
     def markers():
-        m = h.latest("/reassembly/markers", MarkerArray, reliable(1, latched=True), 5.0, settle=0.5)
+        m = h.latched("/reassembly/markers", MarkerArray)
         kinds = sorted(k.type for k in m.markers)
         assert kinds == [Marker.LINE_LIST, Marker.SPHERE_LIST] + [Marker.TEXT_VIEW_FACING] * 4, kinds
         assert all(k.header.frame_id == "ground" for k in m.markers)
@@ -282,7 +283,7 @@ def main():
             r = h2.call(c, Reassemble.Request(changes=[change(f"{joint}.s_child", new)], free=["q"]))
             assert r.success and r.residual_norm < 1e-9, r.message
             assert "left-knee-op" in r.joint_state.name, r.joint_state.name
-            d = h2.latest("/cassie/robot_description", String, reliable(1, latched=True), 5.0, settle=0.5)
+            d = h2.latched("/cassie/robot_description", String)
             root = ET.fromstring(d.data)
             assert root.tag == "sdf" and root.find("model").get("name") == "cassie"
             got = [float(v) for v in [j for j in root.iter("joint") if j.get("name") == joint][0].find("pose").text.split()]
@@ -291,13 +292,57 @@ def main():
             assert len(list(root.iter("link"))) == len(list(ET.parse(path).getroot().iter("link")))
             assert stop_node(other) == 0
 
+    @check("latched topics hand a late subscriber the latest sample only: after 1, 3 and 1 000 changes, "
+           "at depth 1 and 10, beside a best-effort subscriber, and to a subscriber that comes back")
+    def latest_only():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        other = start_node(args.binary, domain, ["-r", "__ns:=/l"], quiet=True)
+        procs.append(other)
+        with client_on(domain, "latched_client") as h2:
+            c = h2.node.create_client(Reassemble, "/l/reassembly/reassemble")
+            h2.wait_service(c)
+            assert h2.call(c, Reassemble.Request(dry_run=True), retries=5).success
+
+            def set_y(y):
+                r = h2.call(c, Reassemble.Request(changes=[change("S23.s_parent", [0, y, 0])], free=["q"]))
+                assert r.success, (y, r.message)
+
+            def late(y, depths=(1, 10)):
+                for depth in depths:
+                    d = h2.latched("/l/reassembly/design", MechanismDesign, depth=depth)
+                    s23 = [j for j in d.joints if j.name == "S23"][0]
+                    assert s23.s_parent.y == y, (depth, s23.s_parent.y, y)
+                    h2.latched("/l/reassembly/markers", MarkerArray, depth=depth)
+
+            set_y(-11.0)
+            late(-11.0)
+            best_effort = []
+            be = h2.node.create_subscription(
+                MechanismDesign, "/l/reassembly/design",
+                best_effort.append, QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, depth=1))
+            for y in (-10.5, -10.0):
+                set_y(y)
+            late(-10.0)
+            y = -10.0
+            for i in range(1000):
+                y = -10.0 - 0.001 * (i + 1)
+                set_y(y)
+            late(y)
+            assert best_effort, "the best-effort subscriber received designs"
+            h2.node.destroy_subscription(be)
+            # A subscriber that leaves and comes back after another change.
+            h2.latched("/l/reassembly/design", MechanismDesign, depth=10)
+            set_y(-10.5)
+            late(-10.5, depths=(10,))
+            assert stop_node(other) == 0
+
     @check("SIGINT stops the node cleanly")
     def shutdown():
         assert stop_node(proc) == 0, proc.returncode
 
     try:
         for t in (discovered, paper_change, joint_states, latched, markers, refused, parameters, tf,
-                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, shutdown):
+                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, latest_only, shutdown):
             t()
     finally:
         cleanup(procs, node)

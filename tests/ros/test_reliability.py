@@ -4,12 +4,15 @@
   accepted changes (often with a request in flight) and restarted on its state file; the design
   it resumes must be one that was acknowledged (or the one in flight when it was killed, if that
   was persisted), bit for bit, never a mix, never a corrupt file;
+- memory: 30 000 accepted changes and 30 000 dry runs, back to back, without subscribers and
+  then with a reliable, a best-effort and a joint_states subscriber: resident memory within 3 MB
+  of the idle size each time;
 - load: 8 concurrent clients x 250 requests of mixed good, failing and invalid changes: every
   request answered, the final design equal to the last accepted change, resident memory before
   and after, and the node still serving.
 Ends with 'N passed, N failed'; prints the figures.
 
-    python test_reliability.py --binary PATH --domain ID --work DIR [--kills 50] [--clients 8] [--requests 250]
+    python test_reliability.py --binary PATH --domain ID --work DIR [--kills 50] [--clients 8] [--requests 250] [--stream 30000]
 """
 
 import argparse
@@ -21,8 +24,12 @@ import time
 
 import rclpy
 
-from harness import cleanup, Harness, change, check, start_node, stop_node, summary
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from harness import cleanup, Harness, change, check, reliable, start_node, stop_node, summary
+from reassembly_interfaces.msg import MechanismDesign
 from reassembly_interfaces.srv import GetDesign, Reassemble
+from sensor_msgs.msg import JointState
 
 
 def design_key(joints):
@@ -55,6 +62,7 @@ def main():
     ap.add_argument("--kills", type=int, default=50)
     ap.add_argument("--clients", type=int, default=8)
     ap.add_argument("--requests", type=int, default=250)
+    ap.add_argument("--stream", type=int, default=30000)
     args = ap.parse_args()
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     rng = random.Random(os.getpid())
@@ -217,9 +225,46 @@ def main():
         assert rss_after - rss_before < 16 * 1024, f"RSS grew by {rss_after - rss_before} kB"
         assert stop_node(proc) == 0
 
+    @check(f"memory: {args.stream} accepted changes and {args.stream} dry runs at full rate, "
+           "without and then with subscribers, stay within 3 MB of the idle size")
+    def memory():
+        proc = start_node(args.binary, args.domain, quiet=True)
+        procs.append(proc)
+        c = node.create_client(Reassemble, "/reassembly/reassemble")
+        h.wait_service(c)
+        assert h.call(c, Reassemble.Request(dry_run=True), retries=10, timeout=2.0).success
+        time.sleep(1.0)
+        idle = rss_kb(proc.pid)
+
+        def stream(dry_run):
+            for i in range(args.stream):
+                y = -10.0 - 0.5 * (i % 2)
+                req = Reassemble.Request(changes=[change("S23.s_parent", [0, y, 0])], free=["q"], dry_run=dry_run)
+                r = h.call(c, req)
+                assert r.success, r.message
+            return rss_kb(proc.pid) - idle
+
+        for subscribers in (False, True):
+            if subscribers:
+                subs = [node.create_subscription(t, topic, lambda m: None, qos) for topic, t, qos in (
+                    ("/reassembly/design", MechanismDesign, reliable(1, latched=True)),
+                    ("/reassembly/design", MechanismDesign, QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, depth=1)),
+                    ("/joint_states", JointState, reliable(10)),
+                )]
+            for dry_run in (False, True):
+                grown = stream(dry_run)
+                label = f"RSS growth kB, {'dry runs' if dry_run else 'changes'}, {'with' if subscribers else 'without'} subscribers"
+                figures[label] = grown
+                assert grown < 3 * 1024, f"{label}: {grown}"
+        for sub in subs:
+            node.destroy_subscription(sub)
+        figures["RSS idle kB"] = idle
+        assert stop_node(proc) == 0
+
     try:
         crash()
         load()
+        memory()
     finally:
         cleanup(procs, node)
     for k, v in figures.items():
