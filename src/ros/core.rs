@@ -53,6 +53,9 @@ pub struct Settings {
     pub publish_rate: f64,
     /// `frame_prefix`: put before every frame id in /tf and headers.
     pub frame_prefix: String,
+    /// `read_only`: refuse every change of the held design (reassemble without dry_run, drive,
+    /// reset); dry runs, analyses and reads are served. Fixed at start-up.
+    pub read_only: bool,
 }
 
 impl Default for Settings {
@@ -64,9 +67,13 @@ impl Default for Settings {
             timeout: 1.0,
             publish_rate: 10.0,
             frame_prefix: String::new(),
+            read_only: false,
         }
     }
 }
+
+/// Why a change is refused by a node started with `read_only`.
+pub const READ_ONLY_REFUSAL: &str = "the node is read-only (parameter read_only): only dry runs, analyses and reads are served";
 
 /// A resumed design must close its loops to this residual norm.
 pub const RESUME_TOLERANCE: f64 = 1e-6;
@@ -77,8 +84,8 @@ pub const MAX_PUBLISH_RATE: f64 = 1000.0;
 pub const MAX_TIMEOUT: f64 = 3600.0;
 
 impl Settings {
-    pub const NAMES: [&'static str; 5] =
-        ["solver.tolerance", "solver.max_iterations", "solver.timeout", "publish_rate", "frame_prefix"];
+    pub const NAMES: [&'static str; 6] =
+        ["solver.tolerance", "solver.max_iterations", "solver.timeout", "publish_rate", "frame_prefix", "read_only"];
 
     /// The parameters and their values, for declaring them.
     pub fn values(&self) -> Vec<(&'static str, ParamValue)> {
@@ -88,6 +95,7 @@ impl Settings {
             ("solver.timeout", ParamValue::Double(self.timeout)),
             ("publish_rate", ParamValue::Double(self.publish_rate)),
             ("frame_prefix", ParamValue::String(self.frame_prefix.clone())),
+            ("read_only", ParamValue::Bool(self.read_only)),
         ]
     }
 
@@ -119,6 +127,10 @@ impl Settings {
                     return Err(format!("{name} must not contain white space"));
                 }
                 self.frame_prefix = s.clone();
+            }
+            "read_only" => {
+                let ParamValue::Bool(b) = value else { return Err(format!("{name} must be a boolean")) };
+                self.read_only = *b;
             }
             _ => return Err(format!("unknown parameter '{name}'")),
         }
@@ -270,6 +282,9 @@ impl NodeCore {
             Err(e) => return (self.refusal(&e, stamp), Outputs::default()),
         };
         let (request, opts) = parsed;
+        if self.settings.read_only && !req.dry_run {
+            return (self.refusal(READ_ONLY_REFUSAL, stamp), Outputs::default());
+        }
         // The branch the held design is on, to tell whether the change left it.
         let before = match self.held_branch.take() {
             Some((tol, b)) if tol == opts.rank_tolerance => b,
@@ -488,6 +503,9 @@ impl NodeCore {
 
     /// The ~/reset service (std_srvs/Trigger): back to the file's design as assembled at start.
     pub fn reset(&mut self, stamp: Time) -> (TriggerResponse, Outputs) {
+        if self.settings.read_only {
+            return (TriggerResponse { success: false, message: format!("not reset: {READ_ONLY_REFUSAL}") }, Outputs::default());
+        }
         if let Err(e) = self.persist(&self.assembled) {
             return (TriggerResponse { success: false, message: format!("not reset: {e}") }, Outputs::default());
         }

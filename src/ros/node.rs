@@ -91,6 +91,22 @@ fn domain_id() -> Result<u16, String> {
     }
 }
 
+/// Whether the environment keeps DDS on this host, as ROS 2 reads it: `ROS_AUTOMATIC_DISCOVERY_RANGE`
+/// (Iron and later: `LOCALHOST`, `SUBNET`, `SYSTEM_DEFAULT`; `OFF`, static peers only, is refused:
+/// the node has no static peers), else the older `ROS_LOCALHOST_ONLY=1`.
+pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, String> {
+    let set = |k: &str| env(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
+    match set("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
+        Some("LOCALHOST") => Ok(true),
+        Some("OFF") => Err("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF (static peers only) is not supported: use LOCALHOST".into()),
+        Some("SUBNET") | Some("SYSTEM_DEFAULT") => Ok(false),
+        Some(other) => Err(format!(
+            "ROS_AUTOMATIC_DISCOVERY_RANGE '{other}' is not one of LOCALHOST, SUBNET, SYSTEM_DEFAULT"
+        )),
+        None => Ok(set("ROS_LOCALHOST_ONLY").as_deref() == Some("1")),
+    }
+}
+
 /// The parameter naming the state file (read-only once the node runs).
 pub const STATE_FILE: &str = "state_file";
 
@@ -123,7 +139,17 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         }
     }
     let domain = domain_id()?;
-    let context = Context::with_options(ContextOptions::new().domain_id(domain)).map_err(|e| format!("DDS: {e:?}"))?;
+    let context = if localhost_only(|k| std::env::var(k).ok())? {
+        log::info!("discovery range LOCALHOST: DDS on the loopback interface only");
+        let participant = ros2_client::dds::rustdds::DomainParticipantBuilder::new(domain)
+            .with_only_networks([std::net::Ipv4Addr::LOCALHOST])
+            .build()
+            .map_err(|e| format!("DDS: {e:?}"))?;
+        Context::from_domain_participant(participant)
+    } else {
+        Context::with_options(ContextOptions::new().domain_id(domain))
+    }
+    .map_err(|e| format!("DDS: {e:?}"))?;
 
     let wall = Time::from_nanos(
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
@@ -145,17 +171,26 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         ParameterValue::String(s) if *s == state_name => Ok(()),
         _ => Err(format!("{STATE_FILE} is read-only: set it at start-up (--state-file or -p {STATE_FILE}:=PATH)")),
     };
-    let read_only2 = read_only.clone();
+    // So is read_only: a node started read-only cannot be opened by a parameter client.
+    let started_read_only = settings.read_only;
+    let fixed = move |n: &str, v: &ParameterValue| match n {
+        STATE_FILE => Some(read_only(v)),
+        "read_only" if *v != ParameterValue::Boolean(started_read_only) => {
+            Some(Err("read_only is fixed at start-up (-p read_only:=true)".to_string()))
+        }
+        _ => None,
+    };
+    let fixed2 = fixed.clone();
     options = options
         .parameter_validator(Box::new(move |n, v| {
-            if n == STATE_FILE {
-                return read_only(v);
+            if let Some(r) = fixed(n, v) {
+                return r;
             }
             check.lock().map_err(|_| "poisoned".to_string())?.validate(n, &from_ros(v))
         }))
         .parameter_set_action(Box::new(move |n, v| {
-            if n == STATE_FILE {
-                return read_only2(v);
+            if let Some(r) = fixed2(n, v) {
+                return r;
             }
             apply.lock().map_err(|_| "poisoned".to_string())?.set(n, &from_ros(v))
         }));

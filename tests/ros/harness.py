@@ -108,8 +108,8 @@ class Harness:
         return got[0]
 
 
-def start_node(binary, domain, extra=(), node_args=(), quiet=False):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), RUST_LOG="warn" if quiet else "warn,reassembly=info")
+def start_node(binary, domain, extra=(), node_args=(), quiet=False, env=None):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), RUST_LOG="warn" if quiet else "warn,reassembly=info", **(env or {}))
     return subprocess.Popen([binary, "node", *node_args, "--ros-args", *extra], env=env, stdin=subprocess.DEVNULL)
 
 

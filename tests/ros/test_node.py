@@ -336,13 +336,48 @@ def main():
             late(-10.5, depths=(10,))
             assert stop_node(other) == 0
 
+    @check("read_only and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: a client on this host is served "
+           "dry runs and reads, every change is refused, read_only cannot be turned off")
+    def read_only():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        other = start_node(args.binary, domain, ["-r", "__ns:=/ro", "-p", "read_only:=true"],
+                           env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+        procs.append(other)
+        with client_on(domain, "read_only_client") as h2:
+            c = h2.node.create_client(Reassemble, "/ro/reassembly/reassemble")
+            g = h2.node.create_client(GetDesign, "/ro/reassembly/get_design")
+            rs = h2.node.create_client(Trigger, "/ro/reassembly/reset")
+            for x in (c, g, rs):
+                h2.wait_service(x)
+            req = Reassemble.Request(changes=[change("S23.s_parent", [0, -10, 0])], free=["q"], dry_run=True)
+            r = h2.call(c, req, retries=5)
+            assert r.success, r.message
+            assert abs(math.degrees(joint_dict(r.joint_state)["R41"]) - TABLE2_COL4["R41"]) < 0.005
+            req.dry_run = False
+            r = h2.call(c, req)
+            assert not r.success and r.status == Reassemble.Response.STATUS_INVALID_REQUEST, r.message
+            assert "read-only" in r.message, r.message
+            t = h2.call(rs, Trigger.Request())
+            assert not t.success and "read-only" in t.message, t.message
+            pc = AsyncParameterClient(h2.node, "/ro/reassembly")
+            assert pc.wait_for_services(timeout_sec=10.0), "parameter services"
+            f = pc.set_parameters([Parameter("read_only", Parameter.Type.BOOL, False)])
+            assert h2.spin_until(f.done, 5.0)
+            res = f.result().results[0]
+            assert not res.successful and "read_only" in res.reason, res
+            r = h2.call(c, req)
+            assert not r.success and "read-only" in r.message, "still read-only"
+            d = h2.call(g, GetDesign.Request())
+            assert [j for j in d.design.joints if j.name == "S23"][0].s_parent.y == -12.2, "unchanged"
+            assert stop_node(other) == 0
+
     @check("SIGINT stops the node cleanly")
     def shutdown():
         assert stop_node(proc) == 0, proc.returncode
 
     try:
         for t in (discovered, paper_change, joint_states, latched, markers, refused, parameters, tf,
-                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, latest_only, shutdown):
+                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, latest_only, read_only, shutdown):
             t()
     finally:
         cleanup(procs, node)

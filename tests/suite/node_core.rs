@@ -460,3 +460,51 @@ fn parameter_ranges_are_closed_or_open_as_documented() {
         }
     }
 }
+
+/// `read_only`: every change refused (reassemble, drive, reset), the held design untouched;
+/// dry runs, analyses and reads served.
+#[test]
+fn a_read_only_node_refuses_changes_and_serves_reads() {
+    use reassembly::ros::msg::{status, AnalyzeRequest, DesignChange, JointState, ReassembleRequest};
+    let mut s = Settings::default();
+    s.set("read_only", &ParamValue::Bool(true)).unwrap();
+    assert!(s.set("read_only", &ParamValue::Integer(1)).is_err(), "a boolean");
+    let mut c = NodeCore::new(super::common::fourbar(), s, T0).unwrap();
+    let held = c.design().clone();
+    let change = ReassembleRequest {
+        changes: vec![DesignChange { parameter: "S23.s_parent".into(), value: vec![0.0, -10.0, 0.0] }],
+        free: vec!["q".into()],
+        ..Default::default()
+    };
+    let (r, out) = c.reassemble(&change, T1);
+    assert!(!r.success && r.status == status::INVALID_REQUEST, "{}", r.message);
+    assert!(r.message.contains("read-only"), "{}", r.message);
+    assert_eq!(out, Default::default(), "nothing published");
+    let (r, _) = c.reassemble(&ReassembleRequest { dry_run: true, ..change.clone() }, T1);
+    assert!(r.success, "a dry run is served: {}", r.message);
+    // Table 2, column 4: R41 = 28.9745 degrees.
+    let r41 = r.joint_state.position[0].to_degrees();
+    assert!((r41 - 28.9745).abs() < 5e-3, "{r41}");
+    let (r, _) = c.drive(&JointState { name: vec!["R41".into()], position: vec![0.5], ..Default::default() }, T1);
+    assert!(!r.success && r.message.contains("read-only"), "{}", r.message);
+    let (t, _) = c.reset(T1);
+    assert!(!t.success && t.message.contains("read-only"), "{}", t.message);
+    assert!(c.analyze(&AnalyzeRequest::default()).success);
+    assert_eq!(c.design(), &held, "the held design is unchanged");
+    assert_eq!(c.get_design(T1).design.joints[3].s_parent.y, -12.2);
+}
+
+#[test]
+fn the_discovery_range_is_read_as_ros_2_reads_it() {
+    use reassembly::ros::node::localhost_only;
+    let env = |pairs: &'static [(&'static str, &'static str)]| move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string());
+    assert_eq!(localhost_only(env(&[])), Ok(false));
+    assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")])), Ok(true));
+    assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"), ("ROS_LOCALHOST_ONLY", "1")])), Ok(false), "the newer variable wins");
+    assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT")])), Ok(false));
+    assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", ""), ("ROS_LOCALHOST_ONLY", "1")])), Ok(true), "empty is unset");
+    assert_eq!(localhost_only(env(&[("ROS_LOCALHOST_ONLY", "1")])), Ok(true));
+    assert_eq!(localhost_only(env(&[("ROS_LOCALHOST_ONLY", "0")])), Ok(false));
+    assert!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")])).unwrap_err().contains("OFF"));
+    assert!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "lan")])).unwrap_err().contains("'lan'"));
+}
