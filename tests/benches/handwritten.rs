@@ -1,14 +1,13 @@
 //! A yardstick for the benches, not part of the library: the paper's four-bar reassembled with
-//! its joint coordinates free, written by hand for exactly that mechanism (the issue's "code
-//! written by hand for exactly this four-bar"). The tree is R41 (ground to crank), U12 (crank to
+//! its joint coordinates free, written by hand for exactly that mechanism. The tree is R41 (ground to crank), U12 (crank to
 //! coupler) and R43 (ground to rocker), the cut the spherical S23 (coupler to rocker), its loop's
 //! junction the ground; the geometry (attachment vectors and joint frames) is read from a design
 //! of the model, so only the topology is written here. Same iteration as the solver's first
 //! stage: the minimum-norm Newton step `dq = -J^T (J J^T)^-1 Phi` until `||Phi|| <= tolerance`
 //! with a last step `<= step tolerance`; every step a new Jacobian, no continuation, no chord
 //! steps, no design variables, no blocks, no checks. Timed beside the general solver in the
-//! same run, it turns a time on this VM, whose speed varies between spells, into a ratio that
-//! does not.
+//! same run, it turns a time on a machine whose speed varies into a ratio that varies less: the
+//! cost of generality.
 
 use nalgebra::{Matrix3, Vector3, Vector4};
 use reassembly::{Design, Mechanism};

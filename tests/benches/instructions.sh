@@ -53,7 +53,7 @@ per_solve "scale/chain 1000 loops" 2 7 --config "$tmp/chain1000.yaml" "${chain_s
 # `solve_in_place` and the hand-written yardstick of tests/benches/handwritten.rs, each counted
 # only inside its own function (callgrind's --toggle-collect) during one second of criterion's
 # --profile-time, and divided by the calls made from criterion's loop: instructions a call,
-# whatever the VM's speed.
+# whatever the machine's speed.
 bench=$(cargo bench --locked --bench solve --no-run --manifest-path "$repo/Cargo.toml" 2>&1 \
   | sed -n 's/.*Executable .*(\(.*\)).*/\1/p' | tail -1)
 case $bench in /*) ;; *) bench="$repo/$bench" ;; esac

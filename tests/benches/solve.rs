@@ -2,7 +2,7 @@
 //! assembly, building a workspace, the scale mechanisms of `reassembly generate`, and Cassie
 //! (example-robot-data's cassie_simple.sdf: `bash tests/robots/setup.sh` installs it; the
 //! folder it prints may be given as REASSEMBLY_ROBOTS).
-//! (Kept under tests/ so that the top level stays as the project's design card has it.)
+//! (Kept under tests/ so that the top level stays Cargo.toml, src, msg, config, tests, README.md.)
 
 mod handwritten;
 

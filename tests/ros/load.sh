@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The node's load benchmark (issue 5): the round trip of ~/reassemble against a trivial rclpy
+# The node's load benchmark: the round trip of ~/reassemble against a trivial rclpy
 # service, start-up time and resident memory, measured by tests/benches/node_load.rs (a
 # ros2-client client). A benchmark, not a test: run it by hand, it is not part of the CI suite.
 #   usage: bash tests/ros/load.sh [--calls N] [--requests N]

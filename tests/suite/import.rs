@@ -673,3 +673,48 @@ fn urdf_slider_crank_with_prismatic_and_fixed_joints_follows_its_closed_form() {
     // The rail's x, in the rail's frame, is the slide's axis.
     assert!((frame(&s["frame_parent"]) * Vector3::z() - rpy(0.0, 0.0, -std::f64::consts::FRAC_PI_2) * Vector3::x()).norm() < 1e-12);
 }
+
+/// The format of `--config`: the extension decides (whatever the text), else the XML root
+/// element after any prolog, else YAML; `export --format` names one of the three.
+#[test]
+fn formats_are_chosen_by_extension_then_root_element_and_named_for_export() {
+    use reassembly::import::Format;
+    use std::path::Path;
+    let prolog = "<?xml version=\"1.0\"?>\n<!-- a comment -->\n<!DOCTYPE x>\n  ";
+    for (path, text, want) in [
+        (Some("a.sdf"), "<robot name=\"r\"/>", Format::Sdf),
+        (Some("a.world"), "<robot name=\"r\"/>", Format::Sdf),
+        (Some("a.URDF"), "<sdf version=\"1.6\"/>", Format::Urdf),
+        (Some("a.yml"), "<sdf version=\"1.6\"/>", Format::Yaml),
+        (Some("a.yaml"), "<robot name=\"r\"/>", Format::Yaml),
+        (Some("a.xml"), &format!("{prolog}<sdf version=\"1.6\"/>") as &str, Format::Sdf),
+        (Some("a.xml"), &format!("{prolog}<robot name=\"r\"/>"), Format::Urdf),
+        (None, "<robot name=\"r\"/>", Format::Urdf),
+        (None, "mechanism: m", Format::Yaml),
+    ] {
+        assert_eq!(Format::detect(path.map(Path::new), text), want, "{path:?}: {text}");
+    }
+    for f in [Format::Yaml, Format::Sdf, Format::Urdf] {
+        assert_eq!(Format::parse(f.name()), Some(f));
+    }
+    assert_eq!((Format::Yaml.name(), Format::Sdf.name(), Format::Urdf.name()), ("yaml", "sdf", "urdf"));
+    assert_eq!(Format::parse("xml"), None);
+    // Through the CLI: the paper's four-bar from SDFormat written out as YAML loads and gives
+    // the same design; an unknown format is refused.
+    let sdf = tmp("formats.sdf", &paper_sdf());
+    let yaml = std::env::temp_dir().join(format!("reassembly-import-{}/formats.yaml", std::process::id()));
+    let (s, y) = (sdf.to_str().unwrap(), yaml.to_str().unwrap());
+    let (code, _, err) = run(&["export", "--config", s, "--format", "yaml", "-o", y]);
+    assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read_to_string(&yaml).unwrap().contains("joints:"));
+    let (a, b) = (json(&["solve", "--config", s, "--json"]), json(&["solve", "--config", y, "--json"]));
+    for j in ["R41", "U12", "S23", "R43"] {
+        for f in ["s_parent", "s_child"] {
+            let (p, q) = (&a["initial_assembly"]["joints"][j][f], &b["initial_assembly"]["joints"][j][f]);
+            assert!((v3(p) - v3(q)).norm() < 1e-12, "{j}.{f}: {p} {q}");
+        }
+    }
+    let (code, _, err) = run(&["export", "--config", s, "--format", "xml"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--format xml"), "{err}");
+}
