@@ -27,6 +27,10 @@ pub struct Mobility {
     /// singular configuration.
     pub smallest_singular_value: f64,
     pub largest_singular_value: f64,
+    /// Smallest singular value above the rank cut (0 when the Jacobian is zero): where the
+    /// Jacobian is rank-deficient by construction (an overconstrained linkage such as
+    /// Bennett's), the distance of the directions it does constrain to a singularity.
+    pub smallest_nonzero_singular_value: f64,
 }
 
 /// Name of one scalar unknown: `R41.q`, `U12.q[1]`, `S23.s_parent[2]`.
@@ -69,6 +73,7 @@ pub fn mobility(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[
         dof_without_idle: busy.len() - rank_reduced,
         smallest_singular_value: smallest,
         largest_singular_value: smax,
+        smallest_nonzero_singular_value: sv.iter().copied().filter(|s| *s > cut).fold(f64::INFINITY, f64::min).min(smax),
     }
 }
 

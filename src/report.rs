@@ -121,5 +121,6 @@ pub fn mobility_json(model: &Mechanism, ws: &mut crate::Workspace, design: &Desi
         "idle": m.idle,
         "dof_without_idle": m.dof_without_idle,
         "smallest_singular_value": m.smallest_singular_value,
+        "smallest_nonzero_singular_value": m.smallest_nonzero_singular_value,
     })
 }

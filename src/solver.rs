@@ -98,6 +98,8 @@ pub enum Failure {
     NotContracting,
     /// The continuation found no assembly on its way to the new design.
     NoAssemblyOnPath,
+    /// There is no free unknown: the changed design is what it is.
+    NothingFree,
 }
 
 impl Failure {
@@ -107,6 +109,7 @@ impl Failure {
             Failure::IterationLimit => "iteration limit reached",
             Failure::NotContracting => "the Newton iteration stopped contracting",
             Failure::NoAssemblyOnPath => "the continuation could not reach the new design",
+            Failure::NothingFree => "nothing is free to move (the free list has no unknown the request does not set)",
         }
     }
 }
@@ -197,6 +200,18 @@ pub fn solve_in_place(
         } else {
             sc.path.push(Leg { param: c.param, from: params::snapshot(model, design, c.param), change: i });
         }
+    }
+    if sc.plan.unknowns.is_empty() {
+        // Nothing to solve for: the design with the changes applied is the answer.
+        for leg in &sc.path {
+            params::set(model, design, leg.param, &changes[leg.change].value);
+        }
+        ws.solver = Some(sc);
+        residual(model, design, ws);
+        let residual_norm = ws.residual.norm();
+        let converged = residual_norm <= opts.tolerance;
+        let failure = (!converged).then_some(Failure::NothingFree);
+        return Summary { converged, iterations: 0, chord_steps: 0, residual_norm, stages: 0, failure };
     }
     let mut s = Solver {
         model,

@@ -492,6 +492,7 @@ impl NodeCore {
             dof_without_idle: m.dof_without_idle as u32,
             smallest_singular_value: m.smallest_singular_value,
             largest_singular_value: m.largest_singular_value,
+            smallest_nonzero_singular_value: m.smallest_nonzero_singular_value,
             sensitivities,
         }
     }

@@ -205,6 +205,7 @@ pub struct AnalyzeResponse {
     pub dof_without_idle: u32,
     pub smallest_singular_value: f64,
     pub largest_singular_value: f64,
+    pub smallest_nonzero_singular_value: f64,
     pub branch_changed: bool,
     pub branch_note: String,
     pub sensitivities: Vec<Sensitivity>,

@@ -183,3 +183,64 @@ fn unknowns_are_named_by_joint_field_and_component() {
     let (names, _) = sensitivity(&m, &mut ws, &a.design, &free, Param::parse(&m, "S23.s_parent").unwrap(), 1e-9);
     assert_eq!(names, ["R41.q", "U12.q[0]", "U12.q[1]", "R43.s_parent[0]", "R43.s_parent[1]", "R43.s_parent[2]"]);
 }
+
+/// The Bennett linkage's Jacobian is rank-deficient by construction (three redundant
+/// equations), so its smallest singular value is 0; the smallest one above the rank cut is the
+/// informative distance to a singularity. Checked against the SVD of a Jacobian taken by
+/// central differences of the residual (not the analytic one).
+#[test]
+fn mobility_reports_the_smallest_nonzero_singular_value() {
+    use nalgebra::DMatrix;
+    use reassembly::kinematics::residual;
+    use reassembly::params::{apply_step, unknowns};
+    for (m, free) in [(Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap(), "q"), (fourbar(), "q")] {
+        let mut ws = Workspace::new(&m);
+        let a = assemble(&m, &mut ws, &SolveOptions::default());
+        let fp = group(&m, free).unwrap();
+        let mo = mobility(&m, &mut ws, &a.design, &fp, 1e-9);
+        let us = unknowns(&m, &fp);
+        let h = 1e-6;
+        let mut j = DMatrix::zeros(ws.residual.len(), us.len());
+        for c in 0..us.len() {
+            let mut e = vec![0.0; us.len()];
+            let mut side = |sign: f64| {
+                let mut d = a.design.clone();
+                e[c] = sign * h;
+                apply_step(&m, &mut d, &us, &e);
+                residual(&m, &d, &mut ws);
+                ws.residual.clone()
+            };
+            let (plus, minus) = (side(1.0), side(-1.0));
+            j.set_column(c, &((plus - minus) / (2.0 * h)));
+        }
+        let sv = j.svd(false, false).singular_values;
+        let smax = sv.max();
+        let nonzero = sv.iter().copied().filter(|s| *s > 1e-6 * smax).fold(f64::INFINITY, f64::min);
+        assert!((mo.smallest_nonzero_singular_value - nonzero).abs() < 1e-6 * smax, "{} {nonzero}", mo.smallest_nonzero_singular_value);
+        assert!(mo.smallest_nonzero_singular_value > 0.1, "{}", mo.smallest_nonzero_singular_value);
+        if mo.rank == mo.equations.min(mo.unknowns) {
+            assert_eq!(mo.smallest_nonzero_singular_value, mo.smallest_singular_value, "full rank: the same");
+        } else {
+            assert_eq!(mo.smallest_singular_value, 0.0);
+        }
+    }
+}
+
+/// A solve with nothing free says so, with the changed design and its residual, after no
+/// iteration; with nothing to change it is assembled.
+#[test]
+fn a_solve_with_nothing_free_says_so() {
+    let m = fourbar();
+    let mut ws = Workspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &[]).unwrap();
+    let o = solve(&m, &mut ws, &a.design, &r.changes, &[], &SolveOptions::default());
+    assert!(!o.report.converged);
+    assert_eq!(o.report.iterations, 0);
+    assert!(o.report.message.contains("nothing is free"), "{}", o.report.message);
+    assert_eq!(o.design.joints[3].s_parent, nalgebra::Vector3::new(0.0, -10.0, 0.0), "the change is applied");
+    let violation = independent_violation(&m, &o.design);
+    assert!((o.report.residual_norm - violation).abs() < 1e-12 && violation > 1.0, "{} {violation}", o.report.residual_norm);
+    let o = solve(&m, &mut ws, &a.design, &[], &[], &SolveOptions::default());
+    assert!(o.report.converged && o.report.iterations == 0, "{}", o.report.message);
+}
