@@ -361,7 +361,7 @@ impl Places {
     /// What [`Places::apply`] changes, from `from` into `to` (a design of the same mechanism),
     /// so that a step applied to `to` after the copy is taken back by copying the other way:
     /// the joint coordinates alone when they are all the places (a few entries), otherwise the
-    /// whole design (one copy of a few hundred bytes measured cheaper than entry by entry).
+    /// whole design (one copy of a few hundred bytes is cheaper than entry by entry).
     pub fn copy(&self, from: &Design, to: &mut Design) {
         if !self.places.is_empty() {
             to.clone_from(from);

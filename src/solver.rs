@@ -727,8 +727,8 @@ struct Block {
 
 impl Block {
     /// The step of this block's unknowns into `self.step`, from `j` and `r`. Inlined in both
-    /// of [`Blocks::solve`]'s versions (out of line, a Table 2 solve of free s cost 31
-    /// instructions more, of free q, s 96).
+    /// of [`Blocks::solve`]'s versions (a call per block and solve costs more than the code it
+    /// saves).
     #[inline(always)]
     fn step(&mut self, method: Method) {
         self.factored = false;
@@ -871,8 +871,8 @@ fn ldl(l: &mut [f64], m: usize, v: &mut [f64]) -> bool {
 }
 
 /// [`Block::factored_step`] for a block of `M` equations, on arrays whose loops the compiler
-/// unrolls (nalgebra's fixed-size triangular solves, which go through views of run-time size,
-/// measured 230 instructions on 3 x 3, these about 110): `l` the factor (column-major), `j` `J`
+/// unrolls (nalgebra's fixed-size triangular solves go through views of run-time size, about
+/// twice the instructions): `l` the factor (column-major), `j` `J`
 /// (column-major, `M` rows), `r` the residual.
 fn small_factored_step<const M: usize>(l: &[f64], j: &[f64], r: &[f64], step: &mut [f64]) {
     let mut y = [0.0; M];

@@ -110,8 +110,7 @@ impl JointKind {
     /// turning `F`'s columns (cheaper than building `A''` and multiplying). The joint's
     /// coordinates are `q[at..]` (`at` its [`Joint::q_offset`](crate::model::Joint::q_offset)
     /// when `q` is a design's: the slices are the whole arrays, so that forward kinematics cuts
-    /// none of them, each cut a bounds and an overflow test: 192 instructions fewer a Table 2
-    /// solve). `axes[at + k]` gets the motion of coordinate `k` in `F`'s terms (a column of
+    /// none of them: each cut would be a bounds and an overflow test on the hot path). `axes[at + k]` gets the motion of coordinate `k` in `F`'s terms (a column of
     /// `F H_j`, Eqs. 27 and 35): the unit axis of a rotation (through the child-side joint
     /// origin) or of a translation. Each is a column of the frame as turned by the coordinates
     /// before it: z, then the turned y, then the twice turned x. `turns[at + k]` is the sine and

@@ -553,7 +553,10 @@ fn a_robot_file_over_the_size_limit_is_refused_before_it_is_parsed() {
     let text = format!("<sdf version=\"1.6\">{}</sdf>", " ".repeat(limit));
     let e = reassembly::import::import(Some(std::path::Path::new("big.sdf")), &text, None).unwrap_err().to_string();
     assert!(e.contains("big.sdf") && e.contains(&format!("larger than {limit} bytes")), "{e}");
-    let ok = format!("<sdf version=\"1.6\"><model name=\"m\"><link name=\"a\"/></model>{}</sdf>", " ".repeat(limit - 100));
+    // A file of exactly the limit is read.
+    let head = "<sdf version=\"1.6\"><model name=\"m\"><link name=\"a\"/></model>";
+    let ok = format!("{head}{}</sdf>", " ".repeat(limit - head.len() - "</sdf>".len()));
+    assert_eq!(ok.len(), limit);
     assert!(reassembly::import::import(Some(std::path::Path::new("big.sdf")), &ok, None).is_ok());
 }
 
