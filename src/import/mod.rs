@@ -191,13 +191,15 @@ pub(crate) fn axis_frame(axis: &Vector3<f64>, second: Option<&Vector3<f64>>) -> 
     Matrix3::identity() + k + k * k * ((1.0 - c) / (s * s))
 }
 
-/// A unit axis from an element's text: three finite numbers, not all zero.
+/// A unit axis from an element's text: three finite numbers, not all zero, of any length
+/// (scaled by the largest first, so that neither a very long nor a very short one overflows).
 pub(crate) fn unit_axis(v: Vector3<f64>) -> Result<Vector3<f64>, String> {
-    let n = v.norm();
-    if !(n.is_finite() && n > 1e-12) {
+    let largest = v.amax();
+    if !(largest > 0.0 && largest.is_finite()) {
         return Err(format!("axis ({} {} {}) has no direction", v.x, v.y, v.z));
     }
-    Ok(v / n)
+    let u = v / largest;
+    Ok(u / u.norm())
 }
 
 /// A joint of the schema with its attachments and frames from the joint's pose in the parent and

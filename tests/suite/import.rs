@@ -193,6 +193,8 @@ fn sdf_axes_are_read_in_the_frame_each_version_says() {
         ("1.4", "<axis><xyz>1 0 0</xyz></axis>", Vector3::x()),
         ("1.6", "<axis><xyz>1 0 0</xyz></axis>", arm * Vector3::x()),
         ("1.6", "<axis><xyz>1 0 0</xyz><use_parent_model_frame>true</use_parent_model_frame></axis>", Vector3::x()),
+        ("1.6", "<axis><xyz>1 0 0</xyz><use_parent_model_frame>1</use_parent_model_frame></axis>", Vector3::x()),
+        ("1.5", "<axis><xyz>1 0 0</xyz><use_parent_model_frame>false</use_parent_model_frame></axis>", arm * Vector3::x()),
         ("1.7", "<axis><xyz>1 0 0</xyz></axis>", arm * Vector3::x()),
         ("1.7", "<axis><xyz expressed_in=\"__model__\">1 0 0</xyz></axis>", Vector3::x()),
         ("1.9", "<axis><xyz expressed_in=\"base\">0 1 0</xyz></axis>", Vector3::y()),
@@ -236,6 +238,20 @@ fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
     let (code, _, err) = run(&["solve", "--config", tmp("cycle.sdf", cycle).to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("cycle"), "{err}");
+    // relative_to is SDFormat 1.7's: read from 1.7 on, refused before.
+    let relative = |version: &str| {
+        format!(
+            r#"<sdf version="{version}"><model name="m"><link name="a"/><link name="b"><pose relative_to="a">1 0 0 0 0 0</pose></link>
+  <joint name="j" type="fixed"><parent>a</parent><child>b</child></joint></model></sdf>"#
+        )
+    };
+    let v = json(&["solve", "--config", tmp("rel17.sdf", &relative("1.7")).to_str().unwrap(), "--json"]);
+    assert!((v3(&v["initial_assembly"]["joints"]["j"]["s_parent"]) - Vector3::x()).norm() < 1e-12);
+    for version in ["1.6", "1.4"] {
+        let (code, _, err) = run(&["solve", "--config", tmp("rel16.sdf", &relative(version)).to_str().unwrap()]);
+        assert_eq!(code, 2, "{version}");
+        assert!(err.contains("relative_to needs SDFormat 1.7"), "{version}: {err}");
+    }
 }
 
 #[test]
@@ -243,7 +259,7 @@ fn sdf_world_joint_is_the_ground_and_unsupported_types_are_named() {
     // A world file: the static model is left out; the joint from world pins the link.
     let world = r#"<?xml version="1.0"?><sdf version="1.6"><world name="w">
   <model name="floor"><static>true</static><link name="plane"/></model>
-  <model name="slider"><pose>0 0 2 0 0 0</pose>
+  <model name="slider"><static>false</static><pose>0 0 2 0 0 0</pose>
     <link name="carriage"><pose>1 0 0 0 0 0</pose></link>
     <joint name="rail" type="prismatic"><parent>world</parent><child>carriage</child><axis><xyz>0 1 0</xyz></axis></joint>
   </model></world></sdf>"#;
@@ -720,4 +736,71 @@ fn formats_are_chosen_by_extension_then_root_element_and_named_for_export() {
     let (code, _, err) = run(&["export", "--config", s, "--format", "xml"]);
     assert_eq!(code, 2);
     assert!(err.contains("--format xml"), "{err}");
+}
+
+/// A joint's axis as the file writes it, of any length and direction: the joint frame's z axis
+/// is the unit axis (in the parent link at the file's pose, here the identity), for URDF and
+/// SDFormat; an axis of no direction is refused.
+#[test]
+fn joint_axes_of_any_length_and_direction_are_the_frames_z_axis() {
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    for (xyz, want) in [
+        ("0 0.6 0.8", Vector3::new(0.0, 0.6, 0.8)),
+        ("0 -0.6 -0.8", Vector3::new(0.0, -0.6, -0.8)),
+        ("0 0 2", Vector3::z()),
+        ("0 0 -1", -Vector3::z()),
+        ("3 4 0", Vector3::new(0.6, 0.8, 0.0)),
+        ("1e200 1e200 0", Vector3::new(s, s, 0.0)),
+        ("1e-200 0 1e-200", Vector3::new(s, 0.0, s)),
+    ] {
+        let urdf = format!(
+            r#"<robot name="r"><link name="base"/><link name="arm"/>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="{xyz}"/>
+  <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#
+        );
+        let sdf = format!(
+            r#"<sdf version="1.7"><model name="r"><link name="base"/><link name="arm"/>
+  <joint name="j" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>{xyz}</xyz></axis></joint></model></sdf>"#
+        );
+        for (name, text) in [("axis.urdf", &urdf), ("axis.sdf", &sdf)] {
+            let p = tmp(name, text);
+            let out = json(&["solve", "--config", p.to_str().unwrap(), "--json"]);
+            let j = &out["initial_assembly"]["joints"]["j"];
+            let (fp, fc) = (frame(&j["frame_parent"]), frame(&j["frame_child"]));
+            assert!((fp.column(2) - want).norm() < 1e-12, "{name} {xyz}: {}", fp.column(2));
+            assert!((fc.column(2) - want).norm() < 1e-12, "{name} {xyz}: the child's frame too");
+        }
+    }
+    for (name, text) in [
+        ("zero.urdf", r#"<robot name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#),
+        ("zero.sdf", r#"<sdf version="1.7"><model name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>0 0 0</xyz></axis></joint></model></sdf>"#),
+    ] {
+        let (code, _, err) = run(&["solve", "--config", tmp(name, text).to_str().unwrap()]);
+        assert_eq!(code, 2, "{name}");
+        assert!(err.contains("joint 'j'") && err.contains("no direction"), "{name}: {err}");
+    }
+}
+
+/// Export writes a pose (SDFormat) or an origin (URDF) into a joint that had none, inside its
+/// start tag's element (attribute values with quotes and `>` in them notwithstanding), and the
+/// file read back has the design.
+#[test]
+fn export_inserts_a_missing_pose_or_origin_inside_the_joint() {
+    let sdf = r#"<sdf version="1.7"><model name="r"><link name="base"/><link name="arm"/>
+  <joint name="j" type="revolute" note="a > b"><parent>base</parent><child>arm</child><axis><xyz>0 0 1</xyz></axis></joint></model></sdf>"#;
+    let urdf = r#"<robot name="r"><link name="base"/><link name="arm"/>
+  <joint name="j" type="revolute" note='a > b'><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+    for (name, text, field) in [("insert.sdf", sdf, "s_child"), ("insert.urdf", urdf, "s_parent")] {
+        let p = tmp(name, text);
+        let out = std::env::temp_dir().join(format!("reassembly-import-{}/inserted-{name}", std::process::id()));
+        let (p, o) = (p.to_str().unwrap(), out.to_str().unwrap());
+        let (code, _, err) = run(&["export", "--config", p, "--set", &format!("j.{field}=0.1,0.2,0.3"), "-o", o]);
+        assert_eq!(code, 0, "{name}: {err}");
+        let written = std::fs::read_to_string(&out).unwrap();
+        let inside = &written[written.find("<joint").unwrap()..written.find("</joint>").unwrap()];
+        assert!(inside.contains(if field == "s_child" { "<pose" } else { "<origin" }), "{name}: {written}");
+        let back = json(&["solve", "--config", o, "--json"]);
+        let got = v3(&back["initial_assembly"]["joints"]["j"][field]);
+        assert!((got - Vector3::new(0.1, 0.2, 0.3)).norm() < 1e-12, "{name}: {got}");
+    }
 }
