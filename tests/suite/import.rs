@@ -804,3 +804,98 @@ fn export_inserts_a_missing_pose_or_origin_inside_the_joint() {
         assert!((got - Vector3::new(0.1, 0.2, 0.3)).norm() < 1e-12, "{name}: {got}");
     }
 }
+
+/// The ground of an SDFormat model without a joint to the world, as the file says it: the
+/// canonical link (`canonical_link`, else the first) unless some joint makes it a child, then
+/// the link no joint makes a child.
+#[test]
+fn sdf_ground_is_the_canonical_or_root_link() {
+    let ground_of = |name: &str, text: &str| {
+        let (code, out, err) = run(&["export", "--config", tmp(name, text).to_str().unwrap(), "--format", "yaml"]);
+        assert_eq!(code, 0, "{name}: {err}");
+        out.lines().find_map(|l| l.strip_prefix("ground: ").map(str::to_string)).unwrap()
+    };
+    // Every link a child (a loop of fixed joints): the canonical link.
+    let ring = |canonical: &str| {
+        format!(
+            r#"<sdf version="1.7"><model name="m"{canonical}>
+  <link name="a"/><link name="b"><pose>1 0 0 0 0 0</pose></link><link name="c"><pose>0 1 0 0 0 0</pose></link>
+  <joint name="ab" type="fixed"><parent>a</parent><child>b</child></joint>
+  <joint name="bc" type="fixed"><parent>b</parent><child>c</child></joint>
+  <joint name="ca" type="fixed"><parent>c</parent><child>a</child></joint></model></sdf>"#
+        )
+    };
+    assert_eq!(ground_of("ring_b.sdf", &ring(" canonical_link=\"b\"")), "b");
+    assert_eq!(ground_of("ring.sdf", &ring("")), "a");
+    // The first link is a joint's child: the link that is none.
+    let chain = r#"<sdf version="1.6"><model name="m"><link name="arm"/><link name="base"/>
+  <joint name="j" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>0 0 1</xyz></axis></joint></model></sdf>"#;
+    assert_eq!(ground_of("chain.sdf", chain), "base");
+}
+
+/// `<frame>` (1.7 on): read from 1.7, refused before; a frame's pose without relative_to is in
+/// the frame it is attached to.
+#[test]
+fn sdf_frames_are_attached_where_the_file_says() {
+    let attached = |version: &str, attached_to: &str| {
+        format!(
+            r#"<sdf version="{version}"><model name="m">
+  <link name="a"/><link name="b"><pose>1 0 0 0 0 0</pose></link>
+  <frame name="f"{attached_to}><pose>0 0 1 0 0 0</pose></frame>
+  <link name="c"><pose relative_to="f">0 2 0 0 0 0</pose></link>
+  <joint name="ab" type="fixed"><parent>a</parent><child>b</child></joint>
+  <joint name="bc" type="fixed"><parent>b</parent><child>c</child></joint></model></sdf>"#
+        )
+    };
+    let s_parent = |text: &str| {
+        let v = json(&["solve", "--config", tmp("frames.sdf", text).to_str().unwrap(), "--json"]);
+        v3(&v["initial_assembly"]["joints"]["bc"]["s_parent"])
+    };
+    // c is 2 along y of f, f 1 up from b: (0, 2, 1) in b's frame.
+    assert!((s_parent(&attached("1.7", " attached_to=\"b\"")) - Vector3::new(0.0, 2.0, 1.0)).norm() < 1e-12);
+    // attached_to empty or absent: the model frame, so c is at (0, 2, 1) in the model, (-1, 2, 1) in b.
+    assert!((s_parent(&attached("1.9", " attached_to=\"\"")) - Vector3::new(-1.0, 2.0, 1.0)).norm() < 1e-12);
+    assert!((s_parent(&attached("1.7", "")) - Vector3::new(-1.0, 2.0, 1.0)).norm() < 1e-12);
+    let v16 = attached("1.6", " attached_to=\"b\"").replace(" relative_to=\"f\"", "");
+    let (code, _, err) = run(&["solve", "--config", tmp("frames16.sdf", &v16).to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("frame 'f'") && err.contains("from SDFormat 1.7 on"), "{err}");
+}
+
+/// What an SDFormat file may not be, each with its reason.
+#[test]
+fn sdf_refusals_give_their_reasons() {
+    let refused = |name: &str, text: &str| {
+        let (code, _, err) = run(&["solve", "--config", tmp(name, text).to_str().unwrap()]);
+        assert_eq!(code, 2, "{name}: {err}");
+        err
+    };
+    let joint = |ty: &str| {
+        format!(r#"<sdf version="1.6"><model name="m"><link name="a"/><link name="b"/><joint name="k"{ty}><parent>a</parent><child>b</child></joint></model></sdf>"#)
+    };
+    assert!(refused("gearbox.sdf", &joint(" type=\"gearbox\"")).contains("a gearbox couples the motions of two joints"));
+    assert!(refused("screw2.sdf", &joint(" type=\"screw\"")).contains("couples a rotation and a translation"));
+    assert!(refused("notype.sdf", &joint(" type=\"\"")).contains("the joint has no type"));
+    let e = refused("planar.sdf", &joint(" type=\"planar\""));
+    assert!(e.contains("type 'planar' is not supported") && !e.contains("couples"), "{e}");
+    // A universal joint's axes must be perpendicular (within 1e-9 of it).
+    let universal = |axis2: &str| {
+        format!(
+            r#"<sdf version="1.6"><model name="m"><link name="a"/><link name="b"/><joint name="u" type="universal"><parent>a</parent><child>b</child>
+  <axis><xyz>1 0 0</xyz></axis><axis2><xyz>{axis2}</xyz></axis2></joint></model></sdf>"#
+        )
+    };
+    let e = refused("skew.sdf", &universal("1 1 0"));
+    assert!(e.contains("'u'") && e.contains("perpendicular"), "{e}");
+    let v = json(&["solve", "--config", tmp("straight.sdf", &universal("0 1 0")).to_str().unwrap(), "--json"]);
+    let f = frame(&v["initial_assembly"]["joints"]["u"]["frame_parent"]);
+    assert!((f.column(2) - Vector3::x()).norm() < 1e-12 && (f.column(1) - Vector3::y()).norm() < 1e-12, "{f}");
+    // Versions 1.4 to 1.11 only.
+    for version in ["1.3", "1.12", "2.0", "0.9"] {
+        let e = refused("version.sdf", &format!(r#"<sdf version="{version}"><model name="m"><link name="a"/></model></sdf>"#));
+        assert!(e.contains("version"), "{version}: {e}");
+    }
+    // A world whose models are all static has none to solve.
+    let e = refused("static.world", r#"<sdf version="1.6"><world name="w"><model name="floor"><static>1</static><link name="p"/></model></world></sdf>"#);
+    assert!(e.contains("no model"), "{e}");
+}
