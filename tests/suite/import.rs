@@ -890,6 +890,12 @@ fn sdf_refusals_give_their_reasons() {
     let v = json(&["solve", "--config", tmp("straight.sdf", &universal("0 1 0")).to_str().unwrap(), "--json"]);
     let f = frame(&v["initial_assembly"]["joints"]["u"]["frame_parent"]);
     assert!((f.column(2) - Vector3::x()).norm() < 1e-12 && (f.column(1) - Vector3::y()).norm() < 1e-12, "{f}");
+    // Within the tolerance of perpendicular: the second axis is made exactly perpendicular to
+    // the first (its component along it taken out), so the joint frame is a rotation.
+    let v = json(&["solve", "--config", tmp("nearly.sdf", &universal("1e-10 1 0")).to_str().unwrap(), "--json"]);
+    let f = frame(&v["initial_assembly"]["joints"]["u"]["frame_parent"]);
+    assert!(f.column(1).dot(&f.column(2)).abs() < 1e-15, "{f}");
+    assert!((f.column(1) - Vector3::y()).norm() < 1e-15, "{f}");
     // Versions 1.4 to 1.11 only.
     for version in ["1.3", "1.12", "2.0", "0.9"] {
         let e = refused("version.sdf", &format!(r#"<sdf version="{version}"><model name="m"><link name="a"/></model></sdf>"#));
