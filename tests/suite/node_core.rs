@@ -508,3 +508,21 @@ fn the_discovery_range_is_read_as_ros_2_reads_it() {
     assert!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")])).unwrap_err().contains("OFF"));
     assert!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "lan")])).unwrap_err().contains("'lan'"));
 }
+
+/// A refused request answers with the held design as it is: its residual, joint state and
+/// joint designs, and no iteration.
+#[test]
+fn a_refusal_carries_the_held_design() {
+    use reassembly::ros::msg::{status, DesignChange, ReassembleRequest};
+    let mut c = core();
+    let held = c.get_design(T1);
+    let bad = ReassembleRequest { changes: vec![DesignChange { parameter: "S99.s_parent".into(), value: vec![0.0, -10.0, 0.0] }], ..Default::default() };
+    let (r, _) = c.reassemble(&bad, T1);
+    assert!(!r.success && r.status == status::INVALID_REQUEST, "{}", r.message);
+    assert_eq!(r.iterations, 0);
+    assert_eq!(r.residual_norm, held.design.residual_norm);
+    assert!(r.residual_norm > 0.0 && r.residual_norm < 1e-9, "the assembled design's residual: {}", r.residual_norm);
+    assert_eq!(r.joint_state.position, held.joint_state.position);
+    assert_eq!(r.joint_state.name, ["R41", "U12_1", "U12_2", "R43"]);
+    assert_eq!(r.design, held.design.joints);
+}
