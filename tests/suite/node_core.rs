@@ -318,6 +318,12 @@ fn markers_show_the_held_design() {
     }
     let labels: Vec<&str> = m.markers.iter().filter(|k| k.kind == marker::TEXT_VIEW_FACING).map(|k| k.text.as_str()).collect();
     assert_eq!(labels, ["R41", "U12", "R43", "S23"]);
+    // RViz keeps one marker per (namespace, id): every marker has its own pair.
+    let mut keys: Vec<(&str, i32)> = m.markers.iter().map(|k| (k.ns.as_str(), k.id)).collect();
+    keys.sort();
+    keys.dedup();
+    assert_eq!(keys.len(), m.markers.len(), "{keys:?}");
+    assert!(m.markers.iter().all(|k| !k.ns.is_empty()));
     for k in &m.markers {
         assert_eq!((k.header.frame_id.as_str(), k.header.stamp, k.pose.orientation.w), ("ground", T1, 1.0));
         assert!(k.scale.x > 0.0 && k.color.a == 1.0);
