@@ -159,9 +159,7 @@ pub fn load(model: &Mechanism, path: &Path) -> Result<Option<Design>> {
 /// Removes temporary files that an interrupted [`save`] left beside `path` (they are never a
 /// valid state: the rename had not happened).
 pub fn remove_stale_temporaries(path: &Path) {
-    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else { return };
-    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
-    let prefix = format!(".{}.tmp", name.to_string_lossy());
+    let Some((dir, prefix)) = temporaries(path) else { return };
     if let Ok(entries) = fs::read_dir(dir) {
         for e in entries.flatten() {
             if e.file_name().to_string_lossy().starts_with(&prefix) {
@@ -175,13 +173,21 @@ pub fn remove_stale_temporaries(path: &Path) {
 /// state file's own folder, so that the rename is atomic (same file system) and the folder's
 /// fsync is the one that makes it durable.
 fn temporary_beside(path: &Path) -> Result<(PathBuf, PathBuf)> {
+    let (dir, prefix) = temporaries(path).ok_or_else(|| Error::Io(format!("state file {}: not a file name", path.display())))?;
+    let tmp = dir.join(format!("{prefix}{}", std::process::id()));
+    Ok((dir, tmp))
+}
+
+/// The folder of `path` and the name prefix of its temporary files (`.NAME.tmp`, a process id
+/// after it): one place for [`save`] and [`remove_stale_temporaries`] to agree on. `None` when
+/// `path` names no file.
+fn temporaries(path: &Path) -> Option<(PathBuf, String)> {
+    let name = path.file_name()?;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path.file_name().ok_or_else(|| Error::Io(format!("state file {}: not a file name", path.display())))?;
-    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
-    Ok((dir, tmp))
+    Some((dir, format!(".{}.tmp", name.to_string_lossy())))
 }
 
 /// Writes the design atomically: temporary file, fsync, rename, fsync of the folder.

@@ -167,14 +167,14 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
     options = options.declare_parameter(STATE_FILE, ParameterValue::String(state_name.clone()));
     let (check, apply) = (shared.clone(), shared.clone());
     // The state file is fixed at start-up: only its own value (the declaration) is accepted.
-    let read_only = move |v: &ParameterValue| match v {
+    let state_file_fixed = move |v: &ParameterValue| match v {
         ParameterValue::String(s) if *s == state_name => Ok(()),
         _ => Err(format!("{STATE_FILE} is read-only: set it at start-up (--state-file or -p {STATE_FILE}:=PATH)")),
     };
     // So is read_only: a node started read-only cannot be opened by a parameter client.
     let started_read_only = settings.read_only;
     let fixed = move |n: &str, v: &ParameterValue| match n {
-        STATE_FILE => Some(read_only(v)),
+        STATE_FILE => Some(state_file_fixed(v)),
         "read_only" if *v != ParameterValue::Boolean(started_read_only) => {
             Some(Err("read_only is fixed at start-up (-p read_only:=true)".to_string()))
         }
