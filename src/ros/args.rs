@@ -130,9 +130,16 @@ fn normalise_namespace(ns: &str) -> Result<String, String> {
     Ok(abs)
 }
 
-/// A command-line value as ROS types it: bool, integer, double, else string.
+/// A command-line value as ROS types it: bool, integer, double, a list of strings (`[a, b]`,
+/// YAML), else string.
 pub fn scalar(v: &str) -> ParamValue {
     let t = v.trim();
+    if t.starts_with('[') && t.ends_with(']') {
+        return match serde_saphyr::from_str::<serde_json::Value>(t) {
+            Ok(serde_json::Value::Array(items)) => string_array(&items),
+            _ => ParamValue::Other,
+        };
+    }
     match t {
         "true" | "True" | "TRUE" => return ParamValue::Bool(true),
         "false" | "False" | "FALSE" => return ParamValue::Bool(false),
@@ -167,6 +174,13 @@ pub fn params_from_yaml(text: &str, fq_node: &str) -> Result<Vec<(String, ParamV
     Ok(out)
 }
 
+/// A YAML list whose items are all strings (none: an empty list); any other list is of a type
+/// no parameter of the node has.
+fn string_array(items: &[serde_json::Value]) -> ParamValue {
+    let strings: Option<Vec<String>> = items.iter().map(|v| v.as_str().map(str::to_string)).collect();
+    strings.map_or(ParamValue::Other, ParamValue::StringArray)
+}
+
 fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValue)>) -> Result<(), String> {
     use serde_json::Value as J;
     match v {
@@ -185,7 +199,8 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValu
             },
         )),
         J::String(s) => out.push((prefix.into(), ParamValue::String(s.clone()))),
-        J::Null | J::Array(_) => out.push((prefix.into(), ParamValue::Other)),
+        J::Array(items) => out.push((prefix.into(), string_array(items))),
+        J::Null => out.push((prefix.into(), ParamValue::Other)),
     }
     Ok(())
 }
@@ -223,5 +238,17 @@ mod tests {
         let p = params_from_yaml(yaml, "/reassembly").unwrap();
         assert_eq!(p, vec![("publish_rate".into(), ParamValue::Double(2.5)), ("solver.max_iterations".into(), ParamValue::Integer(7))]);
         assert!(params_from_yaml("[1, 2", "/n").is_err());
+    }
+
+    #[test]
+    fn string_lists_on_the_command_line_and_in_params_files() {
+        let names = |v: &[&str]| ParamValue::StringArray(s(v));
+        assert_eq!(scalar("[R1, 'R 3']"), names(&["R1", "R 3"]));
+        assert_eq!(scalar(" [] "), names(&[]));
+        assert_eq!(scalar("[1, 2]"), ParamValue::Other);
+        assert_eq!(scalar("[R1"), ParamValue::String("[R1".into()));
+        let yaml = "/**:\n  ros__parameters:\n    actuated: [left, right]\n    gains: [1.0, 2.0]\n";
+        let p = params_from_yaml(yaml, "/reassembly").unwrap();
+        assert_eq!(p, vec![("actuated".into(), names(&["left", "right"])), ("gains".into(), ParamValue::Other)]);
     }
 }

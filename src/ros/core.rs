@@ -12,7 +12,7 @@ use crate::rotation::euler_from_matrix;
 use crate::solver::{self, SolveOptions, MAX_ITERATIONS};
 
 use super::msg::{
-    marker, status, AnalyzeRequest, AnalyzeResponse, ColorRgba, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
+    level, marker, status, AnalyzeRequest, DiagnosticArray, DiagnosticStatus, KeyValue, AnalyzeResponse, ColorRgba, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
     Marker, MarkerArray, Point, Pose, ReassembleRequest, ReassembleResponse, Sensitivity, StringMsg, TfMessage, Time, Transform, TransformStamped,
     TriggerResponse, Vector3,
 };
@@ -26,6 +26,7 @@ pub enum ParamValue {
     Integer(i64),
     Double(f64),
     String(String),
+    StringArray(Vec<String>),
     /// Any other type (arrays, bytes, not set): refused by every parameter of the node.
     Other,
 }
@@ -56,6 +57,15 @@ pub struct Settings {
     /// `read_only`: refuse every change of the held design (reassemble without dry_run, drive,
     /// reset); dry runs, analyses and reads are served. Fixed at start-up.
     pub read_only: bool,
+    /// `publish_tf`: publish /tf (false when robot_state_publisher publishes it from
+    /// joint_states, so that no frame has two parents).
+    pub publish_tf: bool,
+    /// `actuated`: the measured coordinates read from `joint_states_in` (names as on
+    /// joint_states); empty: every coordinate an input message names. Fixed at start-up.
+    pub actuated: Vec<String>,
+    /// `joint_states_in.qos`: `sensor_data` (best effort, depth 5: matches every publisher) or
+    /// `reliable` (depth 10). Fixed at start-up.
+    pub joint_states_in_qos: String,
 }
 
 impl Default for Settings {
@@ -68,12 +78,19 @@ impl Default for Settings {
             publish_rate: 10.0,
             frame_prefix: String::new(),
             read_only: false,
+            publish_tf: true,
+            actuated: Vec::new(),
+            joint_states_in_qos: QOS_SENSOR_DATA.into(),
         }
     }
 }
 
 /// Why a change is refused by a node started with `read_only`.
 pub const READ_ONLY_REFUSAL: &str = "the node is read-only (parameter read_only): only dry runs, analyses and reads are served";
+
+/// `joint_states_in.qos` values.
+pub const QOS_SENSOR_DATA: &str = "sensor_data";
+pub const QOS_RELIABLE: &str = "reliable";
 
 /// A resumed design must close its loops to this residual norm.
 pub const RESUME_TOLERANCE: f64 = 1e-6;
@@ -84,8 +101,21 @@ pub const MAX_PUBLISH_RATE: f64 = 1000.0;
 pub const MAX_TIMEOUT: f64 = 3600.0;
 
 impl Settings {
-    pub const NAMES: [&'static str; 6] =
-        ["solver.tolerance", "solver.max_iterations", "solver.timeout", "publish_rate", "frame_prefix", "read_only"];
+    pub const NAMES: [&'static str; 9] = [
+        "solver.tolerance",
+        "solver.max_iterations",
+        "solver.timeout",
+        "publish_rate",
+        "frame_prefix",
+        "read_only",
+        "publish_tf",
+        "actuated",
+        "joint_states_in.qos",
+    ];
+
+    /// The parameters a running node cannot change (they decide what it refuses, or the
+    /// endpoints it made at start-up).
+    pub const FIXED: [&'static str; 3] = ["read_only", "actuated", "joint_states_in.qos"];
 
     /// The parameters and their values, for declaring them.
     pub fn values(&self) -> Vec<(&'static str, ParamValue)> {
@@ -96,6 +126,9 @@ impl Settings {
             ("publish_rate", ParamValue::Double(self.publish_rate)),
             ("frame_prefix", ParamValue::String(self.frame_prefix.clone())),
             ("read_only", ParamValue::Bool(self.read_only)),
+            ("publish_tf", ParamValue::Bool(self.publish_tf)),
+            ("actuated", ParamValue::StringArray(self.actuated.clone())),
+            ("joint_states_in.qos", ParamValue::String(self.joint_states_in_qos.clone())),
         ]
     }
 
@@ -132,6 +165,29 @@ impl Settings {
                 let ParamValue::Bool(b) = value else { return Err(format!("{name} must be a boolean")) };
                 self.read_only = *b;
             }
+            "publish_tf" => {
+                let ParamValue::Bool(b) = value else { return Err(format!("{name} must be a boolean")) };
+                self.publish_tf = *b;
+            }
+            "actuated" => {
+                let ParamValue::StringArray(names) = value else { return Err(format!("{name} must be a list of strings")) };
+                for (k, n) in names.iter().enumerate() {
+                    if n.trim().is_empty() {
+                        return Err(format!("{name} must not contain an empty name"));
+                    }
+                    if names[..k].contains(n) {
+                        return Err(format!("{name} names '{n}' twice"));
+                    }
+                }
+                self.actuated = names.clone();
+            }
+            "joint_states_in.qos" => {
+                let ParamValue::String(q) = value else { return Err(format!("{name} must be a string")) };
+                if q != QOS_SENSOR_DATA && q != QOS_RELIABLE {
+                    return Err(format!("{name} must be '{QOS_SENSOR_DATA}' or '{QOS_RELIABLE}', not '{q}'"));
+                }
+                self.joint_states_in_qos = q.clone();
+            }
             _ => return Err(format!("unknown parameter '{name}'")),
         }
         Ok(())
@@ -156,6 +212,21 @@ pub struct Outputs {
     pub robot_description: Option<StringMsg>,
 }
 
+/// What the completions of `joint_states_in` have done, for /diagnostics.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Completions {
+    /// Input messages completed, and those that were not (refused or not converged).
+    pub completed: u64,
+    pub failed: u64,
+    /// `||Phi||` of the last solve, and its cut joint of largest residual with that residual.
+    pub last_residual: Option<f64>,
+    pub worst_cut: Option<(String, f64)>,
+    /// Why the last failed input failed.
+    pub last_failure: Option<String>,
+    /// The counts at the last diagnostics, for the rates since.
+    reported: (u64, u64),
+}
+
 /// The mechanism the node holds and the design it has accepted.
 pub struct NodeCore {
     model: Mechanism,
@@ -177,6 +248,14 @@ pub struct NodeCore {
     /// The robot description the model was read from (SDFormat, URDF), written anew for every
     /// accepted design.
     source: Option<Source>,
+    /// The configuration joint_states reports: the held design's, then the last one completed
+    /// from `joint_states_in` (always with the held design's parameters).
+    tracked: Design,
+    pub completions: Completions,
+    /// The held design's mobility in its joint coordinates (degrees of freedom, redundant
+    /// equations), found at the first diagnostics after the design changes; `None` inside when
+    /// the mechanism is too large for the dense analysis.
+    held_mobility: Option<Option<(usize, usize)>>,
 }
 
 impl NodeCore {
@@ -219,8 +298,16 @@ impl NodeCore {
                 (a.design.clone(), a.report.residual_norm)
             }
         };
+        for name in &settings.actuated {
+            if coordinate(&model, name).is_none() {
+                return Err(format!("parameter actuated: '{name}' is not a joint coordinate of {} (names as on joint_states)", model.name));
+            }
+        }
         let branch = crate::analysis::coordinate_branch(&model, &mut ws, &a.design, opts.rank_tolerance);
         Ok(NodeCore {
+            tracked: design.clone(),
+            completions: Completions::default(),
+            held_mobility: None,
             branch,
             assembled_residual: a.report.residual_norm,
             assembled: a.design,
@@ -262,8 +349,10 @@ impl NodeCore {
 
     /// Holds `design` from now on (its branch is found again when a request needs it).
     fn set_design(&mut self, design: Design) {
+        self.tracked = design.clone();
         self.design = design;
         self.held_branch = None;
+        self.held_mobility = None;
     }
 
     pub fn model(&self) -> &Mechanism {
@@ -417,10 +506,7 @@ impl NodeCore {
             error = Some(format!("{} names but {} positions", input.name.len(), input.position.len()));
         }
         for (name, value) in input.name.iter().zip(&input.position) {
-            let found = self.model.joints.iter().enumerate().find_map(|(k, j)| {
-                (!j.cut).then(|| j.coordinate_names.iter().position(|n| n == name).map(|i| (k, i))).flatten()
-            });
-            let Some((k, i)) = found else {
+            let Some((k, i)) = coordinate(&self.model, name) else {
                 error = Some(format!("unknown coordinate '{name}'"));
                 break;
             };
@@ -524,7 +610,7 @@ impl NodeCore {
         Outputs {
             joint_state: Some(self.joint_state_of(&self.design, stamp)),
             design: Some(self.design_msg()),
-            tf: Some(self.tf(stamp)),
+            tf: self.settings.publish_tf.then(|| self.tf(stamp)),
             markers: Some(self.markers(stamp)),
             robot_description: self.description(&self.design).and_then(Result::ok),
         }
@@ -570,9 +656,176 @@ impl NodeCore {
         MarkerArray { markers }
     }
 
-    /// joint_states for the held design (the periodic publication).
+    /// joint_states for the periodic publication: the held design's configuration, or the last
+    /// one completed from `joint_states_in`.
     pub fn joint_state(&self, stamp: Time) -> JointState {
-        self.joint_state_of(&self.design, stamp)
+        self.joint_state_of(&self.tracked, stamp)
+    }
+
+    /// `joint_states_in`: completes a measured joint state with every passive coordinate, by a
+    /// solve from the last completed configuration (so in its assembly mode) with the measured
+    /// coordinates held at the input's positions. With velocities in the input, the passive
+    /// velocities are `-J_p+ J_a qdot_a` (the solver's constraint Jacobian at the completed
+    /// configuration). The output has every joint coordinate and the input's stamp. A joint
+    /// measured in part keeps its other coordinates (velocity 0). The held design never changes
+    /// here; an input that is refused or does not assemble gives an error, counted in
+    /// [`NodeCore::completions`].
+    pub fn complete(&mut self, input: &JointState) -> Result<JointState, String> {
+        let result = self.try_complete(input);
+        let c = &mut self.completions;
+        match &result {
+            Ok(_) => c.completed += 1,
+            Err(e) => {
+                c.failed += 1;
+                c.last_failure = Some(e.clone());
+            }
+        }
+        result
+    }
+
+    fn try_complete(&mut self, input: &JointState) -> Result<JointState, String> {
+        let n = input.name.len();
+        if input.position.len() != n {
+            return Err(format!("{n} names but {} positions", input.position.len()));
+        }
+        if !input.velocity.is_empty() && input.velocity.len() != n {
+            return Err(format!("{n} names but {} velocities", input.velocity.len()));
+        }
+        // (index in the input, joint, component) of each measured coordinate.
+        let mut measured: Vec<(usize, usize, usize)> = Vec::new();
+        if self.settings.actuated.is_empty() {
+            for (i, name) in input.name.iter().enumerate() {
+                let (k, c) = coordinate(&self.model, name).ok_or_else(|| format!("unknown coordinate '{name}'"))?;
+                measured.push((i, k, c));
+            }
+        } else {
+            for name in &self.settings.actuated {
+                let i = input.name.iter().position(|x| x == name).ok_or_else(|| format!("the input has no actuated coordinate '{name}'"))?;
+                let (k, c) = coordinate(&self.model, name).ok_or_else(|| format!("unknown coordinate '{name}'"))?;
+                measured.push((i, k, c));
+            }
+        }
+        for &(i, k, c) in &measured {
+            if measured.iter().filter(|m| (m.1, m.2) == (k, c)).count() > 1 {
+                return Err(format!("coordinate '{}' given twice", input.name[i]));
+            }
+            let finite = input.position[i].is_finite() && input.velocity.get(i).map_or(true, |v| v.is_finite());
+            if !finite {
+                return Err(format!("coordinate '{}': not a finite value", input.name[i]));
+            }
+        }
+        let mut changes: Vec<crate::params::Change> = Vec::new();
+        for &(i, k, c) in &measured {
+            let param = crate::params::Param { joint: k, field: crate::params::Field::Q };
+            let at = match changes.iter().position(|x| x.param == param) {
+                Some(at) => at,
+                None => {
+                    let q = self.model.q_of(&self.tracked, k).to_vec();
+                    changes.push(crate::params::Change { param, value: crate::params::Value::Q(q) });
+                    changes.len() - 1
+                }
+            };
+            if let crate::params::Value::Q(q) = &mut changes[at].value {
+                q[c] = input.position[i];
+            }
+        }
+        let held: Vec<crate::params::Param> = changes.iter().map(|c| c.param).collect();
+        let free = crate::params::free_params(&self.model, &[], &held).map_err(|e| e.to_string())?;
+        let opts = options(&self.settings, None, None, None);
+        let o = solver::solve(&self.model, &mut self.ws, &self.tracked, &changes, &free, &opts);
+        let r = &o.report;
+        self.completions.last_residual = Some(r.residual_norm);
+        self.completions.worst_cut = r
+            .cut_residuals
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(c, v)| (self.model.joints[self.model.cuts[c].joint].name.clone(), *v));
+        if !r.converged {
+            return Err(r.message.clone());
+        }
+        self.tracked = o.design;
+        let mut out = self.joint_state_of(&self.tracked, input.header.stamp);
+        if !input.velocity.is_empty() {
+            out.velocity = self.velocities(&measured, &input.velocity, &free, &opts);
+        }
+        Ok(out)
+    }
+
+    /// Every coordinate's velocity at the tracked configuration (joint_states order): the
+    /// measured ones from `qdot`, the `free` ones `-J_p+ J_a qdot_a`, the others 0.
+    fn velocities(&mut self, measured: &[(usize, usize, usize)], qdot: &[f64], free: &[crate::params::Param], opts: &SolveOptions) -> Vec<f64> {
+        use crate::params::{Field, Unknown};
+        let actuated: Vec<Unknown> = measured.iter().map(|&(_, joint, component)| Unknown { joint, field: Field::Q, component }).collect();
+        let passive = crate::params::unknowns(&self.model, free);
+        crate::kinematics::residual(&self.model, &self.tracked, &mut self.ws);
+        crate::kinematics::jacobian(&self.model, &mut self.ws, &actuated);
+        let qa = nalgebra::DVector::from_iterator(measured.len(), measured.iter().map(|m| qdot[m.0]));
+        let rhs = &self.ws.jacobian * qa;
+        crate::kinematics::jacobian(&self.model, &mut self.ws, &passive);
+        let qp = solver::min_norm_step(&self.ws.jacobian, &rhs, opts.rank_tolerance);
+        let mut v = vec![0.0; self.model.nq];
+        for (&(i, k, c), _) in measured.iter().zip(0..) {
+            v[self.model.joints[k].q_offset + c] = qdot[i];
+        }
+        for (u, x) in passive.iter().zip(qp.iter()) {
+            v[self.model.joints[u.joint].q_offset + u.component] = *x;
+        }
+        self.model
+            .joints
+            .iter()
+            .filter(|j| !j.cut)
+            .flat_map(|j| (0..j.nq()).map(move |c| j.q_offset + c))
+            .map(|at| v[at])
+            .collect()
+    }
+
+    /// /diagnostics: the completions since the last call (`period` seconds ago) and the held
+    /// design's residual and mobility.
+    pub fn diagnostics(&mut self, stamp: Time, period: f64) -> DiagnosticArray {
+        if self.held_mobility.is_none() {
+            let free = crate::params::group(&self.model, "q").unwrap_or_default();
+            let m = (self.model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS).then(|| {
+                let m = crate::analysis::mobility(&self.model, &mut self.ws, &self.design, &free, SolveOptions::default().rank_tolerance);
+                (m.dof, m.redundant)
+            });
+            self.held_mobility = Some(m);
+        }
+        let c = &mut self.completions;
+        let (done, failed) = (c.completed - c.reported.0, c.failed - c.reported.1);
+        c.reported = (c.completed, c.failed);
+        let rate = |n: u64| if period > 0.0 { n as f64 / period } else { 0.0 };
+        let (level, message) = match (done, failed) {
+            (0, 0) => (level::OK, "no joint_states_in input".to_string()),
+            (_, 0) => (level::OK, format!("{:.1} joint states completed per second", rate(done))),
+            _ => (level::WARN, format!("{failed} of {} inputs not completed", done + failed)),
+        };
+        let kv = |key: &str, value: String| KeyValue { key: key.into(), value };
+        let mut values = vec![
+            kv("completed per second", format!("{:.1}", rate(done))),
+            kv("failed per second", format!("{:.1}", rate(failed))),
+            kv("completed", c.completed.to_string()),
+            kv("failed", c.failed.to_string()),
+            kv("last residual", c.last_residual.map_or_else(String::new, |r| format!("{r:.3e}"))),
+            kv("worst cut joint", c.worst_cut.as_ref().map_or_else(String::new, |w| w.0.clone())),
+            kv("worst cut residual", c.worst_cut.as_ref().map_or_else(String::new, |w| format!("{:.3e}", w.1))),
+            kv("last failure", c.last_failure.clone().unwrap_or_default()),
+            kv("held design residual", format!("{:.3e}", self.residual_norm)),
+        ];
+        let (dof, redundant) = match self.held_mobility.flatten() {
+            Some((d, r)) => (d.to_string(), r.to_string()),
+            None => (String::new(), String::new()),
+        };
+        values.push(kv("degrees of freedom", dof));
+        values.push(kv("redundant equations", redundant));
+        let status = DiagnosticStatus {
+            level,
+            name: format!("reassembly: {}", self.model.name),
+            message,
+            hardware_id: self.model.name.clone(),
+            values,
+        };
+        DiagnosticArray { header: Header { stamp, frame_id: String::new() }, status: vec![status] }
     }
 
     fn frame(&self, body: usize) -> String {
@@ -630,9 +883,9 @@ impl NodeCore {
         }
     }
 
-    /// Every body's pose in the ground body's frame.
+    /// Every body's pose in the ground body's frame, at the configuration joint_states reports.
     pub fn tf(&mut self, stamp: Time) -> TfMessage {
-        forward(&self.model, &self.design, &mut self.ws);
+        forward(&self.model, &self.tracked, &mut self.ws);
         let parent = self.frame(self.model.ground);
         let transforms = (0..self.model.bodies.len())
             .filter(|&b| b != self.model.ground)
@@ -651,6 +904,11 @@ impl NodeCore {
             .collect();
         TfMessage { transforms }
     }
+}
+
+/// The tree joint and component of a coordinate named as on joint_states.
+fn coordinate(model: &Mechanism, name: &str) -> Option<(usize, usize)> {
+    model.joints.iter().enumerate().find_map(|(k, j)| (!j.cut).then(|| j.coordinate_names.iter().position(|n| n == name).map(|i| (k, i))).flatten())
 }
 
 fn options(s: &Settings, tolerance: Option<f64>, max_iterations: Option<usize>, timeout: Option<f64>) -> SolveOptions {

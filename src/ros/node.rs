@@ -20,7 +20,7 @@ use ros2_client::{
 };
 
 use super::args::RosArgs;
-use super::core::{NodeCore, Outputs, ParamValue, Settings};
+use super::core::{NodeCore, Outputs, ParamValue, Settings, QOS_RELIABLE};
 use super::msg::*;
 use crate::import::Source;
 use crate::Mechanism;
@@ -37,6 +37,8 @@ impl Message for MarkerArray {}
 impl Message for StringMsg {}
 impl Message for AnalyzeRequest {}
 impl Message for AnalyzeResponse {}
+impl Message for DiagnosticArray {}
+impl Message for Clock {}
 
 fn from_ros(v: &ParameterValue) -> ParamValue {
     match v {
@@ -44,6 +46,7 @@ fn from_ros(v: &ParameterValue) -> ParamValue {
         ParameterValue::Integer(i) => ParamValue::Integer(*i),
         ParameterValue::Double(d) => ParamValue::Double(*d),
         ParameterValue::String(s) => ParamValue::String(s.clone()),
+        ParameterValue::StringArray(s) => ParamValue::StringArray(s.clone()),
         _ => ParamValue::Other,
     }
 }
@@ -54,6 +57,7 @@ fn to_ros(v: &ParamValue) -> ParameterValue {
         ParamValue::Integer(i) => ParameterValue::Integer(*i),
         ParamValue::Double(d) => ParameterValue::Double(*d),
         ParamValue::String(s) => ParameterValue::String(s.clone()),
+        ParamValue::StringArray(s) => ParameterValue::StringArray(s.clone()),
         ParamValue::Other => ParameterValue::NotSet,
     }
 }
@@ -109,9 +113,24 @@ pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, Stri
 
 /// The parameter naming the state file (read-only once the node runs).
 pub const STATE_FILE: &str = "state_file";
+/// ROS's parameter for simulated time: stamps from `/clock` (read at start-up).
+pub const USE_SIM_TIME: &str = "use_sim_time";
 
-fn now(node: &Node) -> Time {
-    Time::from_nanos(node.time_now().to_nanos())
+/// The node's clock: the system's, or with `use_sim_time` the last `/clock` received (zero
+/// before the first, as in rclcpp).
+struct NodeClock {
+    sim: Option<Cell<Time>>,
+}
+
+impl NodeClock {
+    fn now(&self) -> Time {
+        match &self.sim {
+            Some(t) => t.get(),
+            None => Time::from_nanos(
+                std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
+            ),
+        }
+    }
 }
 
 /// A request refused for its content or because the design could not be stored is worth a
@@ -126,8 +145,12 @@ fn warn_if_refused(resp: &ReassembleResponse) {
 pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<(), String> {
     ros.load_params_files()?;
     let mut settings = Settings::default();
+    let mut use_sim_time = false;
     for (n, v) in &ros.params {
-        if n == STATE_FILE {
+        if n == USE_SIM_TIME {
+            let ParamValue::Bool(b) = v else { return Err(format!("parameter {USE_SIM_TIME} must be a boolean")) };
+            use_sim_time = *b;
+        } else if n == STATE_FILE {
             match v {
                 ParamValue::String(p) if !p.is_empty() => state_file = Some(p.into()),
                 _ => return Err(format!("parameter {STATE_FILE} must be a file path")),
@@ -151,10 +174,8 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
     }
     .map_err(|e| format!("DDS: {e:?}"))?;
 
-    let wall = Time::from_nanos(
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
-    );
-    let mut core = NodeCore::open(model, settings.clone(), wall, state_file.clone())?;
+    let clock = NodeClock { sim: use_sim_time.then(|| Cell::new(Time::default())) };
+    let mut core = NodeCore::open(model, settings.clone(), clock.now(), state_file.clone())?;
     let described = !matches!(source, Source::Yaml);
     core.describe_as(source);
     let shared = Arc::new(Mutex::new(settings.clone()));
@@ -165,20 +186,24 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
     }
     let state_name = state_file.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
     options = options.declare_parameter(STATE_FILE, ParameterValue::String(state_name.clone()));
+    options = options.declare_parameter(USE_SIM_TIME, ParameterValue::Boolean(use_sim_time));
     let (check, apply) = (shared.clone(), shared.clone());
     // The state file is fixed at start-up: only its own value (the declaration) is accepted.
     let state_file_fixed = move |v: &ParameterValue| match v {
         ParameterValue::String(s) if *s == state_name => Ok(()),
         _ => Err(format!("{STATE_FILE} is read-only: set it at start-up (--state-file or -p {STATE_FILE}:=PATH)")),
     };
-    // So is read_only: a node started read-only cannot be opened by a parameter client.
-    let started_read_only = settings.read_only;
+    // So are read_only (a node started read-only cannot be opened by a parameter client), the
+    // actuated coordinates and the input's QoS (its subscription is made at start-up).
+    let started: Vec<(&'static str, ParameterValue)> =
+        settings.values().into_iter().filter(|(n, _)| Settings::FIXED.contains(n)).map(|(n, v)| (n, to_ros(&v))).collect();
     let fixed = move |n: &str, v: &ParameterValue| match n {
         STATE_FILE => Some(state_file_fixed(v)),
-        "read_only" if *v != ParameterValue::Boolean(started_read_only) => {
-            Some(Err("read_only is fixed at start-up (-p read_only:=true)".to_string()))
-        }
-        _ => None,
+        _ => started
+            .iter()
+            .find(|(name, _)| *name == n)
+            .filter(|(_, start)| start != v)
+            .map(|(name, _)| Err(format!("{name} is fixed at start-up (-p {name}:=...)"))),
     };
     let fixed2 = fixed.clone();
     options = options
@@ -250,6 +275,25 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
     let changes = node.create_subscription::<ReassembleRequest>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
     let t = topic(&mut node, "~/drive", "sensor_msgs", "JointState", &volatile)?;
     let drive = node.create_subscription::<JointState>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
+    // The measured joints, completed on joint_states. Sensor data (rclcpp's
+    // SensorDataQoS: best effort, depth 5) matches reliable and best-effort publishers alike.
+    let input_qos = if core.settings.joint_states_in_qos == QOS_RELIABLE {
+        volatile.clone()
+    } else {
+        QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 5 })
+    };
+    let t = topic(&mut node, "joint_states_in", "sensor_msgs", "JointState", &input_qos)?;
+    let measured = node.create_subscription::<JointState>(&t, Some(input_qos.clone())).map_err(|e| format!("{e:?}"))?;
+    let t = topic(&mut node, "/diagnostics", "diagnostic_msgs", "DiagnosticArray", &volatile)?;
+    let diagnostics = node.create_publisher::<DiagnosticArray>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
+    // /clock as rclcpp publishes it (best effort, depth 1), read only with use_sim_time.
+    let clock_qos = QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 1 });
+    let sim_clock = if use_sim_time {
+        let t = topic(&mut node, "/clock", "rosgraph_msgs", "Clock", &clock_qos)?;
+        Some(node.create_subscription::<Clock>(&t, Some(clock_qos)).map_err(|e| format!("{e:?}"))?)
+    } else {
+        None
+    };
 
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -268,6 +312,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
     let joint_states_seen = &Cell::new(false);
     let tf_seen = &Cell::new(false);
     let result_seen = &Cell::new(false);
+    let diagnostics_seen = &Cell::new(false);
     let publish = |out: &Outputs| {
         if let Some(m) = &out.design {
             if let Err(e) = design.publish(m.clone()) {
@@ -304,7 +349,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         ros.fully_qualified_node()
     );
     log::info!("node {} up on domain {domain}", ros.fully_qualified_node());
-    publish(&core.outputs(now(&node)));
+    publish(&core.outputs(clock.now()));
 
     smol::block_on(async {
         let mut reassemble_requests = reassemble.receive_request_stream();
@@ -313,7 +358,16 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         let mut analyze_requests = analyze.receive_request_stream();
         let mut change_messages = Box::pin(changes.async_stream());
         let mut drive_messages = Box::pin(drive.async_stream());
+        let mut measured_messages = Box::pin(measured.async_stream());
+        let mut clock_messages = match &sim_clock {
+            Some(s) => Box::pin(s.async_stream()).left_stream(),
+            None => futures::stream::pending().right_stream(),
+        };
         let mut last_periodic = Instant::now();
+        let mut last_diagnostics = Instant::now();
+        // Whether the last input of joint_states_in failed: a failure is logged when it starts
+        // and when it ends, not for each sample (/diagnostics counts them).
+        let mut failing = false;
         // Marks each gated topic at its first subscriber (see `subscribed`). It is a select
         // branch, so that it drains its graph events as they come (ros2-client's event channels
         // hold 8), and it is also polled before each event is handled, so that a match and a
@@ -323,6 +377,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                 async { joint_states.wait_for_subscription(&node).await; joint_states_seen.set(true) },
                 async { tf.wait_for_subscription(&node).await; tf_seen.set(true) },
                 async { result.wait_for_subscription(&node).await; result_seen.set(true) },
+                async { diagnostics.wait_for_subscription(&node).await; diagnostics_seen.set(true) },
             )
         };
         let mut first_matches = Box::pin(first_matches.fuse());
@@ -336,7 +391,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
             futures::select! {
                 r = reassemble_requests.select_next_some() => match r {
                     Ok((id, req)) => {
-                        let (resp, out) = core.reassemble(&req, now(&node));
+                        let (resp, out) = core.reassemble(&req, clock.now());
                         warn_if_refused(&resp);
                         publish(&out);
                         if let Err(e) = reassemble.async_send_response(id, resp).await {
@@ -347,7 +402,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                 },
                 r = get_requests.select_next_some() => match r {
                     Ok((id, _)) => {
-                        let resp = core.get_design(now(&node));
+                        let resp = core.get_design(clock.now());
                         if let Err(e) = get_design.async_send_response(id, resp).await {
                             log::warn!("get_design: sending the response: {e:?}");
                         }
@@ -368,7 +423,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                 },
                 r = reset_requests.select_next_some() => match r {
                     Ok((id, _)) => {
-                        let (resp, out) = core.reset(now(&node));
+                        let (resp, out) = core.reset(clock.now());
                         publish(&out);
                         if let Err(e) = reset.async_send_response(id, resp).await {
                             log::warn!("reset: sending the response: {e:?}");
@@ -378,7 +433,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                 },
                 m = change_messages.select_next_some() => match m {
                     Ok((req, _info)) => {
-                        let (resp, out) = core.reassemble(&req, now(&node));
+                        let (resp, out) = core.reassemble(&req, clock.now());
                         warn_if_refused(&resp);
                         publish(&out);
                         if subscribed(&result, &node, result_seen) {
@@ -389,7 +444,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                 },
                 m = drive_messages.select_next_some() => match m {
                     Ok((input, _info)) => {
-                        let (resp, out) = core.drive(&input, now(&node));
+                        let (resp, out) = core.drive(&input, clock.now());
                         if !resp.success {
                             log::warn!("drive: {}", resp.message);
                         }
@@ -397,17 +452,54 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                     }
                     Err(e) => log::warn!("drive: bad message: {e:?}"),
                 },
+                m = measured_messages.select_next_some() => match m {
+                    Ok((input, _info)) => match core.complete(&input) {
+                        Ok(js) => {
+                            if failing {
+                                failing = false;
+                                log::info!("joint_states_in: completing again");
+                            }
+                            let stamp = js.header.stamp;
+                            if subscribed(&joint_states, &node, joint_states_seen) {
+                                let _ = joint_states.publish(js);
+                            }
+                            if core.settings.publish_tf && subscribed(&tf, &node, tf_seen) {
+                                let _ = tf.publish(core.tf(stamp));
+                            }
+                        }
+                        Err(e) => {
+                            if !failing {
+                                failing = true;
+                                log::warn!("joint_states_in: not completed ({e}); further failures are counted on /diagnostics");
+                            }
+                        }
+                    },
+                    Err(e) => log::warn!("joint_states_in: bad message: {e:?}"),
+                },
+                m = clock_messages.select_next_some() => {
+                    if let (Ok((c, _info)), Some(sim)) = (m, &clock.sim) {
+                        sim.set(c.clock);
+                    }
+                }
                 _ = first_matches => {}
                 _ = tick => {}
+            }
+            let since = last_diagnostics.elapsed().as_secs_f64();
+            if since >= 1.0 {
+                last_diagnostics = Instant::now();
+                let d = core.diagnostics(clock.now(), since);
+                if subscribed(&diagnostics, &node, diagnostics_seen) {
+                    let _ = diagnostics.publish(d);
+                }
             }
             let rate = core.settings.publish_rate;
             if rate > 0.0 && last_periodic.elapsed().as_secs_f64() >= 1.0 / rate {
                 last_periodic = Instant::now();
-                let stamp = now(&node);
+                let stamp = clock.now();
                 if subscribed(&joint_states, &node, joint_states_seen) {
                     let _ = joint_states.publish(core.joint_state(stamp));
                 }
-                if subscribed(&tf, &node, tf_seen) {
+                if core.settings.publish_tf && subscribed(&tf, &node, tf_seen) {
                     let _ = tf.publish(core.tf(stamp));
                 }
             }

@@ -41,7 +41,7 @@ fn joint_motion(kind: &str, q: &[f64]) -> Matrix4<f64> {
 /// Uses the model only for its file (names, kinds, cut flags) and the design's plain values.
 /// Every body's pose (4x4, body to global) by propagating 4x4 transforms over the tree joints,
 /// written from the file and the joint definitions, not the library's kinematics.
-fn independent_world(model: &Mechanism, design: &Design) -> Vec<Option<Matrix4<f64>>> {
+pub fn independent_world(model: &Mechanism, design: &Design) -> Vec<Option<Matrix4<f64>>> {
     let file = &model.source;
     let body: HashMap<&str, usize> = file.bodies.iter().enumerate().map(|(i, b)| (b.as_str(), i)).collect();
     let mut world: Vec<Option<Matrix4<f64>>> = vec![None; file.bodies.len()];

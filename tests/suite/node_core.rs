@@ -196,11 +196,18 @@ fn parameters_are_validated() {
         ("publish_rate", ParamValue::Double(0.0)),
         ("publish_rate", ParamValue::Integer(20)),
         ("frame_prefix", ParamValue::String("a/".into())),
+        ("publish_tf", ParamValue::Bool(false)),
+        ("actuated", ParamValue::StringArray(vec!["R1".into(), "U12_2".into()])),
+        ("joint_states_in.qos", ParamValue::String("reliable".into())),
     ];
     for (n, v) in &ok {
         s.set(n, v).unwrap_or_else(|e| panic!("{n}: {e}"));
     }
     assert_eq!(s.publish_rate, 20.0);
+    assert!(!s.publish_tf);
+    assert_eq!((s.actuated.join(","), s.joint_states_in_qos.as_str()), ("R1,U12_2".into(), "reliable"));
+    assert_eq!(Settings::default().joint_states_in_qos, "sensor_data");
+    assert!(Settings::default().publish_tf && Settings::default().actuated.is_empty());
     let bad = [
         ("solver.tolerance", ParamValue::Double(-1.0)),
         ("solver.tolerance", ParamValue::Double(f64::NAN)),
@@ -213,6 +220,12 @@ fn parameters_are_validated() {
         ("frame_prefix", ParamValue::Integer(3)),
         ("frame_prefix", ParamValue::String("a b".into())),
         ("nope", ParamValue::Integer(1)),
+        ("publish_tf", ParamValue::Integer(1)),
+        ("actuated", ParamValue::String("R1".into())),
+        ("actuated", ParamValue::StringArray(vec!["R1".into(), "R1".into()])),
+        ("actuated", ParamValue::StringArray(vec![" ".into()])),
+        ("joint_states_in.qos", ParamValue::String("best_effort".into())),
+        ("joint_states_in.qos", ParamValue::Bool(true)),
     ];
     let before = s.clone();
     for (n, v) in &bad {
@@ -531,4 +544,169 @@ fn a_refusal_carries_the_held_design() {
     assert_eq!(r.joint_state.position, held.joint_state.position);
     assert_eq!(r.joint_state.name, ["R41", "U12_1", "U12_2", "R43"]);
     assert_eq!(r.design, held.design.joints);
+}
+
+fn bennett_core(settings: Settings) -> NodeCore {
+    NodeCore::new(Mechanism::from_file(super::common::bennett([0.6, 2.0, -0.5])).unwrap(), settings, T0).unwrap()
+}
+
+fn measured(names: &[&str], position: &[f64], velocity: &[f64], stamp: Time) -> reassembly::ros::msg::JointState {
+    reassembly::ros::msg::JointState {
+        header: reassembly::ros::msg::Header { stamp, frame_id: String::new() },
+        name: names.iter().map(|n| n.to_string()).collect(),
+        position: position.to_vec(),
+        velocity: velocity.to_vec(),
+        effort: Vec::new(),
+    }
+}
+
+/// The held design with the joint coordinates of a completed joint state (names in tree order).
+fn configuration(c: &NodeCore, js: &reassembly::ros::msg::JointState) -> reassembly::Design {
+    let mut d = c.design().clone();
+    let names: Vec<&String> = c.model().joints.iter().filter(|j| !j.cut).flat_map(|j| &j.coordinate_names).collect();
+    assert_eq!(js.name.iter().collect::<Vec<_>>(), names, "every coordinate, in joint_states order");
+    d.q.copy_from_slice(&js.position);
+    d
+}
+
+/// `joint_states_in`: the measured joint held exactly, the passive ones closing the loop (an
+/// independent check), the passive velocities those of finite differences of completions, the
+/// input's stamp, /tf at the completed configuration, and the held design untouched.
+#[test]
+fn completing_joint_states_closes_the_loops_and_keeps_the_held_design() {
+    let mut c = bennett_core(Settings::default());
+    let (held, design_msg) = (c.design().clone(), c.design_msg());
+    let q1 = held.q[0] + 0.2;
+    let stamp = Time { sec: 7, nanosec: 11 };
+    let js = c.complete(&measured(&["R1"], &[q1], &[0.5], stamp)).unwrap();
+    assert_eq!(js.header.stamp, stamp);
+    assert_eq!(js.position[0], q1, "the measured joint is held exactly");
+    let d = configuration(&c, &js);
+    assert!(super::common::independent_violation(c.model(), &d) < 1e-9, "the passive joints close the loop");
+    assert!((js.position[1] - held.q[1]).abs() > 1e-3, "the passive joints moved");
+    assert_eq!(c.design(), &held, "the held design never changes from this path");
+    assert_eq!(c.design_msg(), design_msg);
+    assert_eq!(c.joint_state(T1).position, js.position, "the periodic joint_states reports the completion");
+    let world = super::common::independent_world(c.model(), &d);
+    let tf = c.tf(T1);
+    for t in &tf.transforms {
+        let b = c.model().bodies.iter().position(|n| *n == t.child_frame_id).unwrap();
+        let w = world[b].unwrap();
+        let v = t.transform.translation;
+        let err = (nalgebra::Vector3::new(v.x, v.y, v.z) - nalgebra::Vector3::new(w[(0, 3)], w[(1, 3)], w[(2, 3)])).norm();
+        assert!(err < 1e-9, "{}: /tf at the completed configuration ({err:e})", t.child_frame_id);
+    }
+    // Velocities: the measured one as given, the passive ones by central differences.
+    assert_eq!(js.velocity.len(), 3);
+    assert_eq!(js.velocity[0], 0.5);
+    let h = 1e-6;
+    let plus = c.complete(&measured(&["R1"], &[q1 + h], &[], stamp)).unwrap();
+    assert!(plus.velocity.is_empty(), "no velocities without input velocities");
+    let minus = c.complete(&measured(&["R1"], &[q1 - h], &[], stamp)).unwrap();
+    for k in 1..3 {
+        let fd = 0.5 * (plus.position[k] - minus.position[k]) / (2.0 * h);
+        assert!((js.velocity[k] - fd).abs() < 1e-6 * (1.0 + fd.abs()), "joint {k}: {} against {fd}", js.velocity[k]);
+        assert!(fd.abs() > 1e-3, "joint {k} moves with R1");
+    }
+    assert_eq!(c.completions.completed, 3);
+    assert_eq!(c.completions.failed, 0);
+}
+
+/// Inputs that cannot be completed publish nothing, are counted with the reason, and leave the
+/// held design and the tracked configuration; the next good input completes.
+#[test]
+fn an_input_that_cannot_be_completed_is_counted_and_changes_nothing() {
+    let mut c = bennett_core(Settings::default());
+    let held = c.design().clone();
+    let good = c.complete(&measured(&["R1"], &[held.q[0] + 0.1], &[], T1)).unwrap();
+    let cases: [(&[&str], &[f64], &[f64], &str); 6] = [
+        (&["nope"], &[0.0], &[], "unknown coordinate 'nope'"),
+        (&["R1"], &[f64::NAN], &[], "not a finite value"),
+        (&["R1"], &[0.1], &[f64::INFINITY], "not a finite value"),
+        (&["R1", "R2"], &[0.1], &[], "2 names but 1 positions"),
+        (&["R1"], &[0.1], &[1.0, 2.0], "1 names but 2 velocities"),
+        (&["R1", "R1"], &[0.1, 0.2], &[], "given twice"),
+    ];
+    for (k, (names, p, v, why)) in cases.iter().enumerate() {
+        let e = c.complete(&measured(names, p, v, T1)).expect_err(why);
+        assert!(e.contains(why), "{e}");
+        assert_eq!(c.completions.failed, k as u64 + 1);
+        assert_eq!(c.completions.last_failure.as_deref(), Some(e.as_str()));
+    }
+    // Two coordinates of a one-degree-of-freedom loop set at will: no assembly.
+    let e = c.complete(&measured(&["R1", "R2"], &[0.3, 0.3], &[], T1)).expect_err("over-determined");
+    assert!(e.contains("not assembled") && e.contains("smallest ||Phi|| reached"), "{e}");
+    assert!(c.completions.last_residual.unwrap() > 1e-3);
+    assert_eq!(c.completions.worst_cut.as_ref().map(|w| w.0.as_str()), Some("R4"));
+    assert_eq!(c.design(), &held);
+    assert_eq!(c.joint_state(T1).position, good.position, "the tracked configuration stays");
+    assert!(c.complete(&measured(&["R1"], &[held.q[0] + 0.15], &[], T1)).is_ok());
+    assert_eq!((c.completions.completed, c.completions.failed), (2, 7));
+}
+
+/// `actuated`: only the named coordinates are read (others in the input are ignored), an input
+/// without one is refused, and a name the model does not have is refused at start-up.
+#[test]
+fn the_actuated_parameter_chooses_the_measured_coordinates() {
+    let mut s = Settings::default();
+    s.set("actuated", &ParamValue::StringArray(vec!["R1".into()])).unwrap();
+    let mut c = bennett_core(s.clone());
+    let q1 = c.design().q[0] - 0.25;
+    let js = c.complete(&measured(&["R2", "R1"], &[9.0, q1], &[], T1)).unwrap();
+    assert_eq!(js.position[0], q1);
+    assert_ne!(js.position[1], 9.0, "R2 is not actuated: solved, not read");
+    assert!(super::common::independent_violation(c.model(), &configuration(&c, &js)) < 1e-9);
+    let e = c.complete(&measured(&["R2"], &[0.1], &[], T1)).unwrap_err();
+    assert!(e.contains("no actuated coordinate 'R1'"), "{e}");
+    s.set("actuated", &ParamValue::StringArray(vec!["R4".into()])).unwrap();
+    let m = Mechanism::from_file(super::common::bennett([0.6, 2.0, -0.5])).unwrap();
+    let e = NodeCore::new(m, s, T0).err().expect("R4 is the cut joint: no coordinate");
+    assert!(e.contains("actuated") && e.contains("'R4'"), "{e}");
+}
+
+/// /diagnostics: rates over the period since the last report, totals, the last residual and
+/// worst cut, the held design's mobility (Bennett: 1 degree of freedom, 3 redundant equations
+/// of 5), a warning while inputs fail.
+#[test]
+fn diagnostics_report_completions_and_the_held_mobility() {
+    use reassembly::ros::msg::level;
+    let mut c = bennett_core(Settings::default());
+    let value = |d: &reassembly::ros::msg::DiagnosticArray, key: &str| {
+        d.status[0].values.iter().find(|kv| kv.key == key).unwrap_or_else(|| panic!("{key}")).value.clone()
+    };
+    let d = c.diagnostics(T1, 1.0);
+    assert_eq!(d.header.stamp, T1);
+    assert_eq!((d.status[0].level, d.status[0].message.as_str()), (level::OK, "no joint_states_in input"));
+    assert_eq!((value(&d, "degrees of freedom").as_str(), value(&d, "redundant equations").as_str()), ("1", "3"));
+    assert_eq!(d.status[0].hardware_id, "bennett");
+    let q0 = c.design().q[0];
+    for k in 0..3 {
+        c.complete(&measured(&["R1"], &[q0 + 0.01 * k as f64], &[], T1)).unwrap();
+    }
+    let d = c.diagnostics(T1, 2.0);
+    assert_eq!(d.status[0].level, level::OK);
+    assert_eq!(value(&d, "completed per second"), "1.5");
+    assert_eq!(value(&d, "worst cut joint"), "R4");
+    assert!(value(&d, "last residual").parse::<f64>().unwrap() <= 1e-10);
+    c.complete(&measured(&["R1", "R2"], &[0.3, 0.3], &[], T1)).unwrap_err();
+    let d = c.diagnostics(T1, 0.5);
+    assert_eq!(d.status[0].level, level::WARN);
+    assert_eq!(d.status[0].message, "1 of 1 inputs not completed");
+    assert_eq!((value(&d, "failed per second").as_str(), value(&d, "completed").as_str(), value(&d, "failed").as_str()), ("2.0", "3", "1"));
+    assert!(value(&d, "last failure").contains("not assembled"));
+    let d = c.diagnostics(T1, 1.0);
+    assert_eq!((d.status[0].level, value(&d, "completed per second").as_str()), (level::OK, "0.0"));
+}
+
+/// `publish_tf` false: nothing for /tf after a change (robot_state_publisher publishes it).
+#[test]
+fn publish_tf_false_leaves_tf_to_robot_state_publisher() {
+    let mut s = Settings::default();
+    s.set("publish_tf", &ParamValue::Bool(false)).unwrap();
+    let mut c = NodeCore::new(super::common::fourbar(), s, T0).unwrap();
+    let (resp, out) = c.reassemble(&req(&[("S23.s_parent", &[0.0, -10.0, 0.0])], &["q"]), T1);
+    assert!(resp.success);
+    assert!(out.tf.is_none() && out.joint_state.is_some() && out.design.is_some());
+    c.settings.publish_tf = true;
+    assert!(c.outputs(T1).tf.is_some());
 }
