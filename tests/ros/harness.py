@@ -176,6 +176,7 @@ def client_on(domain, name):
         ex.add_node(node)
         h = Harness(node)
         h.spin_until = lambda cond, timeout: spin_executor(ex, cond, timeout)
+        h.spin_once = lambda timeout: ex.spin_once(timeout_sec=timeout)
         yield h
     finally:
         node.destroy_node()

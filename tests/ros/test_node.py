@@ -26,10 +26,158 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+import numpy as np
 from visualization_msgs.msg import Marker, MarkerArray
 
 # Table 2, column 4 of the paper (q only, s'23 -> [0, -10, 0]), degrees.
 TABLE2_COL4 = {"R41": 28.9745, "U12_1": 142.6831, "R43": 175.4225}
+
+def rotation(q):
+    """The rotation of a geometry_msgs/Quaternion."""
+    x, y, z, w = q.x, q.y, q.z, q.w
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def placement(j, side):
+    """A joint's frame on one of its bodies (4x4): the attachment vector and the joint frame."""
+    m = np.eye(4)
+    m[:3, :3] = rotation(getattr(j, f"frame_{side}"))
+    s = getattr(j, f"s_{side}")
+    m[:3, 3] = [s.x, s.y, s.z]
+    return m
+
+
+def motion(kind, q):
+    """A tree joint's motion (4x4) from its coordinates, by its definition: a revolute joint turns
+    about its frame's z axis, a prismatic one slides along it."""
+    m = np.eye(4)
+    if kind == "revolute":
+        c, s = math.cos(q[0]), math.sin(q[0])
+        m[:2, :2] = [[c, -s], [s, c]]
+    elif kind == "prismatic":
+        m[2, 3] = q[0]
+    elif kind != "fixed":
+        raise AssertionError(f"no motion written for {kind}")
+    return m
+
+
+def loop_violation(design, topology, q):
+    """The largest violation of a cut joint's condition (spherical: the points' distance;
+    revolute: that and the axes' misalignment) with the tree joints at `q` (joint name: list of
+    coordinates), each body placed from its parent by the joint designs' attachment vectors and
+    frames, over the topology read from the mechanism's file ({joint: (parent, child)}). Written
+    from the joint definitions, not the node's kinematics."""
+    ground = design.header.frame_id
+    world = {ground: np.eye(4)}
+    tree = [j for j in design.joints if not j.cut]
+    while True:
+        progress = False
+        for j in tree:
+            parent, child = topology[j.name]
+            pp, pc, m = placement(j, "parent"), placement(j, "child"), motion(j.type, q[j.name])
+            if parent in world and child not in world:
+                world[child] = world[parent] @ pp @ m @ np.linalg.inv(pc)
+            elif child in world and parent not in world:
+                world[parent] = world[child] @ pc @ np.linalg.inv(m) @ np.linalg.inv(pp)
+            else:
+                continue
+            progress = True
+        if not progress:
+            break
+    worst = 0.0
+    for j in design.joints:
+        if not j.cut:
+            continue
+        parent, child = topology[j.name]
+        a, b = world[parent] @ placement(j, "parent"), world[child] @ placement(j, "child")
+        v = np.linalg.norm(a[:3, 3] - b[:3, 3])
+        if j.type == "revolute":
+            v = max(v, np.linalg.norm(np.cross(a[:3, 2], b[:3, 2])))
+        elif j.type != "spherical":
+            raise AssertionError(f"no condition written for a {j.type} cut")
+        worst = max(worst, v)
+    return worst
+
+
+def yaml_topology(path):
+    """{joint: (parent, child)} of a mechanism YAML file (its `- name:` / `parent:` / `child:` lines)."""
+    out, name, parent = {}, None, None
+    for line in open(path):
+        key, _, value = line.strip().lstrip("- ").partition(": ")
+        if key == "name" and line.startswith("- "):
+            name = value
+        elif key == "parent":
+            parent = value
+        elif key == "child" and name:
+            out[name] = (parent, value)
+    return out
+
+
+def sdf_topology(path):
+    """{joint: (parent, child)} of an SDFormat model."""
+    return {j.get("name"): (j.find("parent").text.strip(), j.find("child").text.strip())
+            for j in ET.parse(path).getroot().iter("joint")}
+
+
+def stream(h, design, topology, actuated, trajectory, n=2500, rate=500.0, reassemble=None):
+    """Publishes `n` joint states of the `actuated` coordinates at `rate` Hz on the node's
+    joint_states_in (positions and velocities from `trajectory(t)`, each stamped apart), and
+    checks every output: one per input, stamped as it, every coordinate, the measured ones as
+    sent, every loop closed to 1e-9 by `loop_violation`, the passive velocities those of
+    central differences of the outputs. Calls `reassemble` (a dry run) every 0.5 s meanwhile."""
+    ns = h.ns
+    got = []
+    h.node.create_subscription(JointState, f"{ns}/joint_states", got.append, reliable(5000))
+    pub = h.node.create_publisher(JointState, f"{ns}/joint_states_in", reliable(5000))
+    assert h.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), "joint_states_in not matched"
+    assert h.spin_until(lambda: h.node.count_publishers(f"{ns}/joint_states") > 0, 20.0)
+    h.spin_until(lambda: False, 0.5)
+    sent, pending = {}, []
+    start = time.time()
+    for k in range(n):
+        t = k / rate
+        while time.time() < start + t:
+            h.spin_once(0.0)
+            time.sleep(0.0002)
+        stamp = Time(sec=1000 + k // 1000, nanosec=(k % 1000) * 1_000_000)
+        q, v = trajectory(t)
+        sent[(stamp.sec, stamp.nanosec)] = (q, v)
+        pub.publish(JointState(header=Header(stamp=stamp), name=actuated, position=q, velocity=v))
+        if reassemble and k % 250 == 125:
+            pending.append(reassemble.call_async(Reassemble.Request(dry_run=True)))
+    elapsed = time.time() - start
+    assert h.spin_until(lambda: len(got) >= n and all(f.done() for f in pending), 20.0), \
+        f"{len(got)} of {n} joint states, {sum(f.done() for f in pending)} of {len(pending)} replies"
+    h.spin_until(lambda: False, 0.5)
+    assert len(got) == n, f"{len(got)} joint states for {n} inputs"
+    assert all(f.result().success for f in pending), [f.result().message for f in pending]
+    names = [c for j in design.joints if not j.cut for c in ([j.name] if len(j.q) == 1 else [f"{j.name}_{i + 1}" for i in range(len(j.q))])]
+    worst, rows = 0.0, []
+    for m in got:
+        key = (m.header.stamp.sec, m.header.stamp.nanosec)
+        assert key in sent, f"an output stamped {key}, not an input's"
+        assert list(m.name) == names and len(m.position) == len(names) == len(m.velocity), m
+        q, v = sent.pop(key)
+        position, velocity = dict(zip(m.name, m.position)), dict(zip(m.name, m.velocity))
+        assert [position[a] for a in actuated] == q and [velocity[a] for a in actuated] == v, (m, q)
+        worst = max(worst, loop_violation(design, topology, {j.name: [position[j.name]] for j in design.joints if not j.cut}))
+        rows.append((key, list(m.position), list(m.velocity)))
+    assert not sent, f"{len(sent)} inputs without output"
+    assert worst < 1e-9, f"largest loop violation {worst:e}"
+    rows.sort()
+    dt = 2.0 / rate
+    for (k0, p0, _), (_, _, v1), (_, p2, _) in zip(rows, rows[1:], rows[2:]):
+        for j in range(len(names)):
+            fd = (p2[j] - p0[j]) / dt
+            assert abs(v1[j] - fd) < 1e-3 * (1 + abs(fd)), (k0, names[j], v1[j], fd)
+    return elapsed, worst
+
 
 def main():
     ap = argparse.ArgumentParser()
@@ -371,13 +519,97 @@ def main():
             assert [j for j in d.design.joints if j.name == "S23"][0].s_parent.y == -12.2, "unchanged"
             assert stop_node(other) == 0
 
+    @check("joint_states_in: Bennett's R1 at 500 Hz for 5 s, every output complete, stamped as its input, "
+           "closed to 1e-9 by an independent check, velocities as differences, while ~/reassemble is served")
+    def completion():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        config = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config", "bennett.yaml")
+        other = start_node(args.binary, domain, ["-r", "__ns:=/c", "-p", "publish_rate:=0.0", "-p", "publish_tf:=false",
+                                                 "-p", "joint_states_in.qos:=reliable", "-p", "actuated:=[R1]"],
+                           node_args=["--config", config], quiet=True)
+        procs.append(other)
+        with client_on(domain, "completion_client") as h2:
+            h2.ns = "/c"
+            tfs, diags = [], []
+            h2.node.create_subscription(TFMessage, "/tf", tfs.append, reliable(100))
+            h2.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, reliable(10))
+            c = h2.node.create_client(Reassemble, "/c/reassembly/reassemble")
+            g = h2.node.create_client(GetDesign, "/c/reassembly/get_design")
+            h2.wait_service(c)
+            design = h2.call(g, GetDesign.Request(), retries=5).design
+            topology = yaml_topology(config)
+            q = {j.name: list(j.q) for j in design.joints if not j.cut}
+            assert loop_violation(design, topology, q) < 1e-9, "the check holds at the held design"
+            assert loop_violation(design, topology, {**q, "R2": [q["R2"][0] + 0.1]}) > 1e-3, "the check can fail"
+            q0, amp, w = q["R1"][0], 0.5, 2 * math.pi
+            elapsed, worst = stream(h2, design, topology, ["R1"],
+                                    lambda t: ([q0 + amp * math.sin(w * t)], [amp * w * math.cos(w * t)]), reassemble=c)
+            assert not tfs, f"{len(tfs)} /tf messages with publish_tf false"
+            want = lambda d: {kv.key: kv.value for kv in d.status[0].values}.get("completed") == "2500"
+            assert h2.spin_until(lambda: any(want(d) for d in diags), 5.0), "no /diagnostics counting every input"
+            values = {kv.key: kv.value for kv in [d for d in diags if want(d)][-1].status[0].values}
+            assert values["failed"] == "0" and values["degrees of freedom"] == "1", values
+            print(f"       2500 inputs in {elapsed:.2f} s, every one completed, loops closed to {worst:.1e}", flush=True)
+            assert stop_node(other) == 0
+
+    @check("joint_states_in: Cassie's knees (SDFormat) at 500 Hz for 5 s, every loop closed to 1e-9 by an "
+           "independent check over the file's topology")
+    def cassie_completion():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        path = os.path.join(args.robots, "cassie_description", "robots", "cassie_simple.sdf")
+        # Per leg, the knee motor and the shin spring are measured; the tarsus, the heel spring and
+        # the achilles rod's angle close the rod's loop.
+        actuated = [f"{side}-{j}" for side in ("left", "right") for j in ("knee-op", "knee-shin-joint")]
+        other = start_node(args.binary, domain, ["-r", "__ns:=/k", "-p", "publish_rate:=0.0",
+                                                 "-p", "joint_states_in.qos:=reliable", "-p", f"actuated:=[{', '.join(actuated)}]"],
+                           node_args=["--config", path], quiet=True)
+        procs.append(other)
+        with client_on(domain, "cassie_completion_client") as h2:
+            h2.ns = "/k"
+            g = h2.node.create_client(GetDesign, "/k/reassembly/get_design")
+            h2.wait_service(g)
+            design = h2.call(g, GetDesign.Request(), retries=5).design
+            topology = sdf_topology(path)
+            q = {j.name: list(j.q) for j in design.joints if not j.cut}
+            assert loop_violation(design, topology, q) < 1e-9, "the check holds at the held design"
+            assert loop_violation(design, topology, {**q, "left-knee-op": [0.1]}) > 1e-3, "the check can fail"
+            w = 2 * math.pi
+
+            def trajectory(t):
+                left, right = -0.25 + 0.25 * math.cos(w * t), -0.25 + 0.25 * math.cos(w * t + 1.0)
+                dl, dr = -0.25 * w * math.sin(w * t), -0.25 * w * math.sin(w * t + 1.0)
+                shin, dshin = 0.01 * math.sin(w * t), 0.01 * w * math.cos(w * t)
+                return [left, shin, right, -shin], [dl, dshin, dr, -dshin]
+            elapsed, worst = stream(h2, design, topology, actuated, trajectory)
+            print(f"       2500 inputs in {elapsed:.2f} s, every one completed, loops closed to {worst:.1e}", flush=True)
+            assert stop_node(other) == 0
+
+    @check("use_sim_time: stamps from /clock")
+    def sim_time():
+        domain = args.domain + 1 if args.domain < 101 else args.domain - 1
+        other = start_node(args.binary, domain, ["-r", "__ns:=/s", "-p", "use_sim_time:=true", "-p", "publish_rate:=20.0"], quiet=True)
+        procs.append(other)
+        with client_on(domain, "clock_client") as h2:
+            clock = h2.node.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+            got = []
+            h2.node.create_subscription(JointState, "/s/joint_states", got.append, reliable(10))
+            end = time.time() + 20.0
+            while time.time() < end and not any(m.header.stamp.sec == 12345 for m in got):
+                clock.publish(Clock(clock=Time(sec=12345, nanosec=500)))
+                h2.spin_until(lambda: False, 0.05)
+            stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in got}
+            assert (12345, 500) in stamps, f"joint_states stamps {sorted(stamps)[:5]}"
+            wall = [s for s in stamps if s[0] > 1_000_000]
+            assert not wall, f"wall-clock stamps with use_sim_time: {wall[:3]}"
+            assert stop_node(other) == 0
+
     @check("SIGINT stops the node cleanly")
     def shutdown():
         assert stop_node(proc) == 0, proc.returncode
 
     try:
         for t in (discovered, paper_change, joint_states, latched, markers, refused, parameters, tf,
-                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, latest_only, read_only, shutdown):
+                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, latest_only, read_only, completion, cassie_completion, sim_time, shutdown):
             t()
     finally:
         cleanup(procs, node)
