@@ -125,6 +125,18 @@ def sdf_topology(path):
             for j in ET.parse(path).getroot().iter("joint")}
 
 
+def checked_design(h, topology, moved):
+    """The node's held design (~/get_design) and its tree coordinates, with `loop_violation`
+    shown to hold there and to fail when the joint `moved` turns by 0.1 rad alone."""
+    g = h.node.create_client(GetDesign, f"{h.ns}/reassembly/get_design")
+    h.wait_service(g)
+    design = h.call(g, GetDesign.Request(), retries=5).design
+    q = {j.name: list(j.q) for j in design.joints if not j.cut}
+    assert loop_violation(design, topology, q) < 1e-9, "the check holds at the held design"
+    assert loop_violation(design, topology, {**q, moved: [q[moved][0] + 0.1]}) > 1e-3, "the check can fail"
+    return design, q
+
+
 def stream(h, design, topology, actuated, trajectory, n=2500, rate=500.0, reassemble=None):
     """Publishes `n` joint states of the `actuated` coordinates at `rate` Hz on the node's
     joint_states_in (positions and velocities from `trajectory(t)`, each stamped apart), and
@@ -534,13 +546,9 @@ def main():
             h2.node.create_subscription(TFMessage, "/tf", tfs.append, reliable(100))
             h2.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, reliable(10))
             c = h2.node.create_client(Reassemble, "/c/reassembly/reassemble")
-            g = h2.node.create_client(GetDesign, "/c/reassembly/get_design")
             h2.wait_service(c)
-            design = h2.call(g, GetDesign.Request(), retries=5).design
             topology = yaml_topology(config)
-            q = {j.name: list(j.q) for j in design.joints if not j.cut}
-            assert loop_violation(design, topology, q) < 1e-9, "the check holds at the held design"
-            assert loop_violation(design, topology, {**q, "R2": [q["R2"][0] + 0.1]}) > 1e-3, "the check can fail"
+            design, q = checked_design(h2, topology, "R2")
             q0, amp, w = q["R1"][0], 0.5, 2 * math.pi
             elapsed, worst = stream(h2, design, topology, ["R1"],
                                     lambda t: ([q0 + amp * math.sin(w * t)], [amp * w * math.cos(w * t)]), reassemble=c)
@@ -566,13 +574,8 @@ def main():
         procs.append(other)
         with client_on(domain, "cassie_completion_client") as h2:
             h2.ns = "/k"
-            g = h2.node.create_client(GetDesign, "/k/reassembly/get_design")
-            h2.wait_service(g)
-            design = h2.call(g, GetDesign.Request(), retries=5).design
             topology = sdf_topology(path)
-            q = {j.name: list(j.q) for j in design.joints if not j.cut}
-            assert loop_violation(design, topology, q) < 1e-9, "the check holds at the held design"
-            assert loop_violation(design, topology, {**q, "left-knee-op": [0.1]}) > 1e-3, "the check can fail"
+            design, _ = checked_design(h2, topology, "left-knee-op")
             w = 2 * math.pi
 
             def trajectory(t):
