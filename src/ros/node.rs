@@ -152,7 +152,8 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
             use_sim_time = *b;
         } else if n == STATE_FILE {
             match v {
-                ParamValue::String(p) if !p.is_empty() => state_file = Some(p.into()),
+                ParamValue::String(p) if p.is_empty() => {}
+                ParamValue::String(p) => state_file = Some(p.into()),
                 _ => return Err(format!("parameter {STATE_FILE} must be a file path")),
             }
         } else if Settings::NAMES.contains(&n.as_str()) {

@@ -710,3 +710,25 @@ fn publish_tf_false_leaves_tf_to_robot_state_publisher() {
     c.settings.publish_tf = true;
     assert!(c.outputs(T1).tf.is_some());
 }
+
+/// config/reassembly.params.yaml states every parameter of the node with its default value.
+#[test]
+fn the_params_file_lists_every_parameter_with_its_default() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/reassembly.params.yaml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let params = reassembly::ros::args::params_from_yaml(&text, "/reassembly").unwrap();
+    let mut names: Vec<&str> = params.iter().map(|(n, _)| n.as_str()).collect();
+    names.sort();
+    let mut want: Vec<&str> = Settings::NAMES.iter().copied().chain(["state_file", "use_sim_time"]).collect();
+    want.sort();
+    assert_eq!(names, want);
+    let mut s = Settings::default();
+    for (n, v) in &params {
+        match n.as_str() {
+            "state_file" => assert_eq!(v, &ParamValue::String(String::new())),
+            "use_sim_time" => assert_eq!(v, &ParamValue::Bool(false)),
+            _ => s.set(n, v).unwrap_or_else(|e| panic!("{n}: {e}")),
+        }
+    }
+    assert_eq!(s, Settings::default(), "the file's values are the defaults");
+}
