@@ -155,6 +155,17 @@ def spin_executor(ex, cond, timeout):
     return False
 
 
+def run_checks(checks, procs, node):
+    """Runs the checks in order, then kills any node process left and shuts rclpy down; the
+    closing line and the exit status."""
+    try:
+        for c in checks:
+            c()
+    finally:
+        cleanup(procs, node)
+    return summary()
+
+
 def cleanup(procs, node):
     """Kills any node process still running and shuts rclpy down."""
     for p in procs:

@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from harness import cleanup, client_on, Harness, change, check, joint_dict, reliable, start_node, stop_node, summary
+from harness import client_on, run_checks, Harness, change, check, joint_dict, reliable, start_node, stop_node
 
 from reassembly_interfaces.msg import DesignChange, DesignRequest, MechanismDesign, ReassembleResult
 from reassembly_interfaces.srv import Analyze, GetDesign, Reassemble
@@ -610,13 +610,9 @@ def main():
     def shutdown():
         assert stop_node(proc) == 0, proc.returncode
 
-    try:
-        for t in (discovered, paper_change, joint_states, latched, markers, refused, parameters, tf,
-                  topic_request, reset_design, analysis, nearest, remapped, drive, cassie, latest_only, read_only, completion, cassie_completion, sim_time, shutdown):
-            t()
-    finally:
-        cleanup(procs, node)
-    return summary()
+    return run_checks((discovered, paper_change, joint_states, latched, markers, refused, parameters, tf, topic_request,
+                       reset_design, analysis, nearest, remapped, drive, cassie, latest_only, read_only, completion,
+                       cassie_completion, sim_time, shutdown), procs, node)
 
 
 if __name__ == "__main__":

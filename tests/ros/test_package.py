@@ -23,7 +23,7 @@ import sys
 import rclpy
 from rclpy.parameter_client import AsyncParameterClient
 
-from harness import cleanup, client_on, check, stop_node, summary
+from harness import check, client_on, run_checks, stop_node
 
 from reassembly_interfaces.srv import GetDesign
 
@@ -119,12 +119,7 @@ def main():
         strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
         assert {"reassembly", "node", "--config"} <= strings, strings
 
-    try:
-        for t in (listed, built, ros2_run, installed_node, launch_file):
-            t()
-    finally:
-        cleanup(procs, node)
-    return summary()
+    return run_checks((listed, built, ros2_run, installed_node, launch_file), procs, node)
 
 
 if __name__ == "__main__":
