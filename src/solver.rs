@@ -1172,6 +1172,21 @@ pub fn min_norm_step(j: &DMatrix<f64>, r: &DVector<f64>, rank_tolerance: f64) ->
     }
 }
 
+/// [`min_norm_step`] for a one-off right-hand side: where `J J^T` is well conditioned
+/// (`trace(A) trace(A^-1)` below [`FACTOR_CONDITION`], as the solver's blocks decide), the
+/// same step as `-J^T (J J^T)^-1 r` by a Cholesky factor, which costs a fraction of the SVD;
+/// otherwise (redundant equations, a singular configuration) the SVD's.
+pub fn min_norm_solve(j: &DMatrix<f64>, r: &DVector<f64>, rank_tolerance: f64) -> DVector<f64> {
+    let a = j * j.transpose();
+    if let Some(c) = a.clone().cholesky() {
+        let inverse = c.inverse();
+        if a.trace() * inverse.trace() < FACTOR_CONDITION {
+            return -(j.transpose() * (inverse * r));
+        }
+    }
+    min_norm_step(j, r, rank_tolerance)
+}
+
 /// The initial assembly: the file's estimates, all joint coordinates free.
 pub fn assemble(model: &Mechanism, ws: &mut Workspace, opts: &SolveOptions) -> Outcome {
     let free = params::group(model, "q").unwrap_or_default();
@@ -1287,5 +1302,25 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// `min_norm_solve` is `min_norm_step`: through the factor where `J J^T` is well
+    /// conditioned (pseudo-random full row rank `J`), through the SVD where it is singular
+    /// (a repeated row), and `J x = -r` holds in the first case.
+    #[test]
+    fn min_norm_solve_is_the_pseudo_inverse_step() {
+        let mut next = uniform(0x2545_f491_4f6c_dd1d);
+        for (m, n) in [(1, 1), (3, 5), (6, 7), (12, 19)] {
+            let j = DMatrix::from_fn(m, n, |_, _| next());
+            let r = DVector::from_fn(m, |_, _| next());
+            let (fast, svd) = (min_norm_solve(&j, &r, 1e-9), min_norm_step(&j, &r, 1e-9));
+            assert!((&fast - &svd).norm() < 1e-10 * svd.norm(), "{m} x {n}");
+            assert!((&j * &fast + &r).norm() < 1e-10 * r.norm(), "{m} x {n}: J x = -r");
+        }
+        let row = DMatrix::from_fn(1, 3, |_, _| next());
+        let j = DMatrix::from_fn(2, 3, |_, c| row[c]);
+        let r = DVector::from_vec(vec![1.0, 1.0]);
+        let (fast, svd) = (min_norm_solve(&j, &r, 1e-9), min_norm_step(&j, &r, 1e-9));
+        assert!(fast.iter().all(|x| x.is_finite()) && (&fast - &svd).norm() < 1e-12, "{fast} {svd}");
     }
 }

@@ -763,7 +763,7 @@ impl NodeCore {
         let qa = nalgebra::DVector::from_iterator(measured.len(), measured.iter().map(|m| qdot[m.0]));
         let rhs = &self.ws.jacobian * qa;
         crate::kinematics::jacobian(&self.model, &mut self.ws, &passive);
-        let qp = solver::min_norm_step(&self.ws.jacobian, &rhs, opts.rank_tolerance);
+        let qp = solver::min_norm_solve(&self.ws.jacobian, &rhs, opts.rank_tolerance);
         let mut v = vec![0.0; self.model.nq];
         for (&(i, k, c), _) in measured.iter().zip(0..) {
             v[self.model.joints[k].q_offset + c] = qdot[i];

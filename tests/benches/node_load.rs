@@ -12,10 +12,14 @@
 //!
 //! `cargo bench --bench node_load -- --node target/release/reassembly --trivial /trivial/reassemble --domain 42`
 
-use std::process::{Child, Command, Stdio};
+#[path = "node_common.rs"]
+mod node_common;
+
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures::FutureExt;
+use node_common::{percentile, Stop};
 use reassembly::ros::msg::{DesignChange, ReassembleRequest, ReassembleResponse};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{Client, Context, ContextOptions, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
@@ -97,27 +101,6 @@ fn rss_kb(pid: u32) -> Option<u64> {
     s.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
 }
 
-fn percentile(sorted: &[u64], p: f64) -> f64 {
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i] as f64 / 1000.0
-}
-
-struct Stop(Child);
-impl Drop for Stop {
-    fn drop(&mut self) {
-        // SIGINT: the node's orderly shutdown.
-        let _ = Command::new("kill").arg("-INT").arg(self.0.id().to_string()).status();
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// The same committed requests through `NodeCore` alone, in this process, before any DDS: the
 /// resident memory of the core without the transport (kB before, after).
