@@ -146,8 +146,8 @@ fn run(a: Args) -> Result<(), String> {
     smol::block_on(async {
         ours.wait_for_service(&node).await;
         let discovered = spawned.elapsed();
-        // The first call after discovery can be lost while the reply route is matched (see
-        // README): retry it.
+        // The node may answer before this client's reply reader is matched at its side: try
+        // the first call again if so.
         let mut first = None;
         for _ in 0..20 {
             if call(&ours, change(-10.0, true)).await.is_ok() {

@@ -59,8 +59,8 @@ class Harness:
         return False
 
     def call(self, client, request, timeout=5.0, retries=1):
-        """A service call; retried (for the first call after discovery, whose reply may be lost
-        before the reply reader has matched)."""
+        """A service call, tried `retries` times `timeout` seconds each (more than once only
+        while a node restarts)."""
         for attempt in range(retries):
             future = client.call_async(request)
             if self.spin_until(future.done, timeout):

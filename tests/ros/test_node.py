@@ -130,7 +130,7 @@ def checked_design(h, topology, moved):
     shown to hold there and to fail when the joint `moved` turns by 0.1 rad alone."""
     g = h.node.create_client(GetDesign, f"{h.ns}/reassembly/get_design")
     h.wait_service(g)
-    design = h.call(g, GetDesign.Request(), retries=5).design
+    design = h.call(g, GetDesign.Request()).design
     q = {j.name: list(j.q) for j in design.joints if not j.cut}
     assert loop_violation(design, topology, q) < 1e-9, "the check holds at the held design"
     assert loop_violation(design, topology, {**q, moved: [q[moved][0] + 0.1]}) > 1e-3, "the check can fail"
@@ -214,12 +214,28 @@ def main():
     def discovered():
         for c in (reassemble, get_design, reset):
             h.wait_service(c)
-        # First calls after discovery: idempotent ones, retried.
-        r = h.call(get_design, GetDesign.Request(), retries=5)
+        r = h.call(get_design, GetDesign.Request())
         assert r.design.mechanism == "spatial_fourbar", r.design.mechanism
-        dry = h.call(reassemble, Reassemble.Request(dry_run=True), retries=5)
+        dry = h.call(reassemble, Reassemble.Request(dry_run=True))
         assert dry.success, dry.message
         state["initial"] = r
+
+    @check("the first call of a new client right after discovery is answered at once, without a retry (20 clients)")
+    def first_call():
+        waits = []
+        for k in range(20):
+            c = node.create_client(GetDesign if k % 2 else Reassemble, "/reassembly/get_design" if k % 2 else "/reassembly/reassemble")
+            try:
+                h.wait_service(c)
+                t0 = time.time()
+                # 2 s: well beyond a round trip (milliseconds), below the 3 s heartbeat period of
+                # Fast DDS's writer, after which a request the node had dropped would be repaired.
+                r = h.call(c, GetDesign.Request() if k % 2 else Reassemble.Request(dry_run=True), timeout=2.0)
+                waits.append(time.time() - t0)
+                assert k % 2 or r.success, r.message
+            finally:
+                node.destroy_client(c)
+        print(f"       first calls answered in {min(waits) * 1e3:.1f} to {max(waits) * 1e3:.1f} ms", flush=True)
 
     @check("paper's change over DDS matches Table 2 column 4")
     def paper_change():
@@ -348,7 +364,7 @@ def main():
 
     @check("reset returns to the file's design")
     def reset_design():
-        r = h.call(reset, Trigger.Request(), retries=3)
+        r = h.call(reset, Trigger.Request())
         assert r.success, r.message
         g = h.call(get_design, GetDesign.Request())
         s23 = [j for j in g.design.joints if j.name == "S23"][0]
@@ -358,7 +374,7 @@ def main():
     @check("~/analyze: mobility, and a sensitivity that matches differences of dry runs")
     def analysis():
         h.wait_service(analyze)
-        a = h.call(analyze, Analyze.Request(sensitivity=["S23.s_parent"]), retries=5)
+        a = h.call(analyze, Analyze.Request(sensitivity=["S23.s_parent"]))
         assert a.success, a.message
         assert (a.equations, a.unknowns, a.rank, a.dof, a.redundant) == (3, 4, 3, 1, 0), a
         assert list(a.idle) == ["U12.q[1]"] and a.dof_without_idle == 0, a.idle
@@ -397,7 +413,7 @@ def main():
         with client_on(domain, "remap_client") as h2:
             c = h2.node.create_client(GetDesign, "/lab/asm/get_design")
             h2.wait_service(c)
-            r = h2.call(c, GetDesign.Request(), retries=5)
+            r = h2.call(c, GetDesign.Request())
             assert r.design.header.frame_id == "lab/ground", r.design.header.frame_id
             js = h2.latest("/lab/joint_states", JointState, reliable(10), 5.0)
             assert "R41" in js.name
@@ -439,7 +455,7 @@ def main():
         with client_on(domain, "cassie_client") as h2:
             c = h2.node.create_client(Reassemble, "/cassie/reassembly/reassemble")
             h2.wait_service(c)
-            assert h2.call(c, Reassemble.Request(dry_run=True), retries=5).success
+            assert h2.call(c, Reassemble.Request(dry_run=True)).success
             r = h2.call(c, Reassemble.Request(changes=[change(f"{joint}.s_child", new)], free=["q"]))
             assert r.success and r.residual_norm < 1e-9, r.message
             assert "left-knee-op" in r.joint_state.name, r.joint_state.name
@@ -461,7 +477,7 @@ def main():
         with client_on(domain, "latched_client") as h2:
             c = h2.node.create_client(Reassemble, "/l/reassembly/reassemble")
             h2.wait_service(c)
-            assert h2.call(c, Reassemble.Request(dry_run=True), retries=5).success
+            assert h2.call(c, Reassemble.Request(dry_run=True)).success
 
             def set_y(y):
                 r = h2.call(c, Reassemble.Request(changes=[change("S23.s_parent", [0, y, 0])], free=["q"]))
@@ -510,7 +526,7 @@ def main():
             for x in (c, g, rs):
                 h2.wait_service(x)
             req = Reassemble.Request(changes=[change("S23.s_parent", [0, -10, 0])], free=["q"], dry_run=True)
-            r = h2.call(c, req, retries=5)
+            r = h2.call(c, req)
             assert r.success, r.message
             assert abs(math.degrees(joint_dict(r.joint_state)["R41"]) - TABLE2_COL4["R41"]) < 0.005
             req.dry_run = False
@@ -610,7 +626,7 @@ def main():
     def shutdown():
         assert stop_node(proc) == 0, proc.returncode
 
-    return run_checks((discovered, paper_change, joint_states, latched, markers, refused, parameters, tf, topic_request,
+    return run_checks((discovered, first_call, paper_change, joint_states, latched, markers, refused, parameters, tf, topic_request,
                        reset_design, analysis, nearest, remapped, drive, cassie, latest_only, read_only, completion,
                        cassie_completion, sim_time, shutdown), procs, node)
 

@@ -93,7 +93,7 @@ def main():
         with client_on(args.domain, "package_client") as h:
             g = h.node.create_client(GetDesign, "/reassembly/get_design")
             h.wait_service(g)
-            r = h.call(g, GetDesign.Request(), retries=5)
+            r = h.call(g, GetDesign.Request())
             assert r.design.mechanism == "bennett", r.design.mechanism
             pc = AsyncParameterClient(h.node, "/reassembly")
             assert pc.wait_for_services(timeout_sec=10.0)
