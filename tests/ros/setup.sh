@@ -43,6 +43,7 @@ export AMENT_PREFIX_PATH="$ws/install/reassembly_interfaces:$ws/install/tf2_msgs
 export PYTHONPATH="$ws/install/reassembly_interfaces/lib/python3.11/site-packages:$ws/install/tf2_msgs/lib/python3.11/site-packages"
 export LD_LIBRARY_PATH="$ws/install/reassembly_interfaces/lib:$ws/install/tf2_msgs/lib\${LD_LIBRARY_PATH:+:\$LD_LIBRARY_PATH}"
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+export ROS_DISTRO=jazzy
 export PY="$venv/bin/python"
 ENV
 echo "ROS 2 client ready: source $work/env.sh"
