@@ -22,6 +22,7 @@ enum Command {
     /// Print the paper's Tables 2 and 3 beside this solver's values.
     Paper,
     /// Run the ROS 2 node (ROS arguments after --ros-args).
+    #[cfg(feature = "ros")]
     Node(NodeArgs),
     /// Write the YAML of N spatial four-bars (the scale benchmarks' mechanisms).
     Generate(GenerateArgs),
@@ -110,6 +111,7 @@ struct SweepArgs {
     free: String,
 }
 
+#[cfg(feature = "ros")]
 #[derive(clap::Args)]
 struct NodeArgs {
     #[command(flatten)]
@@ -176,9 +178,12 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    #[cfg(not(feature = "ros"))]
+    let _ = ros_args;
     let result = match cli.command {
         Command::Solve(args) => solve(args),
         Command::Paper => reassembly::paper::print().map(|()| 0),
+        #[cfg(feature = "ros")]
         Command::Node(a) => node(a, &ros_args),
         Command::Sweep(a) => sweep(a),
         Command::Render(a) => render(a),
@@ -367,6 +372,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     Ok(if result.report.converged { 0 } else { 1 })
 }
 
+#[cfg(feature = "ros")]
 fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
     let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
     let (model, source) = load_with_source(&args.model)?;

@@ -1173,7 +1173,7 @@ pub fn min_norm_step(j: &DMatrix<f64>, r: &DVector<f64>, rank_tolerance: f64) ->
 }
 
 /// [`min_norm_step`] for a one-off right-hand side: where `J J^T` is well conditioned
-/// (`trace(A) trace(A^-1)` below [`FACTOR_CONDITION`], as the solver's blocks decide), the
+/// (`trace(A) trace(A^-1)` below 1e10, the bound the solver's blocks use), the
 /// same step as `-J^T (J J^T)^-1 r` by a Cholesky factor, which costs a fraction of the SVD;
 /// otherwise (redundant equations, a singular configuration) the SVD's.
 pub fn min_norm_solve(j: &DMatrix<f64>, r: &DVector<f64>, rank_tolerance: f64) -> DVector<f64> {

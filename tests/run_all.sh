@@ -8,6 +8,10 @@ cd "$(dirname "$0")/.."
 REASSEMBLY_ROBOTS=$(bash tests/robots/setup.sh)
 export REASSEMBLY_ROBOTS
 cargo test --locked
+# The library alone (default-features = false: no DDS, no command line), and its API
+# documentation without a warning (the crate example runs as a doctest above).
+cargo test --locked --no-default-features
+RUSTDOCFLAGS="-D warnings" cargo doc --locked --no-deps
 # The patched RustDDS (vendor/README.md): its own unit tests, the fix's among them.
 CARGO_TARGET_DIR=target/rustdds cargo test --locked --manifest-path vendor/rustdds/Cargo.toml --lib
 # The benchmarks are not run here (they are measurements, not tests), but they must build.

@@ -205,6 +205,22 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValu
     Ok(())
 }
 
+/// Whether the environment keeps DDS on this host, as ROS 2 reads it: `ROS_AUTOMATIC_DISCOVERY_RANGE`
+/// (Iron and later: `LOCALHOST`, `SUBNET`, `SYSTEM_DEFAULT`; `OFF`, static peers only, is refused:
+/// the node has no static peers), else the older `ROS_LOCALHOST_ONLY=1`.
+pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, String> {
+    let set = |k: &str| env(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
+    match set("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
+        Some("LOCALHOST") => Ok(true),
+        Some("OFF") => Err("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF (static peers only) is not supported: use LOCALHOST".into()),
+        Some("SUBNET") | Some("SYSTEM_DEFAULT") => Ok(false),
+        Some(other) => Err(format!(
+            "ROS_AUTOMATIC_DISCOVERY_RANGE '{other}' is not one of LOCALHOST, SUBNET, SYSTEM_DEFAULT"
+        )),
+        None => Ok(set("ROS_LOCALHOST_ONLY").as_deref() == Some("1")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -95,22 +95,6 @@ fn domain_id() -> Result<u16, String> {
     }
 }
 
-/// Whether the environment keeps DDS on this host, as ROS 2 reads it: `ROS_AUTOMATIC_DISCOVERY_RANGE`
-/// (Iron and later: `LOCALHOST`, `SUBNET`, `SYSTEM_DEFAULT`; `OFF`, static peers only, is refused:
-/// the node has no static peers), else the older `ROS_LOCALHOST_ONLY=1`.
-pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, String> {
-    let set = |k: &str| env(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
-    match set("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
-        Some("LOCALHOST") => Ok(true),
-        Some("OFF") => Err("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF (static peers only) is not supported: use LOCALHOST".into()),
-        Some("SUBNET") | Some("SYSTEM_DEFAULT") => Ok(false),
-        Some(other) => Err(format!(
-            "ROS_AUTOMATIC_DISCOVERY_RANGE '{other}' is not one of LOCALHOST, SUBNET, SYSTEM_DEFAULT"
-        )),
-        None => Ok(set("ROS_LOCALHOST_ONLY").as_deref() == Some("1")),
-    }
-}
-
 /// The parameter naming the state file (read-only once the node runs).
 pub const STATE_FILE: &str = "state_file";
 /// ROS's parameter for simulated time: stamps from `/clock` (read at start-up).
@@ -163,7 +147,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         }
     }
     let domain = domain_id()?;
-    let context = if localhost_only(|k| std::env::var(k).ok())? {
+    let context = if super::args::localhost_only(|k| std::env::var(k).ok())? {
         log::info!("discovery range LOCALHOST: DDS on the loopback interface only");
         let participant = ros2_client::dds::rustdds::DomainParticipantBuilder::new(domain)
             .with_only_networks([std::net::Ipv4Addr::LOCALHOST])

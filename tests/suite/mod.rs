@@ -1,8 +1,13 @@
 pub mod common;
+// The modules under `cfg(feature = "cli")` run the `reassembly` binary too, which is built with
+// the `cli` feature only (a default one); the others test the library alone.
 mod allocation;
+#[cfg(feature = "cli")]
 mod analysis;
+#[cfg(feature = "cli")]
 mod cli;
 mod directions;
+#[cfg(feature = "cli")]
 mod import;
 mod interfaces;
 mod node_core;
@@ -10,7 +15,10 @@ mod jacobian;
 mod mechanisms;
 mod paper;
 mod properties;
+#[cfg(feature = "cli")]
 mod render;
+#[cfg(feature = "cli")]
 mod robots;
+#[cfg(feature = "cli")]
 mod state;
 mod topology;

@@ -515,7 +515,7 @@ fn a_read_only_node_refuses_changes_and_serves_reads() {
 
 #[test]
 fn the_discovery_range_is_read_as_ros_2_reads_it() {
-    use reassembly::ros::node::localhost_only;
+    use reassembly::ros::args::localhost_only;
     let env = |pairs: &'static [(&'static str, &'static str)]| move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string());
     assert_eq!(localhost_only(env(&[])), Ok(false));
     assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")])), Ok(true));
