@@ -731,4 +731,15 @@ fn the_params_file_lists_every_parameter_with_its_default() {
         }
     }
     assert_eq!(s, Settings::default(), "the file's values are the defaults");
+    // What the node declares to ROS: every parameter, with its value.
+    let mut changed = Settings::default();
+    changed.set("actuated", &ParamValue::StringArray(vec!["R1".into()])).unwrap();
+    changed.set("publish_rate", &ParamValue::Double(3.0)).unwrap();
+    let declared = changed.values();
+    assert_eq!(declared.iter().map(|(n, _)| *n).collect::<Vec<_>>(), Settings::NAMES);
+    let mut again = Settings::default();
+    for (n, v) in &declared {
+        again.set(n, v).unwrap_or_else(|e| panic!("{n}: {e}"));
+    }
+    assert_eq!(again, changed, "the declared values are the settings");
 }
