@@ -230,27 +230,16 @@ fn parse_set(s: &str) -> Result<(String, Vec<f64>), String> {
 }
 
 fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
-    let mut o = SolveOptions::default();
-    if let Some(t) = args.tolerance {
-        if !(t > 0.0 && t.is_finite()) {
-            return Err(format!("--tolerance must be a positive number, not {t}"));
-        }
-        o.tolerance = t;
+    let d = SolveOptions::default();
+    SolveOptions {
+        tolerance: args.tolerance.unwrap_or(d.tolerance),
+        step_tolerance: args.step_tolerance.unwrap_or(d.step_tolerance),
+        max_iterations: args.max_iterations.unwrap_or(d.max_iterations),
+        continuation: !args.no_continuation,
+        ..d
     }
-    if let Some(t) = args.step_tolerance {
-        if !(t > 0.0 && t.is_finite()) {
-            return Err(format!("--step-tolerance must be a positive number, not {t}"));
-        }
-        o.step_tolerance = t;
-    }
-    if let Some(n) = args.max_iterations {
-        if n == 0 || n > reassembly::solver::MAX_ITERATIONS {
-            return Err(format!("--max-iterations must be from 1 to {}", reassembly::solver::MAX_ITERATIONS));
-        }
-        o.max_iterations = n;
-    }
-    o.continuation = !args.no_continuation;
-    Ok(o)
+    .validated()
+    .map_err(|e| format!("--{}", e.to_string().replace('_', "-")))
 }
 
 fn solve(args: SolveArgs) -> Result<u8, String> {

@@ -6,13 +6,14 @@ DesignChange[] changes
 # joints), "p" (frame_parent of every joint, frame_child of cut joints), and parameter names
 # JOINT.FIELD. A parameter set by this request is held fixed unless named here. Empty: ["q"].
 string[] free
-# Residual norm counted as assembled (model length unit); 0: the node default
+# Residual norm counted as assembled (model length unit), in (0, 1]; 0: the node default
 # (parameter solver.tolerance).
 float64 tolerance
-# Newton steps allowed in all; 0: the node default (parameter solver.max_iterations).
+# Newton steps allowed in all, at most 100000; 0: the node default (parameter
+# solver.max_iterations).
 uint32 max_iterations
 # Solve and answer, but do not change the held design or publish it.
 bool dry_run
-# Wall-clock limit of the solve, seconds; 0: the node default (parameter solver.timeout).
-# Can only lower the node default.
+# Wall-clock limit of the solve, seconds, in (0, 3600]; 0: the node default (parameter
+# solver.timeout). Can only lower the node default.
 float64 timeout

@@ -9,7 +9,7 @@ use crate::kinematics::{forward, Workspace};
 use crate::model::{Design, Mechanism};
 use crate::params::Request;
 use crate::rotation::euler_from_matrix;
-use crate::solver::{self, SolveOptions, MAX_ITERATIONS};
+use crate::solver::{self, SolveOptions};
 
 use super::msg::{
     level, marker, status, AnalyzeRequest, DiagnosticArray, DiagnosticStatus, KeyValue, AnalyzeResponse, ColorRgba, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
@@ -47,7 +47,7 @@ pub struct Settings {
     /// `solver.tolerance`: residual norm counted as assembled.
     pub tolerance: f64,
     /// `solver.max_iterations`.
-    pub max_iterations: u32,
+    pub max_iterations: i64,
     /// `solver.timeout`: wall-clock limit of one solve, seconds.
     pub timeout: f64,
     /// `publish_rate`: joint_states and /tf per second (0: only after changes).
@@ -73,7 +73,7 @@ impl Default for Settings {
         let o = SolveOptions::default();
         Settings {
             tolerance: o.tolerance,
-            max_iterations: o.max_iterations as u32,
+            max_iterations: o.max_iterations as i64,
             timeout: 1.0,
             publish_rate: 10.0,
             frame_prefix: String::new(),
@@ -97,8 +97,6 @@ pub const RESUME_TOLERANCE: f64 = 1e-6;
 
 /// Highest `publish_rate` accepted, Hz.
 pub const MAX_PUBLISH_RATE: f64 = 1000.0;
-/// Longest `solver.timeout` accepted, seconds.
-pub const MAX_TIMEOUT: f64 = 3600.0;
 
 impl Settings {
     pub const NAMES: [&'static str; 9] = [
@@ -121,7 +119,7 @@ impl Settings {
     pub fn values(&self) -> Vec<(&'static str, ParamValue)> {
         vec![
             ("solver.tolerance", ParamValue::Double(self.tolerance)),
-            ("solver.max_iterations", ParamValue::Integer(self.max_iterations as i64)),
+            ("solver.max_iterations", ParamValue::Integer(self.max_iterations)),
             ("solver.timeout", ParamValue::Double(self.timeout)),
             ("publish_rate", ParamValue::Double(self.publish_rate)),
             ("frame_prefix", ParamValue::String(self.frame_prefix.clone())),
@@ -144,15 +142,19 @@ impl Settings {
             Ok(v)
         };
         match name {
-            "solver.tolerance" => self.tolerance = number(0.0, 1.0, true)?,
-            "solver.max_iterations" => {
-                let ParamValue::Integer(n) = value else { return Err(format!("{name} must be an integer")) };
-                if *n < 1 || *n > MAX_ITERATIONS as i64 {
-                    return Err(format!("{name} must be from 1 to {MAX_ITERATIONS}, not {n}"));
+            "solver.tolerance" | "solver.timeout" | "solver.max_iterations" => {
+                let mut s = self.clone();
+                match name {
+                    "solver.tolerance" => s.tolerance = value.as_f64().ok_or_else(|| format!("{name} must be a number"))?,
+                    "solver.timeout" => s.timeout = value.as_f64().ok_or_else(|| format!("{name} must be a number"))?,
+                    _ => {
+                        let ParamValue::Integer(n) = value else { return Err(format!("{name} must be an integer")) };
+                        s.max_iterations = *n;
+                    }
                 }
-                self.max_iterations = *n as u32;
+                s.solve_options().map_err(|e| format!("solver.{e}"))?;
+                *self = s;
             }
-            "solver.timeout" => self.timeout = number(0.0, MAX_TIMEOUT, true)?,
             "publish_rate" => self.publish_rate = number(0.0, MAX_PUBLISH_RATE, false)?,
             "frame_prefix" => {
                 let ParamValue::String(s) = value else { return Err(format!("{name} must be a string")) };
@@ -191,6 +193,36 @@ impl Settings {
             _ => return Err(format!("unknown parameter '{name}'")),
         }
         Ok(())
+    }
+
+    /// The solver options of these settings, checked as every solve's options are
+    /// ([`SolveOptions::validated`]).
+    pub fn solve_options(&self) -> Result<SolveOptions, solver::OptionError> {
+        let timeout = match Duration::try_from_secs_f64(self.timeout) {
+            // A positive timeout below the clock's resolution is its shortest.
+            Ok(t) if t.is_zero() && self.timeout > 0.0 => Duration::from_nanos(1),
+            // And one above the limit is above it, however little (not rounded onto it).
+            Ok(_) if self.timeout > solver::MAX_TIMEOUT.as_secs_f64() => Duration::MAX,
+            Ok(t) => t,
+            Err(_) if self.timeout > 0.0 => Duration::MAX,
+            Err(_) => Duration::ZERO,
+        };
+        SolveOptions {
+            tolerance: self.tolerance,
+            max_iterations: usize::try_from(self.max_iterations).unwrap_or(0),
+            timeout: Some(timeout),
+            ..SolveOptions::default()
+        }
+        .validated()
+        .map_err(|mut e| {
+            // The value as set, not as converted.
+            e.value = match e.option {
+                "timeout" => self.timeout,
+                "max_iterations" => self.max_iterations as f64,
+                _ => e.value,
+            };
+            e
+        })
     }
 
     /// Would `set` accept this? (For the parameter server's validator.)
@@ -269,7 +301,7 @@ impl NodeCore {
     /// design to it.
     pub fn open(model: Mechanism, settings: Settings, stamp: Time, state_file: Option<PathBuf>) -> Result<NodeCore, String> {
         let mut ws = Workspace::new(&model);
-        let opts = options(&settings, None, None, None);
+        let opts = settings.solve_options().map_err(|e| format!("parameter solver.{e}"))?;
         let a = solver::assemble(&model, &mut ws, &opts);
         if !a.report.converged {
             return Err(format!("the mechanism does not assemble: {}", a.report.message));
@@ -478,22 +510,21 @@ impl NodeCore {
         let changes: Vec<(String, Vec<f64>)> =
             req.changes.iter().map(|DesignChange { parameter, value }| (parameter.clone(), value.clone())).collect();
         let request = Request::parse(&self.model, &changes, &req.free).map_err(|e| e.to_string())?;
-        let tolerance = match req.tolerance {
-            t if t == 0.0 => None,
-            t if t.is_finite() && t > 0.0 && t <= 1.0 => Some(t),
-            t => return Err(format!("tolerance must be 0 (node default) or in (0, 1], not {t}")),
-        };
-        let max_iterations = match req.max_iterations {
-            0 => None,
-            n if n as usize <= MAX_ITERATIONS => Some(n as usize),
-            n => return Err(format!("max_iterations must be at most {MAX_ITERATIONS}, not {n}")),
-        };
-        let timeout = match req.timeout {
-            t if t == 0.0 => None,
-            t if t.is_finite() && t > 0.0 => Some(t),
-            t => return Err(format!("timeout must be 0 (node default) or positive, not {t}")),
-        };
-        Ok((request, options(&self.settings, tolerance, max_iterations, timeout)))
+        // A request's 0 stands for the node's setting; the others are checked as every solve's
+        // options are, and a request may shorten the node's timeout, not lengthen it.
+        let mut asked = self.settings.clone();
+        if req.tolerance != 0.0 {
+            asked.tolerance = req.tolerance;
+        }
+        if req.max_iterations != 0 {
+            asked.max_iterations = i64::from(req.max_iterations);
+        }
+        if req.timeout != 0.0 {
+            asked.timeout = req.timeout;
+        }
+        let mut opts = asked.solve_options().map_err(|e| format!("{e} (0: the node's setting)"))?;
+        opts.timeout = opts.timeout.min(options(&self.settings).timeout);
+        Ok((request, opts))
     }
 
     /// The ~/drive topic: hold the coordinates named in `input` (sensor_msgs/JointState names, as
@@ -731,7 +762,7 @@ impl NodeCore {
         }
         let held: Vec<crate::params::Param> = changes.iter().map(|c| c.param).collect();
         let free = crate::params::free_params(&self.model, &[], &held).map_err(|e| e.to_string())?;
-        let opts = options(&self.settings, None, None, None);
+        let opts = options(&self.settings);
         let o = solver::solve(&self.model, &mut self.ws, &self.tracked, &changes, &free, &opts);
         let r = &o.report;
         self.completions.last_residual = Some(r.residual_norm);
@@ -911,11 +942,8 @@ fn coordinate(model: &Mechanism, name: &str) -> Option<(usize, usize)> {
     model.joints.iter().enumerate().find_map(|(k, j)| (!j.cut).then(|| j.coordinate_names.iter().position(|n| n == name).map(|i| (k, i))).flatten())
 }
 
-fn options(s: &Settings, tolerance: Option<f64>, max_iterations: Option<usize>, timeout: Option<f64>) -> SolveOptions {
-    SolveOptions {
-        tolerance: tolerance.unwrap_or(s.tolerance),
-        max_iterations: max_iterations.unwrap_or(s.max_iterations as usize),
-        timeout: Some(Duration::from_secs_f64(timeout.map_or(s.timeout, |t| t.min(s.timeout)))),
-        ..SolveOptions::default()
-    }
+/// The solver options of settings that reached the core through [`Settings::set`] (or were
+/// checked by [`NodeCore::open`]), so valid.
+fn options(s: &Settings) -> SolveOptions {
+    s.solve_options().unwrap_or_default()
 }

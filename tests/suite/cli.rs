@@ -77,3 +77,34 @@ fn paper_command_prints_both_tables() {
     assert_eq!(code, 0);
     assert!(out.contains("Table 2") && out.contains("Table 3"));
 }
+
+/// The solver options have one range at every entrance (SolveOptions::validated): the command
+/// line, a request to the node and the node's parameters refuse the same values with the same
+/// words, and accept the bounds.
+#[test]
+fn solver_options_have_one_range_at_every_entrance() {
+    use reassembly::ros::msg::{ReassembleRequest, Time};
+    use reassembly::ros::{NodeCore, ParamValue, Settings};
+    let (code, _, err) = run(&["solve", "--tolerance", "1.5"]);
+    assert_eq!((code, err.trim()), (2, "error: --tolerance must be in (0, 1], not 1.5"));
+    let (code, _, err) = run(&["solve", "--step-tolerance", "0"]);
+    assert_eq!((code, err.trim()), (2, "error: --step-tolerance must be in (0, 1], not 0"));
+    assert_eq!(run(&["solve", "--tolerance", "1", "--max-iterations", "100000"]).0, 0);
+
+    let mut core = NodeCore::new(super::common::fourbar(), Settings::default(), Time::default()).unwrap();
+    let ask = |core: &mut NodeCore, tolerance: f64, timeout: f64| {
+        core.reassemble(&ReassembleRequest { tolerance, timeout, dry_run: true, ..Default::default() }, Time::default()).0
+    };
+    let r = ask(&mut core, 1.5, 0.0);
+    assert_eq!(r.message, "invalid request: tolerance must be in (0, 1], not 1.5 (0: the node's setting)");
+    let r = ask(&mut core, 0.0, 3601.0);
+    assert_eq!(r.message, "invalid request: timeout must be in (0, 3600] seconds, not 3601 (0: the node's setting)");
+    assert!(ask(&mut core, 1.0, 3600.0).success);
+
+    let e = Settings::default().set("solver.tolerance", &ParamValue::Double(1.5)).unwrap_err();
+    assert_eq!(e, "solver.tolerance must be in (0, 1], not 1.5");
+    let e = Settings::default().set("solver.timeout", &ParamValue::Double(3601.0)).unwrap_err();
+    assert_eq!(e, "solver.timeout must be in (0, 3600] seconds, not 3601");
+    let e = Settings::default().set("solver.max_iterations", &ParamValue::Integer(-5)).unwrap_err();
+    assert_eq!(e, "solver.max_iterations must be in [1, 100000], not -5");
+}

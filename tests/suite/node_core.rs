@@ -469,7 +469,7 @@ fn parameter_ranges_are_closed_or_open_as_documented() {
             };
             match *name {
                 "solver.tolerance" => applied.tolerance = v,
-                "solver.max_iterations" => applied.max_iterations = v as u32,
+                "solver.max_iterations" => applied.max_iterations = v as i64,
                 "solver.timeout" => applied.timeout = v,
                 _ => applied.publish_rate = v,
             }
