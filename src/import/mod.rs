@@ -15,6 +15,44 @@
 //! leaving everything else (inertials, visuals, plugins, comments) as it was. `urdf-rs` is not
 //! used for URDF: its data model keeps neither positions nor the elements it does not know
 //! (`<transmission>`, `<gazebo>`), which export must keep.
+//!
+//! What is read, format by format:
+//!
+//! - SDFormat 1.4 to 1.11: one `<model>` (or the one model of a `<world>` that is not static), its
+//!   links, joints and (1.7 on) `<frame>`s. Poses as each version says: up to 1.6 a link's pose in
+//!   the model frame and a joint's in its child link's frame; from 1.7 `relative_to` (links,
+//!   joints, frames, `__model__`), `<frame attached_to>` chains, `degrees="true"`,
+//!   `rotation_format="quat_xyzw"`. Axes in the model frame in 1.4, in the joint frame in 1.5 and
+//!   1.6 unless `use_parent_model_frame`, in the frame of `expressed_in` from 1.7. Joint types:
+//!   revolute, continuous, prismatic, ball, universal and revolute2 (two axes, perpendicular),
+//!   fixed; `gearbox` (not a kinematic joint), `screw` and others are refused, naming the joint. The
+//!   ground is `world` when a joint names it as its parent (a joint from the world is a joint like
+//!   any other: a fixed one pins its link), otherwise the canonical link (`canonical_link`, else the
+//!   first) unless a joint makes it a child, then the link no joint makes a child. `<include>`
+//!   and nested models are refused.
+//! - URDF plus a loop-closure file, `--loops FILE`: `joints:` in the YAML joint syntax whose
+//!   `parent` / `child` are link names, each closing a loop (cut):
+//!
+//!   ```yaml
+//!   joints:
+//!     - {name: pin, type: spherical, parent: coupler, child: rocker,
+//!        s_parent: [3.5, 0, 0], s_child: [3.0, 0, 0]}
+//!   ```
+//!
+//!   Joint types revolute, continuous, prismatic, fixed (floating and planar are refused);
+//!   `<axis>` defaults to `1 0 0` and may have any length (an all-zero axis is refused). A link
+//!   that is the child of two joints is refused, naming both (urdfdom keeps the last one
+//!   silently). `<loop_joint>` and `<constraint>` elements are not read.
+//! - What an imported model means: every joint keeps its file name (JSON `joints`, JointState
+//!   names; a 1-coordinate joint's JointState name is the joint name); a body is a link, its frame
+//!   the link frame; a joint's frames have z on its axis (a universal joint's y on its second axis),
+//!   so q is the rotation about / translation along the file's axis, in radians / metres, and a
+//!   ball joint in the tree has Z-Y-X angles in the joint frame; q = 0 is the file's pose, which
+//!   closes every loop exactly (the file states each joint's position once). `s_child` /
+//!   `frame_child` are the joint origin and frame in the child link's frame (SDFormat: the joint's
+//!   pose; URDF: zero and the axis frame, the child link's frame is the joint's), `s_parent` /
+//!   `frame_parent` in the parent link's frame at the file's pose (URDF: the `<origin>`). A `--set`
+//!   of any of them is a design change as for YAML. Lengths stay in the file's unit.
 
 pub mod export;
 mod pose;
