@@ -743,3 +743,57 @@ fn the_params_file_lists_every_parameter_with_its_default() {
     }
     assert_eq!(again, changed, "the declared values are the settings");
 }
+
+/// A spatial RSSR with its first sphere in the tree (three coordinates) and the second cut.
+fn rssr() -> Mechanism {
+    use super::common::{close_at, euler, joint};
+    let mut j = vec![
+        joint("R1", "revolute", "ground", "crank"),
+        joint("S2", "spherical", "crank", "coupler"),
+        joint("R4", "revolute", "ground", "rocker"),
+        joint("S3", "spherical", "coupler", "rocker"),
+    ];
+    j[1].s_parent = Some(vec![1.0, 0.0, 0.0]);
+    j[2].s_parent = Some(vec![3.0, 0.5, 0.2]);
+    j[2].frame_parent = Some(euler(&nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.4).into_inner()));
+    j[3].s_parent = Some(vec![2.5, 0.3, 0.1]);
+    j[3].cut = true;
+    let file = reassembly::model::MechanismFile {
+        name: "rssr".into(),
+        ground: "ground".into(),
+        bodies: ["ground", "crank", "coupler", "rocker"].map(String::from).to_vec(),
+        joints: j,
+    };
+    Mechanism::from_file(close_at(file, &[0.3, 0.2, -0.1, 0.4, 0.5])).unwrap()
+}
+
+/// Velocities on joints of several coordinates: every velocity lands at its own coordinate (as
+/// joint_states orders them), so that the completed velocity keeps the loop closed to first
+/// order (the independent check's violation at `q + h qdot` is of order h^2), and a joint
+/// measured in part (the sphere's second angle) keeps its other coordinates still.
+#[test]
+fn velocities_of_joints_of_several_coordinates_keep_the_loop_closed() {
+    let mut c = NodeCore::new(rssr(), Settings::default(), T0).unwrap();
+    let (model, held) = (c.model().clone(), c.design().clone());
+    let moved = |js: &reassembly::ros::msg::JointState, h: f64| {
+        let mut d = held.clone();
+        for (q, v) in d.q.iter_mut().zip(&js.velocity) {
+            *q += h * v;
+        }
+        super::common::independent_violation(&model, &d)
+    };
+    // The crank measured where it is, turning at 0.7 rad/s.
+    let js = c.complete(&measured(&["R1"], &[held.q[0]], &[0.7], T1)).unwrap();
+    assert_eq!(js.name, ["R1", "S2_1", "S2_2", "S2_3", "R4"]);
+    assert_eq!(js.velocity[0], 0.7);
+    assert!(js.velocity[1..].iter().filter(|v| v.abs() > 1e-3).count() >= 3, "the passive joints move: {:?}", js.velocity);
+    let h = 1e-5;
+    assert!(moved(&js, h) < 1e-8, "first-order closure: {:e}", moved(&js, h));
+    let mut wrong = js.clone();
+    wrong.velocity.swap(2, 3);
+    assert!(moved(&wrong, h) > 1e-7, "the check sees a velocity in another coordinate's place");
+    // The sphere's second angle measured alone: the others of that joint are held (the loop
+    // then has more equations than free coordinates, and the velocity is the least-squares one).
+    let js = c.complete(&measured(&["S2_2"], &[held.q[2]], &[0.4], T1)).unwrap();
+    assert_eq!((js.velocity[1], js.velocity[2], js.velocity[3]), (0.0, 0.4, 0.0));
+}
