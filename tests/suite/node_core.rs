@@ -696,6 +696,10 @@ fn diagnostics_report_completions_and_the_held_mobility() {
     assert!(value(&d, "last failure").contains("not assembled"));
     let d = c.diagnostics(T1, 1.0);
     assert_eq!((d.status[0].level, value(&d, "completed per second").as_str()), (level::OK, "0.0"));
+    // No time since the last report: no rate (not an infinite one).
+    c.complete(&measured(&["R1"], &[q0], &[], T1)).unwrap();
+    let d = c.diagnostics(T1, 0.0);
+    assert_eq!((value(&d, "completed per second").as_str(), value(&d, "completed").as_str()), ("0.0", "4"));
 }
 
 /// `publish_tf` false: nothing for /tf after a change (robot_state_publisher publishes it).
