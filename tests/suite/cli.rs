@@ -108,3 +108,23 @@ fn solver_options_have_one_range_at_every_entrance() {
     let e = Settings::default().set("solver.max_iterations", &ParamValue::Integer(-5)).unwrap_err();
     assert_eq!(e, "solver.max_iterations must be in [1, 100000], not -5");
 }
+
+/// `--max-iterations` caps the Newton steps (the Table 2 change takes 5), and
+/// `--no-continuation` runs the plain iteration only: on a change it cannot reach, no
+/// continuation stage, where the default tries several.
+#[test]
+fn max_iterations_and_no_continuation_reach_the_solver() {
+    let result = |args: &[&str]| {
+        let (code, out, err) = run(args);
+        assert!(code == 0 || code == 1, "{args:?}: {err}");
+        serde_json::from_str::<serde_json::Value>(&out).unwrap()["result"].clone()
+    };
+    let r = result(&["solve", "--set", "S23.s_parent=0,-10,0", "--max-iterations", "2", "--json"]);
+    assert_eq!((r["converged"].as_bool(), r["iterations"].as_u64()), (Some(false), Some(2)));
+    let r = result(&["solve", "--set", "S23.s_parent=0,-10,0", "--max-iterations", "5", "--json"]);
+    assert_eq!((r["converged"].as_bool(), r["iterations"].as_u64()), (Some(true), Some(5)));
+    let plain = result(&["solve", "--set", "S23.s_parent=0,-6,0", "--no-continuation", "--json"]);
+    let staged = result(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
+    assert_eq!(plain["stages"].as_u64(), Some(0), "{plain}");
+    assert!(staged["stages"].as_u64().unwrap() > 1, "{staged}");
+}
