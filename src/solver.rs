@@ -1420,5 +1420,12 @@ mod tests {
         assert_eq!(e.to_string(), "tolerance must be in (0, 1], not 2.5");
         let e = SolveOptions { tolerance: -3e-9, ..o() }.validated().unwrap_err();
         assert_eq!(e.to_string(), "tolerance must be in (0, 1], not -3e-9");
+        // Plain digits from 1e-4 up to below 1e9, exponents outside.
+        let e = SolveOptions { tolerance: -1e-4, ..o() }.validated().unwrap_err();
+        assert_eq!(e.to_string(), "tolerance must be in (0, 1], not -0.0001");
+        let e = SolveOptions { tolerance: 1e9, ..o() }.validated().unwrap_err();
+        assert_eq!(e.to_string(), "tolerance must be in (0, 1], not 1e9");
+        let e = SolveOptions { tolerance: 999_999_999.0, ..o() }.validated().unwrap_err();
+        assert_eq!(e.to_string(), "tolerance must be in (0, 1], not 999999999");
     }
 }
