@@ -1,6 +1,6 @@
 pub mod common;
-// The modules under `cfg(feature = "cli")` run the `reassembly` binary too, which is built with
-// the `cli` feature only (a default one); the others test the library alone.
+// The modules under `cfg(feature = "cli")` run the `reassembly` binary too, which has its
+// command line only with the `cli` feature (a default one); the others test the library alone.
 mod allocation;
 #[cfg(feature = "cli")]
 mod analysis;

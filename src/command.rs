@@ -1,0 +1,511 @@
+//! The `reassembly` command: `solve` (offline, JSON out), `paper` (the paper's tables), `node`
+//! (the ROS 2 node). Errors print once, as one `error: ...` line, with exit status 2.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use reassembly::params::Request;
+use reassembly::{report, solver, Mechanism, SolveOptions, Workspace};
+
+#[derive(Parser)]
+#[command(name = "reassembly", version, about = "Re-assembles closed-loop mechanisms after a design change")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Assemble the mechanism, apply design changes and re-assemble it.
+    Solve(SolveArgs),
+    /// Print the paper's Tables 2 and 3 beside this solver's values.
+    Paper,
+    /// Run the ROS 2 node (ROS arguments after --ros-args).
+    #[cfg(feature = "ros")]
+    Node(NodeArgs),
+    /// Write the YAML of N spatial four-bars (the scale benchmarks' mechanisms).
+    Generate(GenerateArgs),
+    /// Drive one joint through a range and solve the passive joints at each step (CSV out).
+    Sweep(SweepArgs),
+    /// Draw the mechanism before and after a design change in three views (SVG).
+    Render(RenderArgs),
+    /// Write the re-assembled design back in the mechanism file's format (SDF, URDF) or YAML.
+    Export(ExportArgs),
+}
+
+/// The mechanism of a command: `--config` in any format, with a URDF's `--loops`.
+#[derive(clap::Args)]
+struct ModelArgs {
+    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
+    /// four-bar.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
+    #[arg(long)]
+    loops: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// sdf, urdf or yaml (default: the format of --config).
+    #[arg(long)]
+    format: Option<String>,
+    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled file).
+    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
+    set: Vec<String>,
+    /// Free unknowns (groups q, s, p and parameter names).
+    #[arg(long, default_value = "q")]
+    free: String,
+    /// The file to write (default: standard output). A URDF's loop-closure file goes beside it,
+    /// as FILE.loops.yaml.
+    #[arg(long, short)]
+    output: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled design alone).
+    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
+    set: Vec<String>,
+    /// Free unknowns (groups q, s, p and parameter names).
+    #[arg(long, default_value = "q")]
+    free: String,
+    /// The SVG file to write (default: standard output).
+    #[arg(long, short)]
+    output: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct GenerateArgs {
+    /// Number of loops.
+    #[arg(long)]
+    loops: usize,
+    /// chain: each loop hangs from the previous loop's rocker; independent: all on the ground.
+    #[arg(long, value_parser = ["chain", "independent"], default_value = "chain")]
+    kind: String,
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// The driven joint (one coordinate).
+    #[arg(long)]
+    drive: String,
+    /// First value (radians or length).
+    #[arg(long, allow_hyphen_values = true)]
+    from: f64,
+    /// Last value (radians or length).
+    #[arg(long, allow_hyphen_values = true)]
+    to: f64,
+    /// Number of steps (values: steps + 1).
+    #[arg(long, default_value_t = 10)]
+    steps: usize,
+    /// Free unknowns besides the driven one (default q).
+    #[arg(long, default_value = "q")]
+    free: String,
+}
+
+#[cfg(feature = "ros")]
+#[derive(clap::Args)]
+struct NodeArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Resume from this design file and write every accepted design to it (atomically).
+    #[arg(long)]
+    state_file: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct SolveArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// A design change JOINT.FIELD=v1,v2,... (FIELD: q, s_parent, s_child, frame_parent,
+    /// frame_child; q in radians, frames as 4 Euler parameters or 9 row-major entries).
+    #[arg(long = "set", value_name = "JOINT.FIELD=V,..")]
+    set: Vec<String>,
+    /// Free unknowns: comma-separated groups (q, s, p) and parameter names (default q).
+    #[arg(long, default_value = "q")]
+    free: String,
+    /// epsilon_e: residual norm counted as assembled.
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// epsilon_s: largest last step counted as converged.
+    #[arg(long)]
+    step_tolerance: Option<f64>,
+    /// Newton steps allowed in all.
+    #[arg(long)]
+    max_iterations: Option<usize>,
+    /// Only the plain Newton iteration, no continuation.
+    #[arg(long)]
+    no_continuation: bool,
+    /// One JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Re-run the final solve N times from the same start and add its timing to the JSON.
+    #[arg(long)]
+    repeat: Option<usize>,
+    /// Sensitivities to report at the result: comma-separated parameters (JOINT.FIELD).
+    #[arg(long)]
+    sensitivity: Option<String>,
+    /// Start from the design in this file if it exists (instead of assembling the mechanism
+    /// file's estimates), and write the result to it when it converged (the node's format).
+    #[arg(long)]
+    state_file: Option<std::path::PathBuf>,
+}
+
+pub fn main() -> ExitCode {
+    let default_level = if std::env::args().nth(1).as_deref() == Some("node") { "warn,reassembly=info" } else { "warn" };
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(default_level))
+        .format_timestamp(None)
+        .init();
+    // ROS arguments follow --ros-args (up to a lone --), as for every ROS 2 executable.
+    let mut args: Vec<String> = std::env::args().collect();
+    let ros_args = match args.iter().position(|a| a == "--ros-args") {
+        Some(i) => args.split_off(i),
+        None => Vec::new(),
+    };
+    let cli = match Cli::try_parse_from(&args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    #[cfg(not(feature = "ros"))]
+    let _ = ros_args;
+    let result = match cli.command {
+        Command::Solve(args) => solve(args),
+        Command::Paper => reassembly::paper::print().map(|()| 0),
+        #[cfg(feature = "ros")]
+        Command::Node(a) => node(a, &ros_args),
+        Command::Sweep(a) => sweep(a),
+        Command::Render(a) => render(a),
+        Command::Generate(a) => generate(a),
+        Command::Export(a) => export(a),
+    };
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn load(args: &ModelArgs) -> Result<Mechanism, String> {
+    load_with_source(args).map(|(m, _)| m)
+}
+
+/// The mechanism of `--config` (any format) and where it came from, for export.
+fn load_with_source(args: &ModelArgs) -> Result<(Mechanism, reassembly::import::Source), String> {
+    let (config, loops) = (args.config.as_deref(), args.loops.as_deref());
+    let read = |p: &std::path::Path| std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
+    let text = match config {
+        None => reassembly::SPATIAL_FOURBAR_YAML.to_string(),
+        Some(p) => read(p)?,
+    };
+    let loops = loops.map(read).transpose()?;
+    let imported = reassembly::import::import(config, &text, loops.as_deref()).map_err(|e| e.to_string())?;
+    let model = Mechanism::from_file(imported.file).map_err(|e| e.to_string())?;
+    for w in &model.warnings {
+        log::warn!("{w}");
+    }
+    Ok((model, imported.source))
+}
+
+fn parse_set(s: &str) -> Result<(String, Vec<f64>), String> {
+    let (name, values) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected JOINT.FIELD=v1,v2,..."))?;
+    let values = values
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|_| format!("--set {s}: '{v}' is not a number")))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((name.trim().to_string(), values))
+}
+
+fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
+    let d = SolveOptions::default();
+    SolveOptions {
+        tolerance: args.tolerance.unwrap_or(d.tolerance),
+        step_tolerance: args.step_tolerance.unwrap_or(d.step_tolerance),
+        max_iterations: args.max_iterations.unwrap_or(d.max_iterations),
+        continuation: !args.no_continuation,
+        ..d
+    }
+    .validated()
+    .map_err(|e| format!("--{}", e.to_string().replace('_', "-")))
+}
+
+fn solve(args: SolveArgs) -> Result<u8, String> {
+    let opts = options(&args)?;
+    let model = load(&args.model)?;
+    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    for w in &request.warnings {
+        log::warn!("{w}");
+    }
+    for j in model.joints.iter().filter(|j| j.auto_cut) {
+        log::info!("joint {} was cut automatically", j.name);
+    }
+    let mut ws = Workspace::new(&model);
+    let resumed = match &args.state_file {
+        Some(p) => reassembly::state::load(&model, p).map_err(|e| e.to_string())?,
+        None => None,
+    };
+    let initial = match &resumed {
+        // The stored design, checked (0 iterations when it closes its loops).
+        Some(d) => solver::solve(&model, &mut ws, d, &[], &[], &opts),
+        None => solver::assemble(&model, &mut ws, &opts),
+    };
+    let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
+    let branch = reassembly::analysis::coordinate_branch(&model, &mut ws, &initial.design, opts.rank_tolerance);
+    let result = if initial.report.converged {
+        solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts)
+    } else {
+        let mut r = initial.clone();
+        r.report.message = format!("initial assembly failed: {}", initial.report.message);
+        r
+    };
+    if let (Some(p), true) = (&args.state_file, result.report.converged) {
+        reassembly::state::save(&model, &result.design, p).map_err(|e| e.to_string())?;
+    }
+    let sensitivities = match &args.sensitivity {
+        None => Vec::new(),
+        Some(list) => list
+            .split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(|n| reassembly::Param::parse(&model, n.trim()).map(|p| (n.trim().to_string(), p)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())?,
+    };
+    let left = match (&branch, result.report.converged) {
+        (Some(b), true) => Some(reassembly::analysis::left_branch(&model, &mut ws, &result.design, b)),
+        _ => None,
+    };
+    let branch_changed = left.as_ref().map(|(changed, _)| *changed);
+    let branch_note = left.and_then(|(_, note)| note).map(|note| {
+        let why = if opts.continuation {
+            "the continuation found none (it passed a singular configuration)"
+        } else {
+            "the plain Newton iteration jumped; try without --no-continuation"
+        };
+        format!("no assembly on the original branch: {note}; {why}")
+    });
+    if let Some(note) = &branch_note {
+        log::warn!("{note}");
+    }
+    if args.json {
+        let mut out = report::topology_json(&model);
+        out["free"] = request.free.iter().map(|p| p.display(&model).to_string()).collect();
+        out["warnings"] = model.warnings.iter().chain(&request.warnings).cloned().collect();
+        out["initial_assembly"] = report::section_json(&model, &initial.design, &initial.report);
+        out["result"] = report::section_json(&model, &result.design, &result.report);
+        for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
+            out[section]["mobility"] = report::mobility_json(&model, &mut ws, design, opts.rank_tolerance);
+        }
+        if let Some(changed) = branch_changed {
+            out["result"]["branch_changed"] = serde_json::json!(changed);
+            if let Some(note) = &branch_note {
+                out["result"]["branch_note"] = serde_json::json!(note);
+            }
+        }
+        if !result.report.converged && initial.report.converged {
+            // What to change so that it assembles: the smallest move of the attachment vectors
+            // (those the request did not set) from the closest configuration.
+            let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
+            let (nf, moved) = reassembly::analysis::nearest_feasible_attachments(&model, &mut ws, &result.design, &held, &opts)
+                .map_err(|e| e.to_string())?;
+            let changes: serde_json::Map<String, serde_json::Value> =
+                moved.iter().map(|(p, v)| (p.display(&model).to_string(), serde_json::json!(v.as_slice()))).collect();
+            out["result"]["nearest_feasible"] = serde_json::json!({
+                "free": "s",
+                "converged": nf.report.converged,
+                "residual_norm": nf.report.residual_norm,
+                "set": changes,
+            });
+        }
+        if !sensitivities.is_empty() {
+            let mut map = serde_json::Map::new();
+            for (name, p) in &sensitivities {
+                let (rows, m) = reassembly::analysis::sensitivity(&model, &mut ws, &result.design, &request.free, *p, opts.rank_tolerance);
+                let matrix: Vec<Vec<f64>> = (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();
+                map.insert(name.clone(), serde_json::json!({"unknowns": rows, "matrix": matrix}));
+            }
+            out["result"]["sensitivity"] = serde_json::Value::Object(map);
+        }
+        if let Some(n) = args.repeat {
+            // The allocation-free solve the benchmarks time, from the same start every time.
+            let (start, changes, free) = if request.changes.is_empty() {
+                (&model.nominal, &[][..], &q_group)
+            } else {
+                (&initial.design, &request.changes[..], &request.free)
+            };
+            let mut d = start.clone();
+            out["timing"] = timing(n, || {
+                d.clone_from(start);
+                let _ = solver::solve_in_place(&model, &mut ws, &mut d, changes, free, &opts);
+            })?;
+        }
+        println!("{out}");
+    } else {
+        print!("initial assembly: {}", report::table(&model, &initial.design, &initial.report));
+        print!("result: {}", report::table(&model, &result.design, &result.report));
+    }
+    Ok(if result.report.converged { 0 } else { 1 })
+}
+
+#[cfg(feature = "ros")]
+fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
+    let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
+    let (model, source) = load_with_source(&args.model)?;
+    reassembly::ros::node::run(model, source, ros, args.state_file)?;
+    Ok(0)
+}
+
+fn export(args: ExportArgs) -> Result<u8, String> {
+    use reassembly::import::{self, Format};
+    let (model, source) = load_with_source(&args.model)?;
+    let format = match &args.format {
+        None => source.format(),
+        Some(f) => Format::parse(f).ok_or_else(|| format!("--format {f}: sdf, urdf or yaml"))?,
+    };
+    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &opts);
+    if !initial.report.converged {
+        return Err(format!("initial assembly failed: {}", initial.report.message));
+    }
+    let result = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
+    if !result.report.converged {
+        eprintln!("error: not exported: {}", result.report.message);
+        return Ok(1);
+    }
+    let out = import::export::export(&model, &source, &result.design, format, import::export::Placement::Solved).map_err(|e| e.to_string())?;
+    let write = |p: &std::path::Path, text: &str| std::fs::write(p, text).map_err(|e| format!("cannot write {}: {e}", p.display()));
+    match &args.output {
+        Some(p) => {
+            write(p, &out.text)?;
+            if let Some(loops) = &out.loops {
+                let mut name = p.as_os_str().to_owned();
+                name.push(".loops.yaml");
+                write(std::path::Path::new(&name), loops)?;
+            }
+        }
+        None => {
+            print!("{}", out.text);
+            if out.loops.is_some() {
+                log::warn!("the loop-closure joints are written only with -o FILE (as FILE.loops.yaml)");
+            }
+        }
+    }
+    Ok(0)
+}
+
+fn render(args: RenderArgs) -> Result<u8, String> {
+    use reassembly::render;
+    let model = load(&args.model)?;
+    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &opts);
+    if !initial.report.converged {
+        return Err(format!("initial assembly failed: {}", initial.report.message));
+    }
+    let mut layers = vec![render::layer(&model, &mut ws, &initial.design, &format!("{} as assembled", model.name))];
+    let mut converged = true;
+    if !request.changes.is_empty() {
+        let o = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
+        converged = o.report.converged;
+        let what = args.set.join(" ");
+        let label = if converged {
+            format!("after {what}")
+        } else {
+            format!("after {what}: NOT assembled, closest configuration (||Phi|| = {:.3e})", o.report.residual_norm)
+        };
+        if !converged {
+            log::warn!("{}", o.report.message);
+        }
+        layers.push(render::layer(&model, &mut ws, &o.design, &label));
+    }
+    let svg = render::svg(&model.name, &layers);
+    match &args.output {
+        Some(p) => std::fs::write(p, svg).map_err(|e| format!("cannot write {}: {e}", p.display()))?,
+        None => print!("{svg}"),
+    }
+    Ok(if converged { 0 } else { 1 })
+}
+
+fn sweep(args: SweepArgs) -> Result<u8, String> {
+    let model = load(&args.model)?;
+    let j = model.joint_index(&args.drive).ok_or_else(|| format!("--drive: unknown joint '{}'", args.drive))?;
+    if model.joints[j].nq() != 1 {
+        return Err(format!("--drive: joint {} has {} coordinates; drive a joint with one", args.drive, model.joints[j].nq()));
+    }
+    if !(args.from.is_finite() && args.to.is_finite()) || args.steps == 0 || args.steps > 1_000_000 {
+        return Err("--from and --to must be finite and --steps from 1 to 1000000".into());
+    }
+    let opts = SolveOptions::default();
+    let mut ws = Workspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &opts);
+    if !initial.report.converged {
+        return Err(format!("initial assembly failed: {}", initial.report.message));
+    }
+    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let names: Vec<&str> = model.joints.iter().filter(|j| !j.cut).flat_map(|j| j.coordinate_names.iter().map(String::as_str)).collect();
+    println!("step,{},converged,iterations,residual_norm,{}", args.drive, names.join(","));
+    let mut design = initial.design;
+    let mut all = true;
+    for i in 0..=args.steps {
+        let v = args.from + (args.to - args.from) * i as f64 / args.steps as f64;
+        let req = Request::parse(&model, &[(format!("{}.q", args.drive), vec![v])], &free).map_err(|e| e.to_string())?;
+        let o = solver::solve(&model, &mut ws, &design, &req.changes, &req.free, &opts);
+        all &= o.report.converged;
+        let q: Vec<String> = o.design.q.iter().map(|x| format!("{x:.17e}")).collect();
+        println!("{i},{v:.17e},{},{},{:.3e},{}", o.report.converged, o.report.iterations, o.report.residual_norm, q.join(","));
+        if o.report.converged {
+            design = o.design;
+        }
+    }
+    Ok(if all { 0 } else { 1 })
+}
+
+/// Median and spread of `n` runs of `f`, in nanoseconds.
+fn timing(n: usize, mut f: impl FnMut()) -> Result<serde_json::Value, String> {
+    if n == 0 || n > 10_000_000 {
+        return Err("--repeat must be from 1 to 10000000".into());
+    }
+    let mut ns: Vec<u128> = (0..n)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            f();
+            t.elapsed().as_nanos()
+        })
+        .collect();
+    ns.sort_unstable();
+    let at = |p: f64| ns[((n - 1) as f64 * p).round() as usize];
+    Ok(serde_json::json!({"repeat": n, "median_ns": at(0.5), "p10_ns": at(0.1), "p90_ns": at(0.9)}))
+}
+
+fn generate(args: GenerateArgs) -> Result<u8, String> {
+    if args.loops == 0 || args.loops > 100_000 {
+        return Err("--loops must be from 1 to 100000".into());
+    }
+    let kind = if args.kind == "chain" { reassembly::generate::Kind::Chain } else { reassembly::generate::Kind::Independent };
+    let file = reassembly::generate::fourbars(args.loops, kind);
+    let yaml = reassembly::model::file::to_yaml(&file)?;
+    println!("# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.", args.loops, args.kind);
+    print!("{yaml}");
+    Ok(0)
+}
