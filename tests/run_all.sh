@@ -14,6 +14,9 @@ cargo test --locked --no-default-features
 RUSTDOCFLAGS="-D warnings" cargo doc --locked --no-deps
 # The patched RustDDS (vendor/README.md): its own unit tests, the fix's among them.
 CARGO_TARGET_DIR=target/rustdds cargo test --locked --manifest-path vendor/rustdds/Cargo.toml --lib
+# The patched ros2-client likewise (built against crates.io's RustDDS: its manifest and lock
+# file are kept as published).
+CARGO_TARGET_DIR=target/ros2-client cargo test --locked --manifest-path vendor/ros2-client/Cargo.toml --lib
 # The benchmarks are not run here (they are measurements, not tests), but they must build.
 cargo build --locked --benches
 bash tests/ros/run.sh

@@ -16,7 +16,7 @@ use futures::{FutureExt, StreamExt};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, ContextOptions, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    Publisher, QosProfile, ServiceMapping, ServiceTypeName,
+    Publisher, QosProfile, RmwRequestId, Server, ServiceMapping, ServiceTypeName,
 };
 
 use super::args::RosArgs;
@@ -114,6 +114,29 @@ impl NodeClock {
                 std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
             ),
         }
+    }
+}
+
+/// How long a reply waits for its client's response reader to be matched (see `reply`).
+const REPLY_MATCH_WAIT: Duration = Duration::from_secs(1);
+
+/// Sends `resp` to the client of request `id` once `server`'s response writer has matched the
+/// client's response reader, or after [`REPLY_MATCH_WAIT`]. The writer is volatile: a reply
+/// written before that match is never sent to the reader, and an rclpy client calls as soon as
+/// its own endpoints have matched the node's, which can be before the node has matched its
+/// (rmw_fastrtps's servers wait likewise, up to 100 ms).
+async fn reply<Q: Message + 'static, P: Message + 'static>(server: &Server<Q, P>, id: RmwRequestId, resp: P, service: &str) {
+    let matched = server.client_reader_matched(id);
+    let in_time = smol::future::or(async { matched.await; true }, async {
+        smol::Timer::after(REPLY_MATCH_WAIT).await;
+        false
+    })
+    .await;
+    if !in_time {
+        log::warn!("{service}: the client's response reader is not matched after {REPLY_MATCH_WAIT:?}; replying anyway");
+    }
+    if let Err(e) = server.async_send_response(id, resp).await {
+        log::warn!("{service}: sending the response: {e:?}");
     }
 }
 
@@ -366,6 +389,9 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
             )
         };
         let mut first_matches = Box::pin(first_matches.fuse());
+        // Replies on their way (see `reply`): one waiting for a new client's match holds up
+        // nothing else.
+        let mut replies = futures::stream::FuturesUnordered::<std::pin::Pin<Box<dyn std::future::Future<Output = ()> + '_>>>::new();
         loop {
             let _ = (&mut first_matches).now_or_never();
             if stop.load(Ordering::Relaxed) {
@@ -379,18 +405,14 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                         let (resp, out) = core.reassemble(&req, clock.now());
                         warn_if_refused(&resp);
                         publish(&out);
-                        if let Err(e) = reassemble.async_send_response(id, resp).await {
-                            log::warn!("reassemble: sending the response: {e:?}");
-                        }
+                        replies.push(Box::pin(reply(&reassemble, id, resp, "reassemble")));
                     }
                     Err(e) => log::warn!("reassemble: bad request: {e:?}"),
                 },
                 r = get_requests.select_next_some() => match r {
                     Ok((id, _)) => {
                         let resp = core.get_design(clock.now());
-                        if let Err(e) = get_design.async_send_response(id, resp).await {
-                            log::warn!("get_design: sending the response: {e:?}");
-                        }
+                        replies.push(Box::pin(reply(&get_design, id, resp, "get_design")));
                     }
                     Err(e) => log::warn!("get_design: bad request: {e:?}"),
                 },
@@ -400,9 +422,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                         if !resp.success {
                             log::warn!("analyze: {}", resp.message);
                         }
-                        if let Err(e) = analyze.async_send_response(id, resp).await {
-                            log::warn!("analyze: sending the response: {e:?}");
-                        }
+                        replies.push(Box::pin(reply(&analyze, id, resp, "analyze")));
                     }
                     Err(e) => log::warn!("analyze: bad request: {e:?}"),
                 },
@@ -410,9 +430,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                     Ok((id, _)) => {
                         let (resp, out) = core.reset(clock.now());
                         publish(&out);
-                        if let Err(e) = reset.async_send_response(id, resp).await {
-                            log::warn!("reset: sending the response: {e:?}");
-                        }
+                        replies.push(Box::pin(reply(&reset, id, resp, "reset")));
                     }
                     Err(e) => log::warn!("reset: bad request: {e:?}"),
                 },
@@ -467,6 +485,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                     }
                 }
                 _ = first_matches => {}
+                _ = replies.select_next_some() => {}
                 _ = tick => {}
             }
             let since = last_diagnostics.elapsed().as_secs_f64();

@@ -220,10 +220,13 @@ def main():
         assert dry.success, dry.message
         state["initial"] = r
 
-    @check("the first call of a new client right after discovery is answered at once, without a retry (20 clients)")
+    @check("the first call of a new client right after discovery is answered at once, without a retry (100 clients)")
     def first_call():
+        # Each client calls as soon as its own endpoints have matched the node's: its request can
+        # reach the node before the node has matched the client's writer, and the reply can be
+        # ready before the node has matched the client's response reader.
         waits = []
-        for k in range(20):
+        for k in range(100):
             c = node.create_client(GetDesign if k % 2 else Reassemble, "/reassembly/get_design" if k % 2 else "/reassembly/reassemble")
             try:
                 h.wait_service(c)
