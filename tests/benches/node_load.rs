@@ -146,22 +146,10 @@ fn run(a: Args) -> Result<(), String> {
     smol::block_on(async {
         ours.wait_for_service(&node).await;
         let discovered = spawned.elapsed();
-        // The node may answer before this client's reply reader is matched at its side: try
-        // the first call again if so.
-        let mut first = None;
-        for _ in 0..20 {
-            if call(&ours, change(-10.0, true)).await.is_ok() {
-                first = Some(spawned.elapsed());
-                break;
-            }
-        }
-        let first = first.ok_or("the node never answered")?;
+        call(&ours, change(-10.0, true)).await?;
+        let first = spawned.elapsed();
         trivial.wait_for_service(&node).await;
-        for _ in 0..20 {
-            if call(&trivial, change(-10.0, true)).await.is_ok() {
-                break;
-            }
-        }
+        call(&trivial, change(-10.0, true)).await?;
         smol::Timer::after(Duration::from_secs(1)).await;
         let idle = rss_kb(pid).ok_or("no /proc entry for the node")?;
 
