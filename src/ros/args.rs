@@ -221,6 +221,24 @@ pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, Stri
     }
 }
 
+/// What the node makes of ROS 2's security variables: it has no DDS Security (RustDDS's
+/// plugins did not carry a service call between two RustDDS participants here), so with
+/// `ROS_SECURITY_ENABLE=true` the strategy decides: `Enforce` refuses to run (the error), and
+/// `Permissive` (rcl's default) runs without security (the warning). Nothing otherwise.
+pub fn security(env: impl Fn(&str) -> Option<String>) -> Result<Option<String>, String> {
+    let set = |k: &str| env(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
+    if set("ROS_SECURITY_ENABLE").as_deref() != Some("true") {
+        return Ok(None);
+    }
+    match set("ROS_SECURITY_STRATEGY").as_deref() {
+        Some("Enforce") => Err("ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce: this node has no DDS Security, so it does not start".into()),
+        None | Some("Permissive") => Ok(Some(
+            "ROS_SECURITY_ENABLE=true: this node has no DDS Security and runs without it (ROS_SECURITY_STRATEGY=Permissive; Enforce would stop it)".into(),
+        )),
+        Some(other) => Err(format!("ROS_SECURITY_STRATEGY '{other}' is not Enforce or Permissive")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -266,5 +284,23 @@ mod tests {
         let yaml = "/**:\n  ros__parameters:\n    actuated: [left, right]\n    gains: [1.0, 2.0]\n";
         let p = params_from_yaml(yaml, "/reassembly").unwrap();
         assert_eq!(p, vec![("actuated".into(), names(&["left", "right"])), ("gains".into(), ParamValue::Other)]);
+    }
+
+    #[test]
+    fn security_variables() {
+        let vars = |pairs: &'static [(&'static str, &'static str)]| {
+            move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
+        };
+        for off in [&[][..], &[("ROS_SECURITY_ENABLE", "false")], &[("ROS_SECURITY_ENABLE", "1"), ("ROS_SECURITY_STRATEGY", "Enforce")]] {
+            assert_eq!(security(vars(off)), Ok(None));
+        }
+        let enforce = security(vars(&[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Enforce")])).unwrap_err();
+        assert!(enforce.contains("Enforce: this node has no DDS Security, so it does not start"), "{enforce}");
+        for permissive in [&[("ROS_SECURITY_ENABLE", " true ")][..], &[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Permissive")]] {
+            let warning = security(vars(permissive)).unwrap().expect("a warning");
+            assert!(warning.contains("runs without it"), "{warning}");
+        }
+        let odd = security(vars(&[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "enforce")])).unwrap_err();
+        assert!(odd.contains("'enforce' is not Enforce or Permissive"), "{odd}");
     }
 }

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use futures::{FutureExt, StreamExt};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
-    Context, ContextOptions, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
+    Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
     Publisher, QosProfile, RmwRequestId, Server, ServiceMapping, ServiceTypeName,
 };
 
@@ -148,6 +148,22 @@ fn warn_if_refused(resp: &ReassembleResponse) {
     }
 }
 
+/// The node's DDS participant on `domain`, as the environment asks: on the loopback interface
+/// only (`localhost_only`); without DDS Security, which `security` refuses or warns about when
+/// it is asked for.
+fn participant(domain: u16) -> Result<ros2_client::dds::rustdds::DomainParticipant, String> {
+    let env = |k: &str| std::env::var(k).ok();
+    let mut builder = ros2_client::dds::rustdds::DomainParticipantBuilder::new(domain);
+    if super::args::localhost_only(env)? {
+        log::info!("discovery range LOCALHOST: DDS on the loopback interface only");
+        builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
+    }
+    if let Some(warning) = super::args::security(env)? {
+        log::warn!("{warning}");
+    }
+    builder.build().map_err(|e| format!("DDS: {e:?}"))
+}
+
 /// Starts the node and serves until SIGINT or SIGTERM.
 pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<(), String> {
     ros.load_params_files()?;
@@ -170,17 +186,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         }
     }
     let domain = domain_id()?;
-    let context = if super::args::localhost_only(|k| std::env::var(k).ok())? {
-        log::info!("discovery range LOCALHOST: DDS on the loopback interface only");
-        let participant = ros2_client::dds::rustdds::DomainParticipantBuilder::new(domain)
-            .with_only_networks([std::net::Ipv4Addr::LOCALHOST])
-            .build()
-            .map_err(|e| format!("DDS: {e:?}"))?;
-        Context::from_domain_participant(participant)
-    } else {
-        Context::with_options(ContextOptions::new().domain_id(domain))
-    }
-    .map_err(|e| format!("DDS: {e:?}"))?;
+    let context = Context::from_domain_participant(participant(domain)?).map_err(|e| format!("DDS: {e:?}"))?;
 
     let clock = NodeClock { sim: use_sim_time.then(|| Cell::new(Time::default())) };
     let mut core = NodeCore::open(model, settings.clone(), clock.now(), state_file.clone())?;

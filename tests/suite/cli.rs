@@ -128,3 +128,23 @@ fn max_iterations_and_no_continuation_reach_the_solver() {
     assert_eq!(plain["stages"].as_u64(), Some(0), "{plain}");
     assert!(staged["stages"].as_u64().unwrap() > 1, "{staged}");
 }
+
+/// ROS 2's security variables: the node has no DDS Security, so `Enforce` stops it before it
+/// joins any DDS domain, with one line, and `Permissive` would run it (not started here).
+#[test]
+fn enforced_security_stops_the_node() {
+    let out = Command::new(env!("CARGO_BIN_EXE_reassembly"))
+        .args(["node"])
+        .env("ROS_SECURITY_ENABLE", "true")
+        .env("ROS_SECURITY_STRATEGY", "Enforce")
+        .env("ROS_DOMAIN_ID", "231")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.contains("DDS Security")).collect();
+    assert_eq!(errors.len(), 1, "{stderr}");
+    assert!(errors[0].contains("ROS_SECURITY_STRATEGY=Enforce: this node has no DDS Security, so it does not start"), "{stderr}");
+    assert!(out.stdout.is_empty());
+}
