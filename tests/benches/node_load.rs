@@ -133,10 +133,7 @@ fn run(a: Args) -> Result<(), String> {
     let child = Command::new(&a.node)
         .args(["node", "--ros-args", "-r", "__node:=reassembly_load", "-p", "publish_rate:=0.0"])
         .env("ROS_DOMAIN_ID", a.domain.to_string())
-        // ros2-client's server warns on every request of its own client (which sends no
-        // related_sample_identity; the server falls back to the sample identity, correctly):
-        // that would time the logging.
-        .env("RUST_LOG", "warn,ros2_client::service::wrappers=error")
+        .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .spawn()
         .map_err(|e| format!("starting {}: {e}", a.node))?;
