@@ -205,11 +205,16 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValu
     Ok(())
 }
 
+/// An environment variable as ROS 2 reads it: trimmed, and unset when empty.
+fn set_var(env: &impl Fn(&str) -> Option<String>, k: &str) -> Option<String> {
+    env(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty())
+}
+
 /// Whether the environment keeps DDS on this host, as ROS 2 reads it: `ROS_AUTOMATIC_DISCOVERY_RANGE`
 /// (Iron and later: `LOCALHOST`, `SUBNET`, `SYSTEM_DEFAULT`; `OFF`, static peers only, is refused:
 /// the node has no static peers), else the older `ROS_LOCALHOST_ONLY=1`.
 pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, String> {
-    let set = |k: &str| env(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
+    let set = |k: &str| set_var(&env, k);
     match set("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
         Some("LOCALHOST") => Ok(true),
         Some("OFF") => Err("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF (static peers only) is not supported: use LOCALHOST".into()),
@@ -221,12 +226,11 @@ pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, Stri
     }
 }
 
-/// What the node makes of ROS 2's security variables: it has no DDS Security (RustDDS's
-/// plugins did not carry a service call between two RustDDS participants here), so with
+/// What the node makes of ROS 2's security variables: it has no DDS Security, so with
 /// `ROS_SECURITY_ENABLE=true` the strategy decides: `Enforce` refuses to run (the error), and
 /// `Permissive` (rcl's default) runs without security (the warning). Nothing otherwise.
 pub fn security(env: impl Fn(&str) -> Option<String>) -> Result<Option<String>, String> {
-    let set = |k: &str| env(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
+    let set = |k: &str| set_var(&env, k);
     if set("ROS_SECURITY_ENABLE").as_deref() != Some("true") {
         return Ok(None);
     }
