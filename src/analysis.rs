@@ -218,7 +218,7 @@ pub fn left_branch(model: &Mechanism, ws: &mut Workspace, design: &Design, refer
 /// The smallest change of the design parameters `free` (usually the attachment vectors) that
 /// makes `closest` assemble: the minimum-norm Newton iteration on them alone, from the closest
 /// configuration a failed solve returned. The outcome's design is the suggested design.
-pub fn nearest_feasible(model: &Mechanism, ws: &mut Workspace, closest: &Design, free: &[Param], opts: &crate::SolveOptions) -> crate::Outcome {
+pub fn nearest_feasible(model: &Mechanism, ws: &mut crate::SolverWorkspace, closest: &Design, free: &[Param], opts: &crate::SolveOptions) -> crate::Outcome {
     crate::solver::solve(model, ws, closest, &[], free, opts)
 }
 
@@ -227,7 +227,7 @@ pub fn nearest_feasible(model: &Mechanism, ws: &mut Workspace, closest: &Design,
 /// the node tell the designer to change.
 pub fn nearest_feasible_attachments(
     model: &Mechanism,
-    ws: &mut Workspace,
+    ws: &mut crate::SolverWorkspace,
     closest: &Design,
     held: &[Param],
     opts: &crate::SolveOptions,

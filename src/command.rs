@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use reassembly::params::Request;
-use reassembly::{report, solver, Mechanism, SolveOptions, Workspace};
+use reassembly::{report, solver, Mechanism, SolveOptions, SolverWorkspace};
 
 #[derive(Parser)]
 #[command(name = "reassembly", version, about = "Re-assembles closed-loop mechanisms after a design change")]
@@ -254,7 +254,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     for j in model.joints.iter().filter(|j| j.auto_cut) {
         log::info!("joint {} was cut automatically", j.name);
     }
-    let mut ws = Workspace::new(&model);
+    let mut ws = SolverWorkspace::new(&model);
     let resumed = match &args.state_file {
         Some(p) => reassembly::state::load(&model, p).map_err(|e| e.to_string())?,
         None => None,
@@ -265,7 +265,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         None => solver::assemble(&model, &mut ws, &opts),
     };
     let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
-    let branch = reassembly::analysis::coordinate_branch(&model, &mut ws, &initial.design, opts.rank_tolerance);
+    let branch = reassembly::analysis::coordinate_branch(&model, &mut ws.kinematics, &initial.design, opts.rank_tolerance);
     let result = if initial.report.converged {
         solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts)
     } else {
@@ -286,7 +286,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             .map_err(|e| e.to_string())?,
     };
     let left = match (&branch, result.report.converged) {
-        (Some(b), true) => Some(reassembly::analysis::left_branch(&model, &mut ws, &result.design, b)),
+        (Some(b), true) => Some(reassembly::analysis::left_branch(&model, &mut ws.kinematics, &result.design, b)),
         _ => None,
     };
     let branch_changed = left.as_ref().map(|(changed, _)| *changed);
@@ -308,7 +308,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         out["initial_assembly"] = report::section_json(&model, &initial.design, &initial.report);
         out["result"] = report::section_json(&model, &result.design, &result.report);
         for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
-            out[section]["mobility"] = report::mobility_json(&model, &mut ws, design, opts.rank_tolerance);
+            out[section]["mobility"] = report::mobility_json(&model, &mut ws.kinematics, design, opts.rank_tolerance);
         }
         if let Some(changed) = branch_changed {
             out["result"]["branch_changed"] = serde_json::json!(changed);
@@ -334,7 +334,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         if !sensitivities.is_empty() {
             let mut map = serde_json::Map::new();
             for (name, p) in &sensitivities {
-                let (rows, m) = reassembly::analysis::sensitivity(&model, &mut ws, &result.design, &request.free, *p, opts.rank_tolerance);
+                let (rows, m) = reassembly::analysis::sensitivity(&model, &mut ws.kinematics, &result.design, &request.free, *p, opts.rank_tolerance);
                 let matrix: Vec<Vec<f64>> = (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();
                 map.insert(name.clone(), serde_json::json!({"unknowns": rows, "matrix": matrix}));
             }
@@ -380,7 +380,7 @@ fn export(args: ExportArgs) -> Result<u8, String> {
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
     let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&model);
+    let mut ws = SolverWorkspace::new(&model);
     let initial = solver::assemble(&model, &mut ws, &opts);
     if !initial.report.converged {
         return Err(format!("initial assembly failed: {}", initial.report.message));
@@ -418,12 +418,12 @@ fn render(args: RenderArgs) -> Result<u8, String> {
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
     let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&model);
+    let mut ws = SolverWorkspace::new(&model);
     let initial = solver::assemble(&model, &mut ws, &opts);
     if !initial.report.converged {
         return Err(format!("initial assembly failed: {}", initial.report.message));
     }
-    let mut layers = vec![render::layer(&model, &mut ws, &initial.design, &format!("{} as assembled", model.name))];
+    let mut layers = vec![render::layer(&model, &mut ws.kinematics, &initial.design, &format!("{} as assembled", model.name))];
     let mut converged = true;
     if !request.changes.is_empty() {
         let o = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
@@ -437,7 +437,7 @@ fn render(args: RenderArgs) -> Result<u8, String> {
         if !converged {
             log::warn!("{}", o.report.message);
         }
-        layers.push(render::layer(&model, &mut ws, &o.design, &label));
+        layers.push(render::layer(&model, &mut ws.kinematics, &o.design, &label));
     }
     let svg = render::svg(&model.name, &layers);
     match &args.output {
@@ -457,7 +457,7 @@ fn sweep(args: SweepArgs) -> Result<u8, String> {
         return Err("--from and --to must be finite and --steps from 1 to 1000000".into());
     }
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&model);
+    let mut ws = SolverWorkspace::new(&model);
     let initial = solver::assemble(&model, &mut ws, &opts);
     if !initial.report.converged {
         return Err(format!("initial assembly failed: {}", initial.report.message));

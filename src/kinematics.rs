@@ -44,9 +44,6 @@ pub struct Workspace {
     pub axes: Vec<Vector3<f64>>,
     pub residual: DVector<f64>,
     pub jacobian: DMatrix<f64>,
-    /// The solver's memory (its unknowns, blocks and scratch designs), kept between solves so
-    /// that a solve allocates nothing once the workspace exists.
-    pub(crate) solver: Option<Box<crate::solver::Scratch>>,
     /// [`forward`]'s skips ([`stage_skips`]), found at every call.
     skips: Vec<u8>,
     /// The sine and cosine of each angle among the joint coordinates, at
@@ -72,7 +69,6 @@ impl Workspace {
             axes: vec![Vector3::zeros(); model.nq],
             residual: DVector::zeros(model.nrows),
             jacobian: DMatrix::zeros(model.nrows, 0),
-            solver: Some(Box::new(crate::solver::Scratch::for_joint_coordinates(model))),
             skips: vec![0; model.stages.len()],
             turns: vec![(0.0, 1.0); model.nq],
             turned_at: vec![(0.0, true); model.nq],

@@ -3,10 +3,11 @@
 //!
 //! - [`model`]: the immutable mechanism (graph, spanning tree, cut joints, loops) and the
 //!   [`Design`] values a change may move;
-//! - [`kinematics`]: the [`Workspace`] and the two primitives, the residual of the cut-joint
-//!   constraints and its joint-space Jacobian (including the design variables);
+//! - [`kinematics`]: the [`Workspace`] an evaluation writes and the two primitives, the residual
+//!   of the cut-joint constraints and its joint-space Jacobian (including the design variables);
 //! - [`params`]: named parameters, free unknowns, design changes;
-//! - [`solver`]: Newton with the Moore-Penrose step, continuation for large changes;
+//! - [`solver`]: Newton with the Moore-Penrose step, continuation for large changes, over a
+//!   [`SolverWorkspace`] (the kinematics' workspace and the solver's own memory);
 //! - [`analysis`]: mobility, sensitivities, assembly-mode signatures, nearest feasible designs;
 //! - [`import`]: SDFormat and URDF in, and the re-assembled design written back;
 //! - [`ros`]: the ROS 2 node's messages and its request handler, [`ros::NodeCore`], without DDS
@@ -16,10 +17,10 @@
 //! vector s'23 moved to (0, -10, 0), and the joint coordinates solved again.
 //!
 //! ```
-//! use reassembly::{params, solver, Change, Mechanism, SolveOptions, Workspace};
+//! use reassembly::{params, solver, Change, Mechanism, SolveOptions, SolverWorkspace};
 //!
 //! let model = Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML)?;
-//! let mut ws = Workspace::new(&model);
+//! let mut ws = SolverWorkspace::new(&model);
 //! let opts = SolveOptions::default();
 //! let assembled = solver::assemble(&model, &mut ws, &opts);
 //! assert!(assembled.report.converged);
@@ -57,7 +58,7 @@ pub use error::{Error, Result};
 pub use kinematics::Workspace;
 pub use model::{Design, Mechanism};
 pub use params::{Change, Param};
-pub use solver::{solve, Outcome, Report, SolveOptions};
+pub use solver::{solve, Outcome, Report, SolveOptions, SolverWorkspace};
 
 /// The paper's spatial four-bar (Table 1, Eqs. 52-56), the default mechanism.
 pub const SPATIAL_FOURBAR_YAML: &str = include_str!("../config/spatial_fourbar.yaml");

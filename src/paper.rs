@@ -8,7 +8,7 @@ use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Param, Request, Value};
 use crate::rotation::euler_from_matrix;
 use crate::solver::{self, Outcome, SolveOptions};
-use crate::{kinematics, Workspace};
+use crate::{kinematics, SolverWorkspace, Workspace};
 
 /// The paper's variables and the parameters of config/spatial_fourbar.yaml they are.
 pub const Q_NAMES: [(&str, &str, usize); 4] = [("q1", "R41", 0), ("q2", "U12", 0), ("q3", "U12", 1), ("q4", "R43", 0)];
@@ -175,7 +175,7 @@ pub fn design_of(model: &Mechanism, base: &Design, c: &Column) -> Design {
 }
 
 /// Runs one column: the change from the assembled design with the column's free groups.
-pub fn run(model: &Mechanism, ws: &mut Workspace, start: &Design, change: (&str, &[f64]), c: &Column, opts: &SolveOptions) -> Outcome {
+pub fn run(model: &Mechanism, ws: &mut SolverWorkspace, start: &Design, change: (&str, &[f64]), c: &Column, opts: &SolveOptions) -> Outcome {
     let free: Vec<String> = c.free.iter().map(|s| s.to_string()).collect();
     let req = Request::parse(model, &[(change.0.to_string(), change.1.to_vec())], &free).expect("valid request");
     solver::solve(model, ws, start, &req.changes, &req.free, opts)
@@ -211,7 +211,7 @@ fn print_column(model: &Mechanism, ws: &mut Workspace, title: &str, paper: &Colu
 /// Prints both tables (angles in degrees: a table for people).
 pub fn print() -> Result<(), String> {
     let model = Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).map_err(|e| e.to_string())?;
-    let mut ws = Workspace::new(&model);
+    let mut ws = SolverWorkspace::new(&model);
     let opts = SolveOptions::default();
     println!(
         "Solver: tolerance ||Phi|| <= {:e}, last step <= {:e}; q3 is the universal joint's second angle.",
@@ -220,7 +220,7 @@ pub fn print() -> Result<(), String> {
     let init = solver::assemble(&model, &mut ws, &opts);
     println!("\nInitial assembly from q = {INITIAL_ESTIMATES_DEG:?} deg");
     let pd = design_of(&model, &model.nominal, &INITIAL_ASSEMBLY);
-    print_column(&model, &mut ws, "column 3", &INITIAL_ASSEMBLY, &init, &pd);
+    print_column(&model, &mut ws.kinematics, "column 3", &INITIAL_ASSEMBLY, &init, &pd);
 
     println!("\nTable 2: {} = {:?}", TABLE2_CHANGE.0, TABLE2_CHANGE.1);
     for (i, c) in TABLE2.iter().enumerate() {
@@ -228,7 +228,7 @@ pub fn print() -> Result<(), String> {
         let mut pd = design_of(&model, &init.design, c);
         let (ch, _) = Change::parse(&model, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).expect("valid");
         params::set(&model, &mut pd, ch.param, &ch.value);
-        print_column(&model, &mut ws, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd);
+        print_column(&model, &mut ws.kinematics, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd);
     }
     for (reading, values) in [("as the printed matrix", &TABLE3_MATRIX[..]), ("as the printed Euler parameters", &TABLE3_EULER[..])] {
         println!("\nTable 3: R43.frame_parent = {values:?} ({reading})");
@@ -237,7 +237,7 @@ pub fn print() -> Result<(), String> {
             let mut pd = design_of(&model, &init.design, c);
             let (ch, _) = Change::parse(&model, "R43.frame_parent", values).expect("valid");
             params::set(&model, &mut pd, ch.param, &ch.value);
-            print_column(&model, &mut ws, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd);
+            print_column(&model, &mut ws.kinematics, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd);
         }
     }
     Ok(())

@@ -5,11 +5,11 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use crate::kinematics::{forward, Workspace};
+use crate::kinematics::forward;
 use crate::model::{Design, Mechanism};
 use crate::params::Request;
 use crate::rotation::euler_from_matrix;
-use crate::solver::{self, SolveOptions};
+use crate::solver::{self, SolveOptions, SolverWorkspace};
 
 use super::msg::{
     level, marker, status, AnalyzeRequest, DiagnosticArray, DiagnosticStatus, KeyValue, AnalyzeResponse, ColorRgba, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
@@ -274,7 +274,7 @@ pub struct NodeCore {
     residual_norm: f64,
     accepted_at: Time,
     pub settings: Settings,
-    ws: Workspace,
+    ws: SolverWorkspace,
     /// Where every accepted design is written (atomically) before it is applied.
     state_file: Option<PathBuf>,
     /// The robot description the model was read from (SDFormat, URDF), written anew for every
@@ -300,7 +300,7 @@ impl NodeCore {
     /// is corrupt, of another mechanism, or whose loops do not close), else writes the start-up
     /// design to it.
     pub fn open(model: Mechanism, settings: Settings, stamp: Time, state_file: Option<PathBuf>) -> Result<NodeCore, String> {
-        let mut ws = Workspace::new(&model);
+        let mut ws = SolverWorkspace::new(&model);
         let opts = settings.solve_options().map_err(|e| format!("parameter solver.{e}"))?;
         let a = solver::assemble(&model, &mut ws, &opts);
         if !a.report.converged {
@@ -315,8 +315,8 @@ impl NodeCore {
         };
         let (design, residual_norm) = match resumed {
             Some(d) => {
-                crate::kinematics::residual(&model, &d, &mut ws);
-                let r = ws.residual.norm();
+                crate::kinematics::residual(&model, &d, &mut ws.kinematics);
+                let r = ws.kinematics.residual.norm();
                 if !(r <= RESUME_TOLERANCE) {
                     return Err(format!("state file: its design does not close the loops (||Phi|| = {r:.3e})"));
                 }
@@ -335,7 +335,7 @@ impl NodeCore {
                 return Err(format!("parameter actuated: '{name}' is not a joint coordinate of {} (names as on joint_states)", model.name));
             }
         }
-        let branch = crate::analysis::coordinate_branch(&model, &mut ws, &a.design, opts.rank_tolerance);
+        let branch = crate::analysis::coordinate_branch(&model, &mut ws.kinematics, &a.design, opts.rank_tolerance);
         Ok(NodeCore {
             tracked: design.clone(),
             completions: Completions::default(),
@@ -409,13 +409,13 @@ impl NodeCore {
         // The branch the held design is on, to tell whether the change left it.
         let before = match self.held_branch.take() {
             Some((tol, b)) if tol == opts.rank_tolerance => b,
-            _ => crate::analysis::coordinate_branch(&self.model, &mut self.ws, &self.design, opts.rank_tolerance),
+            _ => crate::analysis::coordinate_branch(&self.model, &mut self.ws.kinematics, &self.design, opts.rank_tolerance),
         };
         let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
         let r = &o.report;
         let (mut branch_changed, mut branch_note) = (false, String::new());
         if let (Some(b), true) = (&before, r.converged) {
-            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws, &o.design, b);
+            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws.kinematics, &o.design, b);
             branch_changed = changed;
             if let Some(n) = note {
                 branch_note = format!("no assembly on the original branch: {n} than the held design");
@@ -576,11 +576,11 @@ impl NodeCore {
             ));
         }
         let tol = SolveOptions::default().rank_tolerance;
-        let m = crate::analysis::mobility(&self.model, &mut self.ws, &self.design, &free, tol);
+        let m = crate::analysis::mobility(&self.model, &mut self.ws.kinematics, &self.design, &free, tol);
         let sensitivities = of
             .iter()
             .map(|(name, p)| {
-                let (rows, d) = crate::analysis::sensitivity(&self.model, &mut self.ws, &self.design, &free, *p, tol);
+                let (rows, d) = crate::analysis::sensitivity(&self.model, &mut self.ws.kinematics, &self.design, &free, *p, tol);
                 Sensitivity {
                     parameter: name.clone(),
                     columns: d.ncols() as u32,
@@ -591,7 +591,7 @@ impl NodeCore {
             .collect();
         let (mut branch_changed, mut branch_note) = (false, String::new());
         if let Some(b) = &self.branch {
-            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws, &self.design, b);
+            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws.kinematics, &self.design, b);
             branch_changed = changed;
             branch_note = note.map(|n| format!("{n} than at start-up")).unwrap_or_default();
         }
@@ -651,7 +651,7 @@ impl NodeCore {
     /// LINE_LIST (every body drawn as lines between the joint points on it), one SPHERE_LIST (the
     /// joints) and a TEXT_VIEW_FACING label a joint. Sizes follow the mechanism's extent.
     pub fn markers(&mut self, stamp: Time) -> MarkerArray {
-        let layer = crate::render::layer(&self.model, &mut self.ws, &self.design, "");
+        let layer = crate::render::layer(&self.model, &mut self.ws.kinematics, &self.design, "");
         let point = |p: &nalgebra::Vector3<f64>| Point { x: p.x, y: p.y, z: p.z };
         // The held design is assembled: both ends of every joint coincide.
         let extent = layer.bounds().map_or(0.0, |(lo, hi)| (hi - lo).max());
@@ -789,12 +789,12 @@ impl NodeCore {
         use crate::params::{Field, Unknown};
         let actuated: Vec<Unknown> = measured.iter().map(|&(_, joint, component)| Unknown { joint, field: Field::Q, component }).collect();
         let passive = crate::params::unknowns(&self.model, free);
-        crate::kinematics::residual(&self.model, &self.tracked, &mut self.ws);
-        crate::kinematics::jacobian(&self.model, &mut self.ws, &actuated);
+        crate::kinematics::residual(&self.model, &self.tracked, &mut self.ws.kinematics);
+        crate::kinematics::jacobian(&self.model, &mut self.ws.kinematics, &actuated);
         let qa = nalgebra::DVector::from_iterator(measured.len(), measured.iter().map(|m| qdot[m.0]));
-        let rhs = &self.ws.jacobian * qa;
-        crate::kinematics::jacobian(&self.model, &mut self.ws, &passive);
-        let qp = solver::min_norm_solve(&self.ws.jacobian, &rhs, opts.rank_tolerance);
+        let rhs = &self.ws.kinematics.jacobian * qa;
+        crate::kinematics::jacobian(&self.model, &mut self.ws.kinematics, &passive);
+        let qp = solver::min_norm_solve(&self.ws.kinematics.jacobian, &rhs, opts.rank_tolerance);
         let mut v = vec![0.0; self.model.nq];
         for (&(i, k, c), _) in measured.iter().zip(0..) {
             v[self.model.joints[k].q_offset + c] = qdot[i];
@@ -817,7 +817,7 @@ impl NodeCore {
         if self.held_mobility.is_none() {
             let free = crate::params::group(&self.model, "q").unwrap_or_default();
             let m = (self.model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS).then(|| {
-                let m = crate::analysis::mobility(&self.model, &mut self.ws, &self.design, &free, SolveOptions::default().rank_tolerance);
+                let m = crate::analysis::mobility(&self.model, &mut self.ws.kinematics, &self.design, &free, SolveOptions::default().rank_tolerance);
                 (m.dof, m.redundant)
             });
             self.held_mobility = Some(m);
@@ -916,12 +916,12 @@ impl NodeCore {
 
     /// Every body's pose in the ground body's frame, at the configuration joint_states reports.
     pub fn tf(&mut self, stamp: Time) -> TfMessage {
-        forward(&self.model, &self.tracked, &mut self.ws);
+        forward(&self.model, &self.tracked, &mut self.ws.kinematics);
         let parent = self.frame(self.model.ground);
         let transforms = (0..self.model.bodies.len())
             .filter(|&b| b != self.model.ground)
             .map(|b| {
-                let (r, a) = (self.ws.body_pos[b], self.ws.body_rot[b]);
+                let (r, a) = (self.ws.kinematics.body_pos[b], self.ws.kinematics.body_rot[b]);
                 let e = euler_from_matrix(&a);
                 TransformStamped {
                     header: Header { stamp, frame_id: parent.clone() },

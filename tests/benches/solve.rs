@@ -11,7 +11,7 @@ use reassembly::generate::{design_change, fourbars, Kind};
 use reassembly::kinematics::{jacobian_into, Columns};
 use reassembly::params::Request;
 use reassembly::solver::{assemble, newton_step, solve, solve_in_place, SolveOptions};
-use reassembly::{Mechanism, Workspace};
+use reassembly::{Mechanism, SolverWorkspace};
 
 fn request(m: &Mechanism, sets: &[(String, Vec<f64>)], free: &[&str]) -> Request {
     let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
@@ -21,7 +21,7 @@ fn request(m: &Mechanism, sets: &[(String, Vec<f64>)], free: &[&str]) -> Request
 fn paper(c: &mut Criterion) {
     let m = Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).unwrap();
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let start = assemble(&m, &mut ws, &opts).design;
     let t2 = vec![("S23.s_parent".to_string(), vec![0.0, -10.0, 0.0])];
     let t3 = vec![("R43.frame_parent".to_string(), vec![0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])];
@@ -70,12 +70,12 @@ fn paper(c: &mut Criterion) {
     // The two primitives of a Newton step (the Jacobian's columns prepared once, as the solver
     // prepares them for a free list).
     let q = reassembly::params::unknowns(&m, &r.free);
-    c.bench_function("residual/four-bar", |b| b.iter(|| reassembly::kinematics::residual(&m, &start, &mut ws)));
+    c.bench_function("residual/four-bar", |b| b.iter(|| reassembly::kinematics::residual(&m, &start, &mut ws.kinematics)));
     let columns = Columns::new(&m, &q, |cut| Some(m.cuts[cut].row));
     let mut j = nalgebra::DMatrix::zeros(m.nrows, q.len());
-    c.bench_function("jacobian/four-bar q", |b| b.iter(|| jacobian_into(&m, &ws, &columns, |r, c, v| j.view_mut((r, c), (v.len(), 1)).copy_from_slice(v))));
+    c.bench_function("jacobian/four-bar q", |b| b.iter(|| jacobian_into(&m, &ws.kinematics, &columns, |r, c, v| j.view_mut((r, c), (v.len(), 1)).copy_from_slice(v))));
     c.bench_function("initial_assembly", |b| b.iter(|| assemble(&m, &mut ws, &opts)));
-    c.bench_function("workspace_new", |b| b.iter(|| Workspace::new(&m)));
+    c.bench_function("workspace_new", |b| b.iter(|| SolverWorkspace::new(&m)));
 }
 
 /// Tolerance 1e-10 * sqrt(N): 1e-10 per loop (root mean square). A global 1e-10 is below the
@@ -90,7 +90,7 @@ fn scale(c: &mut Criterion) {
         for n in [1usize, 10, 100, 1000, 10000] {
             let opts = SolveOptions { tolerance: 1e-10 * (n as f64).sqrt(), ..Default::default() };
             let m = Mechanism::from_file(fourbars(n, kind)).unwrap();
-            let mut ws = Workspace::new(&m);
+            let mut ws = SolverWorkspace::new(&m);
             let start = assemble(&m, &mut ws, &opts);
             assert!(start.report.converged);
             let r = request(&m, &design_change(n), &["q"]);
@@ -117,7 +117,7 @@ fn cassie(c: &mut Criterion) {
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run bash tests/robots/setup.sh)", path.display()));
     let m = Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap();
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let start = assemble(&m, &mut ws, &opts).design;
     let spring = m.joint_index("left-achilles-spring-joint").unwrap();
     let s = start.joints[spring].s_child + nalgebra::Vector3::new(0.01, 0.0, 0.0);

@@ -8,7 +8,7 @@ use std::cell::Cell;
 use reassembly::generate::{design_change, fourbars, Kind};
 use reassembly::params::Request;
 use reassembly::solver::{assemble, newton_step, solve, solve_in_place, SolveOptions};
-use reassembly::{Mechanism, Workspace};
+use reassembly::{Mechanism, SolverWorkspace};
 
 use super::common::fourbar;
 
@@ -66,10 +66,10 @@ fn the_counter_counts() {
 fn table2_q_allocates_nothing_in_a_new_workspace() {
     let m = fourbar();
     let opts = SolveOptions::default();
-    let start = assemble(&m, &mut Workspace::new(&m), &opts).design;
+    let start = assemble(&m, &mut SolverWorkspace::new(&m), &opts).design;
     let r = request(&m, &[("S23.s_parent", vec![0.0, -10.0, 0.0])], &["q"]);
-    let expected = solve(&m, &mut Workspace::new(&m), &start, &r.changes, &r.free, &opts);
-    let mut ws = Workspace::new(&m);
+    let expected = solve(&m, &mut SolverWorkspace::new(&m), &start, &r.changes, &r.free, &opts);
+    let mut ws = SolverWorkspace::new(&m);
     let mut design = start.clone();
     let (summary, n) = allocations(|| solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts));
     assert_eq!(n, 0, "allocations in the solve");
@@ -83,7 +83,7 @@ fn table2_q_allocates_nothing_in_a_new_workspace() {
 fn every_method_allocates_nothing_after_its_first_solve() {
     let m = fourbar();
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let start = assemble(&m, &mut ws, &opts).design;
     let t2 = ("S23.s_parent", vec![0.0, -10.0, 0.0]);
     let t3 = ("R43.frame_parent", vec![0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0]);
@@ -103,9 +103,9 @@ fn every_method_allocates_nothing_after_its_first_solve() {
 fn a_chain_of_100_loops_allocates_nothing() {
     let m = Mechanism::from_file(fourbars(100, Kind::Chain)).unwrap();
     let opts = SolveOptions { tolerance: 1e-9, ..Default::default() };
-    let start = assemble(&m, &mut Workspace::new(&m), &opts).design;
+    let start = assemble(&m, &mut SolverWorkspace::new(&m), &opts).design;
     let r = Request::parse(&m, &design_change(100), &["q".to_string()]).unwrap();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let mut design = start.clone();
     let (summary, n) = allocations(|| solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts));
     assert_eq!(n, 0);
@@ -118,12 +118,12 @@ fn a_chain_of_100_loops_allocates_nothing() {
 fn newton_steps_allocate_nothing() {
     let m = fourbar();
     let opts = SolveOptions::default();
-    let start = assemble(&m, &mut Workspace::new(&m), &opts).design;
+    let start = assemble(&m, &mut SolverWorkspace::new(&m), &opts).design;
     for free in [&["q"][..], &["q", "s"]] {
         let r = request(&m, &[("S23.s_parent", vec![0.0, -10.0, 0.0])], free);
         let mut design = start.clone();
         reassembly::params::set(&m, &mut design, r.changes[0].param, &r.changes[0].value);
-        let mut ws = Workspace::new(&m);
+        let mut ws = SolverWorkspace::new(&m);
         if free.len() > 1 {
             newton_step(&m, &mut ws, &mut design.clone(), &r.free, &opts);
         }

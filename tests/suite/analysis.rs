@@ -3,16 +3,16 @@
 use reassembly::analysis::{mobility, sensitivity};
 use reassembly::params::{group, Request};
 use reassembly::solver::{assemble, solve, SolveOptions};
-use reassembly::{Mechanism, Param, Workspace};
+use reassembly::{Mechanism, Param, SolverWorkspace};
 
 use super::common::{bennett, fourbar, independent_violation, two_loop};
 
 #[test]
 fn fourbar_mobility_is_one_idle_coordinate_so_it_is_a_structure() {
     let m = fourbar();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
-    let mo = mobility(&m, &mut ws, &a.design, &group(&m, "q").unwrap(), 1e-9);
+    let mo = mobility(&m, &mut ws.kinematics, &a.design, &group(&m, "q").unwrap(), 1e-9);
     assert_eq!((mo.rank, mo.dof, mo.redundant), (3, 1, 0));
     assert_eq!(mo.idle, ["U12.q[1]"]);
     assert_eq!(mo.dof_without_idle, 0, "without the idle spin of the coupler, nothing moves");
@@ -22,10 +22,10 @@ fn fourbar_mobility_is_one_idle_coordinate_so_it_is_a_structure() {
 #[test]
 fn bennett_mobility_is_one_with_three_redundant_equations() {
     let m = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     assert!(a.report.converged);
-    let mo = mobility(&m, &mut ws, &a.design, &group(&m, "q").unwrap(), 1e-9);
+    let mo = mobility(&m, &mut ws.kinematics, &a.design, &group(&m, "q").unwrap(), 1e-9);
     assert_eq!((mo.rank, mo.dof, mo.redundant, mo.dof_without_idle), (2, 1, 3, 1));
     assert!(mo.idle.is_empty());
     assert_eq!(mo.smallest_singular_value, 0.0, "rank deficient");
@@ -34,14 +34,14 @@ fn bennett_mobility_is_one_with_three_redundant_equations() {
 /// dq/db against central differences of complete re-solves (each a Newton solve from the
 /// assembled configuration with the parameter moved by +-h).
 fn check_sensitivity(m: &Mechanism, free: &[&str], of: &str) {
-    let mut ws = Workspace::new(m);
+    let mut ws = SolverWorkspace::new(m);
     let opts = SolveOptions { tolerance: 1e-13, step_tolerance: 1e-12, ..Default::default() };
     let a = assemble(m, &mut ws, &opts);
     assert!(a.report.converged);
     let free_s: Vec<String> = free.iter().map(|s| s.to_string()).collect();
     let p = Param::parse(m, of).unwrap();
     let fp = reassembly::params::free_params(m, &free_s, &[p]).unwrap();
-    let (_, s) = sensitivity(m, &mut ws, &a.design, &fp, p, 1e-9);
+    let (_, s) = sensitivity(m, &mut ws.kinematics, &a.design, &fp, p, 1e-9);
     let us = reassembly::params::unknowns(m, &fp);
     let h = 1e-6;
     for c in 0..s.ncols() {
@@ -121,17 +121,17 @@ fn driving_the_bennett_linkage_solves_the_passive_joints() {
 fn branch_signature_tells_assembly_modes_apart() {
     use reassembly::analysis::{branch_changed, branch_signature};
     let m = fourbar();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let opts = SolveOptions::default();
     let q = group(&m, "q").unwrap();
     let a = assemble(&m, &mut ws, &opts);
-    let sig = branch_signature(&m, &mut ws, &a.design, &q, 1e-9);
+    let sig = branch_signature(&m, &mut ws.kinematics, &a.design, &q, 1e-9);
     assert_eq!(sig.len(), 1);
     assert_eq!(sig[0].cols.len(), 3, "three dependent coordinates, q3 idle");
     // The paper's change, reached by continuation, stays on the branch.
     let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &["q".into()]).unwrap();
     let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &opts);
-    assert_eq!(branch_changed(&m, &mut ws, &o.design, &q, &sig), [false]);
+    assert_eq!(branch_changed(&m, &mut ws.kinematics, &o.design, &q, &sig), [false]);
     // Another assembly of the same design, from other estimates: the other mode.
     let mut d = m.nominal.clone();
     d.q[1] = 300f64.to_radians();
@@ -140,7 +140,7 @@ fn branch_signature_tells_assembly_modes_apart() {
     assert!(other.report.converged);
     assert!(independent_violation(&m, &other.design) < 1e-9);
     assert!((other.design.q[0] - a.design.q[0]).abs() > 1.0, "a different configuration");
-    assert_eq!(branch_changed(&m, &mut ws, &other.design, &q, &sig), [true]);
+    assert_eq!(branch_changed(&m, &mut ws.kinematics, &other.design, &q, &sig), [true]);
     // Said in words, naming the loop by its cut joint; nothing to say when the branch stayed.
     let note = reassembly::analysis::branch_note(&m, &sig, &[true]).expect("a note");
     assert!(note.contains("another assembly mode") && note.contains("S23"), "{note}");
@@ -150,7 +150,7 @@ fn branch_signature_tells_assembly_modes_apart() {
 #[test]
 fn nearest_feasible_design_for_the_impossible_change() {
     let m = fourbar();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let opts = SolveOptions::default();
     let a = assemble(&m, &mut ws, &opts);
     let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -6.0, 0.0])], &["q".into()]).unwrap();
@@ -177,10 +177,10 @@ fn nearest_feasible_design_for_the_impossible_change() {
 #[test]
 fn unknowns_are_named_by_joint_field_and_component() {
     let m = fourbar();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     let free = [Param::parse(&m, "R41.q").unwrap(), Param::parse(&m, "U12.q").unwrap(), Param::parse(&m, "R43.s_parent").unwrap()];
-    let (names, _) = sensitivity(&m, &mut ws, &a.design, &free, Param::parse(&m, "S23.s_parent").unwrap(), 1e-9);
+    let (names, _) = sensitivity(&m, &mut ws.kinematics, &a.design, &free, Param::parse(&m, "S23.s_parent").unwrap(), 1e-9);
     assert_eq!(names, ["R41.q", "U12.q[0]", "U12.q[1]", "R43.s_parent[0]", "R43.s_parent[1]", "R43.s_parent[2]"]);
 }
 
@@ -194,21 +194,21 @@ fn mobility_reports_the_smallest_nonzero_singular_value() {
     use reassembly::kinematics::residual;
     use reassembly::params::{apply_step, unknowns};
     for (m, free) in [(Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap(), "q"), (fourbar(), "q")] {
-        let mut ws = Workspace::new(&m);
+        let mut ws = SolverWorkspace::new(&m);
         let a = assemble(&m, &mut ws, &SolveOptions::default());
         let fp = group(&m, free).unwrap();
-        let mo = mobility(&m, &mut ws, &a.design, &fp, 1e-9);
+        let mo = mobility(&m, &mut ws.kinematics, &a.design, &fp, 1e-9);
         let us = unknowns(&m, &fp);
         let h = 1e-6;
-        let mut j = DMatrix::zeros(ws.residual.len(), us.len());
+        let mut j = DMatrix::zeros(ws.kinematics.residual.len(), us.len());
         for c in 0..us.len() {
             let mut e = vec![0.0; us.len()];
             let mut side = |sign: f64| {
                 let mut d = a.design.clone();
                 e[c] = sign * h;
                 apply_step(&m, &mut d, &us, &e);
-                residual(&m, &d, &mut ws);
-                ws.residual.clone()
+                residual(&m, &d, &mut ws.kinematics);
+                ws.kinematics.residual.clone()
             };
             let (plus, minus) = (side(1.0), side(-1.0));
             j.set_column(c, &((plus - minus) / (2.0 * h)));
@@ -231,7 +231,7 @@ fn mobility_reports_the_smallest_nonzero_singular_value() {
 #[test]
 fn a_solve_with_nothing_free_says_so() {
     let m = fourbar();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &[]).unwrap();
     let o = solve(&m, &mut ws, &a.design, &r.changes, &[], &SolveOptions::default());

@@ -5,7 +5,7 @@ use reassembly::model::{file, Frame};
 use reassembly::paper::{TABLE2, TABLE2_CHANGE};
 use reassembly::params::Request;
 use reassembly::solver::{assemble, solve, SolveOptions};
-use reassembly::{Mechanism, Workspace};
+use reassembly::{Mechanism, SolverWorkspace};
 
 use super::common::independent_violation;
 
@@ -34,7 +34,7 @@ fn a_joint_written_towards_the_ground_gives_the_papers_table2_with_its_q_negated
     let r43 = m.joint_index("R43").unwrap();
     assert!(m.joints[r43].reversed && !m.joints[r43].cut);
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let start = assemble(&m, &mut ws, &opts);
     assert!(start.report.converged, "{}", start.report.message);
     let (name, value) = TABLE2_CHANGE;
@@ -66,7 +66,7 @@ fn a_mechanism_without_loops_takes_its_changes() {
     let m = Mechanism::from_file(f).unwrap();
     assert_eq!(m.nrows, 0);
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let start = assemble(&m, &mut ws, &opts).design;
     let sets = [("U12.s_parent".to_string(), vec![2.5, 0.0, 0.0]), ("R41.q".to_string(), vec![0.3])];
     let r = Request::parse(&m, &sets, &["q".to_string()]).unwrap();

@@ -4,7 +4,7 @@
 use reassembly::model::MechanismFile;
 use reassembly::params::Request;
 use reassembly::solver::{assemble, solve, SolveOptions};
-use reassembly::{kinematics, Mechanism, Workspace};
+use reassembly::{kinematics, Mechanism, SolverWorkspace};
 
 use super::common::{bennett, close_at, independent_violation, joint, two_loop};
 
@@ -23,7 +23,7 @@ fn change(m: &Mechanism, d: &reassembly::Design, sets: &[(&str, Vec<f64>)], free
     let sets: Vec<(String, Vec<f64>)> = sets.iter().map(|(n, v)| (n.to_string(), v.clone())).collect();
     let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
     let r = Request::parse(m, &sets, &free).unwrap();
-    let mut ws = Workspace::new(m);
+    let mut ws = SolverWorkspace::new(m);
     solve(m, &mut ws, d, &r.changes, &r.free, &SolveOptions::default())
 }
 
@@ -35,7 +35,7 @@ fn two_loops_with_prismatic_and_cylindrical_joints_universal_and_revolute_cuts()
     let m = Mechanism::from_file(perturbed(f, 0.05)).unwrap();
     assert_eq!(m.cuts.len(), 2);
     assert!(independent_violation(&m, &m.nominal) > 1e-3, "the estimates do not close");
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     assert!(a.report.converged, "{}", a.report.message);
     assert!(independent_violation(&m, &a.design) < 1e-9);
@@ -86,7 +86,7 @@ fn every_cut_kind_closes_after_a_design_change() {
     let m = Mechanism::from_file(perturbed(f, 0.02)).unwrap();
     let kinds: Vec<_> = m.cuts.iter().map(|c| m.joints[c.joint].kind.name()).collect();
     assert_eq!(kinds, ["cylindrical", "prismatic", "fixed"]);
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     assert!(a.report.converged, "{}", a.report.message);
     assert!(independent_violation(&m, &a.design) < 1e-9);
@@ -96,11 +96,11 @@ fn every_cut_kind_closes_after_a_design_change() {
 }
 
 fn rank(m: &Mechanism, d: &reassembly::Design) -> usize {
-    let mut ws = Workspace::new(m);
+    let mut ws = SolverWorkspace::new(m);
     let us = reassembly::params::unknowns(m, &reassembly::params::group(m, "q").unwrap());
-    kinematics::residual(m, d, &mut ws);
-    kinematics::jacobian(m, &mut ws, &us);
-    let sv = ws.jacobian.clone().svd(false, false).singular_values;
+    kinematics::residual(m, d, &mut ws.kinematics);
+    kinematics::jacobian(m, &mut ws.kinematics, &us);
+    let sv = ws.kinematics.jacobian.clone().svd(false, false).singular_values;
     sv.iter().filter(|s| **s > 1e-8 * sv.max()).count()
 }
 
@@ -109,7 +109,7 @@ fn bennett_linkage_is_overconstrained_and_mobile() {
     let m = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
     assert_eq!(m.nrows, 5);
     assert_eq!(m.nq, 3);
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     assert!(a.report.converged, "{}", a.report.message);
     assert!(independent_violation(&m, &a.design) < 1e-9);
@@ -133,7 +133,7 @@ fn a_generic_four_revolute_loop_does_not_move() {
     let mut f = bennett([0.6, 2.0, -0.5]);
     f.joints[2].s_parent = Some(vec![1.2, 0.0, 0.0]);
     let m = Mechanism::from_file(f).unwrap();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     assert!(!a.report.converged, "a generic 4R loop with these estimates cannot close");
 }
@@ -148,7 +148,7 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
         let q = reassembly::params::unknowns(&m, &reassembly::params::group(&m, "q").unwrap());
         // Point equations in the junction frame: no loop's rows depend on another loop's joints.
         assert_eq!(reassembly::solver::Blocks::new(&m, &q).len(), n, "{kind:?}");
-        let mut ws = Workspace::new(&m);
+        let mut ws = SolverWorkspace::new(&m);
         let a = assemble(&m, &mut ws, &SolveOptions::default());
         assert!(a.report.converged, "{kind:?}: {}", a.report.message);
         let free = ["q".to_string()];
@@ -191,11 +191,11 @@ fn shipped_bennett_config_is_the_test_fixture() {
 fn a_solve_writes_the_grounds_pose() {
     let m = Mechanism::from_file(perturbed(two_loop(), 0.05)).unwrap();
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&m);
-    ws.body_rot[m.ground] = reassembly::rotation::exp(&nalgebra::Vector3::new(0.3, -0.2, 0.1));
-    ws.body_pos[m.ground] = nalgebra::Vector3::new(1.0, 2.0, 3.0);
+    let mut ws = SolverWorkspace::new(&m);
+    ws.kinematics.body_rot[m.ground] = reassembly::rotation::exp(&nalgebra::Vector3::new(0.3, -0.2, 0.1));
+    ws.kinematics.body_pos[m.ground] = nalgebra::Vector3::new(1.0, 2.0, 3.0);
     let a = assemble(&m, &mut ws, &opts);
-    let b = assemble(&m, &mut Workspace::new(&m), &opts);
+    let b = assemble(&m, &mut SolverWorkspace::new(&m), &opts);
     assert!(a.report.converged && b.report.converged, "{} / {}", a.report.message, b.report.message);
     assert_eq!(a.design, b.design);
     assert!(independent_violation(&m, &a.design) < 1e-9);

@@ -4,7 +4,7 @@ use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE
 use reassembly::kinematics::residual;
 use reassembly::params::{self as params, Change};
 use reassembly::solver::{assemble, newton_step, solve_in_place, SolveOptions};
-use reassembly::{Design, Workspace};
+use reassembly::{Design, SolverWorkspace, Workspace};
 
 use super::common::{fourbar, independent_violation};
 
@@ -13,9 +13,9 @@ fn paper_tolerance() -> SolveOptions {
     SolveOptions { tolerance: 1e-4, step_tolerance: 1e-4, ..Default::default() }
 }
 
-fn assembled(opts: &SolveOptions) -> (reassembly::Mechanism, Workspace, Design) {
+fn assembled(opts: &SolveOptions) -> (reassembly::Mechanism, SolverWorkspace, Design) {
     let m = fourbar();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, opts);
     assert!(a.report.converged, "{}", a.report.message);
     (m, ws, a.design)
@@ -208,7 +208,7 @@ fn table3_papers_columns_close_only_with_its_euler_parameters() {
             let mut pd = paper::design_of(&m, &d, c);
             let (ch, _) = reassembly::Change::parse(&m, "R43.frame_parent", values).unwrap();
             reassembly::params::set(&m, &mut pd, ch.param, &ch.value);
-            paper::residual_norm(&m, &mut ws, &pd)
+            paper::residual_norm(&m, &mut ws.kinematics, &pd)
         };
         assert!(with(&TABLE3_EULER) < 2e-3, "free {}", c.title);
         assert!(with(&TABLE3_MATRIX) > 1.0, "free {}", c.title);
@@ -235,7 +235,7 @@ fn impossible_design_is_reported_with_the_smallest_residual() {
                 probe.q[0] = i as f64 * step;
                 probe.q[1] = j as f64 * step;
                 probe.q[3] = k as f64 * step;
-                best = best.min(paper::residual_norm(&m, &mut ws, &probe));
+                best = best.min(paper::residual_norm(&m, &mut ws.kinematics, &probe));
             }
         }
     }
@@ -287,7 +287,7 @@ fn held_angles_are_taken_at_each_solves_start() {
         let mut used = from.clone();
         let a = solve_in_place(&m, &mut ws, &mut used, changes, &free("s"), &opts);
         let mut fresh = from.clone();
-        let b = solve_in_place(&m, &mut Workspace::new(&m), &mut fresh, changes, &free("s"), &opts);
+        let b = solve_in_place(&m, &mut SolverWorkspace::new(&m), &mut fresh, changes, &free("s"), &opts);
         assert!(a.converged && b.converged, "{a:?} {b:?}");
         assert_eq!(used, fresh);
         assert_eq!(a.residual_norm.to_bits(), b.residual_norm.to_bits());
@@ -314,8 +314,8 @@ fn a_solves_residual_is_that_of_its_design() {
             assert!(s.converged, "free {g}: {s:?}");
             let mut anew = Workspace::new(&m);
             residual(&m, &design, &mut anew);
-            let gap = (&ws.residual - &anew.residual).amax();
-            assert!(gap <= 1e-14, "free {g}: {gap:e} between {} and {}", ws.residual, anew.residual);
+            let gap = (&ws.kinematics.residual - &anew.residual).amax();
+            assert!(gap <= 1e-14, "free {g}: {gap:e} between {} and {}", ws.kinematics.residual, anew.residual);
         }
     }
 }
@@ -331,12 +331,12 @@ fn an_evaluation_after_a_solve_takes_the_sines_again() {
     let free = params::free_params(&m, &["q".to_string()], &[]).unwrap();
     let mut design = start.clone();
     assert!(solve_in_place(&m, &mut ws, &mut design, std::slice::from_ref(&change), &free, &opts).converged);
-    residual(&m, &design, &mut ws);
+    residual(&m, &design, &mut ws.kinematics);
     let mut anew = Workspace::new(&m);
     residual(&m, &design, &mut anew);
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(ws.residual.as_slice()), bits(anew.residual.as_slice()));
-    for (a, b) in ws.body_rot.iter().zip(&anew.body_rot) {
+    assert_eq!(bits(ws.kinematics.residual.as_slice()), bits(anew.residual.as_slice()));
+    for (a, b) in ws.kinematics.body_rot.iter().zip(&anew.body_rot) {
         assert_eq!(bits(a.as_slice()), bits(b.as_slice()));
     }
 }

@@ -7,7 +7,7 @@ use reassembly::model::{JointKind, MechanismFile};
 use reassembly::params::Request;
 use reassembly::kinematics::{turned, SMALL_TURN};
 use reassembly::solver::{solve, SolveOptions, MAX_ROTATIONS};
-use reassembly::{Mechanism, Workspace};
+use reassembly::{Mechanism, SolverWorkspace};
 
 use super::common::{close_at, euler, independent_violation, joint};
 
@@ -67,7 +67,7 @@ proptest! {
         let free: &[&str] = [&["q"][..], &["s"], &["q", "s"], &["q", "s", "p"]][free];
         let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
         let r = Request::parse(&m, &[(name, v)], &free).unwrap();
-        let mut ws = Workspace::new(&m);
+        let mut ws = SolverWorkspace::new(&m);
         let o = solve(&m, &mut ws, &m.nominal, &r.changes, &r.free, &SolveOptions::default());
         prop_assert!(o.report.iterations <= SolveOptions::default().max_iterations);
         if o.report.converged {
@@ -91,7 +91,7 @@ proptest! {
         let p = (0..=p).rev().find(|i| base.is_char_boundary(*i)).unwrap();
         let text = format!("{}{}{}", &base[..p], ch, &base[p..]);
         if let Ok(m) = Mechanism::from_yaml(&text) {
-            let mut ws = Workspace::new(&m);
+            let mut ws = SolverWorkspace::new(&m);
             let _ = reassembly::solver::assemble(&m, &mut ws, &SolveOptions::default());
         }
     }

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::process::Command;
 
 use reassembly::solver::{assemble, solve, SolveOptions};
-use reassembly::Workspace;
+use reassembly::SolverWorkspace;
 
 use super::common::{fourbar, independent_joint_points};
 
@@ -45,7 +45,7 @@ fn render_projects_the_joints_of_both_designs_in_three_views() {
     // The designs, independently: as assembled, and after the Table 2 change.
     let m = fourbar();
     let opts = SolveOptions::default();
-    let mut ws = Workspace::new(&m);
+    let mut ws = SolverWorkspace::new(&m);
     let before = assemble(&m, &mut ws, &opts).design;
     let r = reassembly::params::Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &["q".into()]).unwrap();
     let after = solve(&m, &mut ws, &before, &r.changes, &r.free, &opts).design;
