@@ -197,11 +197,16 @@ pub fn branch_note(model: &Mechanism, reference: &[Branch], changed: &[bool]) ->
     (!loops.is_empty()).then(|| format!("the loop(s) closed by {} are in another assembly mode", loops.join(", ")))
 }
 
+/// Largest number of coordinates for which the dense analyses (mobility, the branch signature,
+/// sensitivities: an SVD of the whole Jacobian) are made where a caller has not asked for them
+/// (`solve --json`, the node's design status) or accepted where it has (the node's Analyze).
+pub const MOBILITY_MAX_UNKNOWNS: usize = 400;
+
 /// The joint-coordinate branch signature of `design` (the reference the CLI and the node compare
 /// results with), for mechanisms small enough for the dense analysis: `None` above
-/// [`crate::report::MOBILITY_MAX_UNKNOWNS`] coordinates.
+/// [`MOBILITY_MAX_UNKNOWNS`] coordinates.
 pub fn coordinate_branch(model: &Mechanism, ws: &mut Workspace, design: &Design, rank_tolerance: f64) -> Option<Vec<Branch>> {
-    (model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS).then(|| {
+    (model.nq <= MOBILITY_MAX_UNKNOWNS).then(|| {
         let q = params::group(model, "q").unwrap_or_default();
         branch_signature(model, ws, design, &q, rank_tolerance)
     })

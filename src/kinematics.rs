@@ -286,8 +286,8 @@ fn horner(z: f64, c: &[f64]) -> f64 {
 /// late steps of a Newton iteration), to `d^11` and `d^12` within 0.25, to `d^19` and `d^20`
 /// beyond. It costs fewer instructions than a `sincos` and adds a few units of 1e-16 at most to
 /// the error of `t` (the absolute error, which is what the poses see): a solve takes `sincos`
-/// again at its first evaluation of an iteration and after
-/// [`MAX_ROTATIONS`](crate::solver::MAX_ROTATIONS) turned ones.
+/// again at its first evaluation of an iteration and after a few turned ones in a row (the
+/// solver's `MAX_ROTATIONS`).
 #[inline]
 pub fn turned(t: (f64, f64), d: f64) -> (f64, f64) {
     let z = d * d;

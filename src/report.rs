@@ -2,6 +2,7 @@
 
 use serde_json::{json, Map, Value};
 
+use crate::analysis::MOBILITY_MAX_UNKNOWNS;
 use crate::model::{Design, Mechanism};
 use crate::rotation::euler_from_matrix;
 use crate::solver::Report;
@@ -99,9 +100,6 @@ pub fn table(model: &Mechanism, design: &Design, report: &Report) -> String {
     }
     out
 }
-
-/// Largest number of coordinates for which `solve --json` reports the mobility.
-pub const MOBILITY_MAX_UNKNOWNS: usize = 400;
 
 /// The mobility with respect to all joint coordinates.
 /// Only for mechanisms of at most [`MOBILITY_MAX_UNKNOWNS`] coordinates (a dense SVD); `null`

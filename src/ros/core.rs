@@ -569,10 +569,10 @@ impl NodeCore {
             }
         }
         let n: usize = free.iter().map(|p| p.dim(&self.model)).sum();
-        if n > crate::report::MOBILITY_MAX_UNKNOWNS || req.sensitivity.len() > crate::report::MOBILITY_MAX_UNKNOWNS {
+        if n > crate::analysis::MOBILITY_MAX_UNKNOWNS || req.sensitivity.len() > crate::analysis::MOBILITY_MAX_UNKNOWNS {
             return refuse(format!(
                 "refused: the analysis is dense, for at most {} unknowns and parameters ({n} unknowns asked)",
-                crate::report::MOBILITY_MAX_UNKNOWNS
+                crate::analysis::MOBILITY_MAX_UNKNOWNS
             ));
         }
         let tol = SolveOptions::default().rank_tolerance;
@@ -816,7 +816,7 @@ impl NodeCore {
     pub fn diagnostics(&mut self, stamp: Time, period: f64) -> DiagnosticArray {
         if self.held_mobility.is_none() {
             let free = crate::params::group(&self.model, "q").unwrap_or_default();
-            let m = (self.model.nq <= crate::report::MOBILITY_MAX_UNKNOWNS).then(|| {
+            let m = (self.model.nq <= crate::analysis::MOBILITY_MAX_UNKNOWNS).then(|| {
                 let m = crate::analysis::mobility(&self.model, &mut self.ws.kinematics, &self.design, &free, SolveOptions::default().rank_tolerance);
                 (m.dof, m.redundant)
             });
