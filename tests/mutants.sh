@@ -4,7 +4,7 @@
 # command (a run takes about 30 s a mutant on two cores); run it before calling a change done.
 # A mutant that survives ("missed") is a behaviour no test states: add the test, or list it with
 # its reason in tests/MUTANTS.md if it is equivalent.
-#   usage: tests/mutants.sh [BASE] [extra cargo-mutants options, e.g. -f src/solver.rs -j 2]
+#   usage: tests/mutants.sh [BASE] [extra cargo-mutants options, e.g. -f src/solver/mod.rs -j 2]
 # Needs cargo-mutants (`cargo install --locked cargo-mutants`). Results in target/mutants/.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -17,6 +17,7 @@ mod paper;
 mod properties;
 #[cfg(feature = "cli")]
 mod render;
+mod repository;
 #[cfg(feature = "cli")]
 mod robots;
 #[cfg(feature = "cli")]
