@@ -44,7 +44,7 @@ pub struct Workspace {
     pub axes: Vec<Vector3<f64>>,
     pub residual: DVector<f64>,
     pub jacobian: DMatrix<f64>,
-    /// [`forward`]'s skips ([`stage_skips`]), found at every call.
+    /// [`residual`]'s skips ([`visit_skips`]), found at every call.
     skips: Vec<u8>,
     /// The sine and cosine of each angle among the joint coordinates, at
     /// [`Joint::q_offset`](crate::model::Joint::q_offset) (entries of lengths unused), as
@@ -69,40 +69,41 @@ impl Workspace {
             axes: vec![Vector3::zeros(); model.nq],
             residual: DVector::zeros(model.nrows),
             jacobian: DMatrix::zeros(model.nrows, 0),
-            skips: vec![0; model.stages.len()],
+            skips: vec![0; model.visits.len()],
             turns: vec![(0.0, 1.0); model.nq],
             turned_at: vec![(0.0, true); model.nq],
         }
     }
 }
 
-/// Poses of every body along the tree, then the geometry of every cut joint and the residual
-/// `Phi` of its equations, into `ws.residual`. Point equations are resolved in the frame of the
+/// The residual `Phi` of the cut-joint equations at `design`, into `ws.residual`, by forward
+/// kinematics: the poses of every body along the tree (left in `ws.body_rot`, `ws.body_pos`),
+/// then the geometry of every cut joint and its equations. Point equations are resolved in the frame of the
 /// loop's junction body, which a motion common to both chains does not change.
 ///
 /// Products with the ground's pose (the identity) and with identity joint frames or zero
 /// attachment vectors, common in mechanism files, are skipped: the results are the same to the
 /// last bit (a product with the identity is exact), and a residual costs less.
-pub fn forward(model: &Mechanism, design: &Design, ws: &mut Workspace) {
+pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
     let mut skips = std::mem::take(&mut ws.skips);
-    skips.resize(model.stages.len(), 0);
-    stage_skips(model, design, |_, _| false, &mut skips);
+    skips.resize(model.visits.len(), 0);
+    visit_skips(model, design, |_, _| false, &mut skips);
     forward_with(model, design, ws, &skips, &model.angles, false);
     ws.skips = skips;
 }
 
-/// What a stage of forward kinematics skips (bits of [`stage_skips`]): the product with its
+/// What a visit of forward kinematics skips (bits of [`visit_skips`]): the product with its
 /// child-side joint frame, the identity.
 const SKIP_FRAME_CHILD: u8 = 1;
 /// The product with its child-side attachment vector, zero.
 const SKIP_S_CHILD: u8 = 2;
 
-/// For each stage of forward kinematics (`Mechanism::stages`), the products with the child-side
+/// For each visit of forward kinematics (`Mechanism::visits`), the products with the child-side
 /// joint frame and attachment vector of its joint that `design` lets it skip (an identity frame,
 /// a zero vector), leaving out the parameters that `varies(joint, field)` says may change: a
 /// solve finds them once for the evaluations of its iteration.
-pub(crate) fn stage_skips(model: &Mechanism, design: &Design, varies: impl Fn(usize, Field) -> bool, out: &mut [u8]) {
-    for (st, skip) in model.stages.iter().zip(out) {
+pub(crate) fn visit_skips(model: &Mechanism, design: &Design, varies: impl Fn(usize, Field) -> bool, out: &mut [u8]) {
+    for (st, skip) in model.visits.iter().zip(out) {
         let p = &design.joints[st.joint];
         let frame = is_identity(&p.frame_child) && !varies(st.joint, Field::FrameChild);
         let s = is_zero(&p.s_child) && !varies(st.joint, Field::SChild);
@@ -110,14 +111,14 @@ pub(crate) fn stage_skips(model: &Mechanism, design: &Design, varies: impl Fn(us
     }
 }
 
-/// [`forward`] with the skips of [`stage_skips`] for `design`, taking the sines and cosines of
+/// [`residual`] with the skips of [`visit_skips`] for `design`, taking the sines and cosines of
 /// the angles that `turning` marks only (a solve's evaluations after the first of an iteration
 /// leave out the angles it holds: theirs from the first are in the workspace). With `rotate`,
 /// an angle within [`SMALL_TURN`] of the one its sine and cosine in the workspace were taken at
 /// gets them by [`turned`] from those (a solve's evaluations after the first: its Newton steps
 /// are small), the others by `sincos`.
 pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8], turning: &[bool], rotate: bool) {
-    debug_assert_eq!(skips.len(), model.stages.len(), "a skip for every stage");
+    debug_assert_eq!(skips.len(), model.visits.len(), "a skip for every visit");
     let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, turned_at, residual, .. } = ws;
     // The vectors indexed alike cut to one length (the one they have), so that a single bounds
     // test of an index serves all of them.
@@ -130,7 +131,7 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
     let nq = design.q.len();
     let (turns, axes) = (&mut turns[..nq], &mut axes[..nq]);
     // The sines and cosines first, a loop with nothing else live across the calls of `sincos`
-    // (which costs fewer instructions than taking each where the stage turns its frame).
+    // (which costs fewer instructions than taking each where the visit turns its frame).
     // An angle whose sine and cosine in the workspace are `sincos`'s of its very bits is not
     // taken again (a held angle at a solve's first evaluation, a coordinate a step leaves).
     for (((t, (at, exact)), &a), &turn) in turns.iter_mut().zip(&mut turned_at[..nq]).zip(&design.q).zip(turning) {
@@ -142,15 +143,15 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
         }
     }
     if !rotate {
-        // The ground's pose (no stage's child, so nothing else writes it): an evaluation that
+        // The ground's pose (no visit's child, so nothing else writes it): an evaluation that
         // turns sines follows one of the same solve that did not, and wrote it.
         body_rot[model.ground] = Matrix3::identity();
         body_pos[model.ground] = Vector3::zeros();
     }
-    for (st, &skip) in model.stages.iter().zip(skips) {
+    for (st, &skip) in model.visits.iter().zip(skips) {
         let p = &params[st.joint];
         if st.reversed {
-            reversed_stage(st, p, &design.q, turns, axes, body_rot, body_pos, origin_parent, origin_child);
+            reversed_visit(st, p, &design.q, turns, axes, body_rot, body_pos, origin_parent, origin_child);
             continue;
         }
         let (o, f) = match st.parent {
@@ -205,8 +206,8 @@ pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspac
 /// axes negated (`q` keeps its meaning, the child's motion relative to the parent).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn reversed_stage(
-    st: &crate::model::Stage,
+fn reversed_visit(
+    st: &crate::model::Visit,
     p: &crate::model::JointParams,
     q: &[f64],
     turns: &[(f64, f64)],
@@ -337,10 +338,6 @@ fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
     m.column(a as usize).into_owned()
 }
 
-/// [`forward`], for the residual `Phi` it leaves in `ws.residual`.
-pub fn residual(model: &Mechanism, design: &Design, ws: &mut Workspace) {
-    forward(model, design, ws);
-}
 
 /// A global vector `v` in the frame of body `b` (`v` itself when `b` is the ground, whose
 /// rotation is the identity: the product would give the same bits).
@@ -446,7 +443,7 @@ impl Source {
 
 /// The joint-space Jacobian of every cut equation with respect to `unknowns`, into
 /// `ws.jacobian` (rows: cut equations in order; columns: unknowns in order), at the design
-/// [`residual`] (or [`forward`]) last ran on. Prepares its [`Columns`] on every call; a caller
+/// [`residual`] (or [`residual`]) last ran on. Prepares its [`Columns`] on every call; a caller
 /// that evaluates the same unknowns again and again prepares them once and calls
 /// [`jacobian_into`].
 pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {
@@ -580,7 +577,7 @@ impl Columns {
 
 /// The non-zero entries of the Jacobian columns `columns`, a cut's rows of a column at a time,
 /// given to `put(first row, column, values)` (`values[i]` is the entry of row `first row + i`;
-/// the caller zeroes its matrix), at the design [`residual`] (or [`forward`]) last ran on.
+/// the caller zeroes its matrix), at the design [`residual`] (or [`residual`]) last ran on.
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
     for e in &columns.points {
         let a = ws.axes[e.axis];

@@ -10,7 +10,7 @@ use std::fmt::Write;
 
 use nalgebra::Vector3;
 
-use crate::kinematics::{forward, Workspace};
+use crate::kinematics::{residual, Workspace};
 use crate::model::{Design, Mechanism};
 
 /// One design's geometry in global coordinates.
@@ -48,7 +48,7 @@ const AXES: [&str; 3] = ["x", "y", "z"];
 
 /// The geometry of `design`.
 pub fn layer(model: &Mechanism, ws: &mut Workspace, design: &Design, label: &str) -> Layer {
-    forward(model, design, ws);
+    residual(model, design, ws);
     let mut links = vec![Vec::new(); model.bodies.len()];
     for (k, j) in model.joints.iter().enumerate() {
         links[j.parent].push(ws.origin_parent[k]);

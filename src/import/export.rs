@@ -89,11 +89,11 @@ fn joint(model: &Mechanism, name: &str) -> crate::Result<usize> {
 fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement: Placement) -> crate::Result<String> {
     let mut ws = Workspace::new(model);
     match placement {
-        Placement::Solved => kinematics::forward(model, design, &mut ws),
+        Placement::Solved => kinematics::residual(model, design, &mut ws),
         Placement::Reference => {
             let mut at_zero = design.clone();
             at_zero.q.iter_mut().for_each(|q| *q = 0.0);
-            kinematics::forward(model, &at_zero, &mut ws);
+            kinematics::residual(model, &at_zero, &mut ws);
         }
     }
     let body = |name: &str| -> crate::Result<Pose> {

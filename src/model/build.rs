@@ -5,7 +5,7 @@ use std::collections::{BinaryHeap, HashMap};
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{Cut, Design, Joint, JointKind, JointParams, Mechanism, MechanismFile, Side, Stage};
+use super::{Cut, Design, Joint, JointKind, JointParams, Mechanism, MechanismFile, Side, Visit};
 use crate::rotation::rotation_from_values;
 
 /// Bounds on the size of a mechanism, so that a hostile file cannot exhaust memory.
@@ -260,12 +260,12 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
     }
 
     let joint_by_name = joints.iter().enumerate().map(|(k, j)| (j.name.clone(), k)).collect();
-    let stages = tree
+    let visits = tree
         .iter()
         .map(|&k| {
             let j = &joints[k];
             let (from, to) = if j.reversed { (j.child, j.parent) } else { (j.parent, j.child) };
-            Stage { joint: k, parent: (from != ground).then_some(from), child: to, q: j.q_offset, kind: j.kind, reversed: j.reversed }
+            Visit { joint: k, parent: (from != ground).then_some(from), child: to, q: j.q_offset, kind: j.kind, reversed: j.reversed }
         })
         .collect();
     let mut angles = vec![false; nq];
@@ -276,7 +276,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         }
     }
     Ok(Mechanism {
-        stages,
+        visits,
         angles,
         name: file.name.clone(),
         bodies: file.bodies.clone(),

@@ -51,7 +51,7 @@ impl Joint {
 
 /// A tree joint as forward kinematics visits it: what it reads of the joint, in one place.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Stage {
+pub(crate) struct Visit {
     pub joint: usize,
     /// The body the tree reaches the joint from (the joint's parent, or its child when
     /// `reversed`), `None` for the ground (whose pose is the identity).
@@ -92,7 +92,7 @@ pub struct Mechanism {
     /// Tree joints in an order in which every joint comes after the joint of its parent body.
     pub tree: Vec<usize>,
     /// The tree joints in the order of [`Mechanism::tree`], as forward kinematics visits them.
-    pub(crate) stages: Vec<Stage>,
+    pub(crate) visits: Vec<Visit>,
     /// Whether each joint coordinate (at [`Joint::q_offset`]) is an angle, whose sine and cosine
     /// forward kinematics takes first.
     pub(crate) angles: Vec<bool>,

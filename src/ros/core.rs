@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use crate::kinematics::forward;
 use crate::model::{Design, Mechanism};
 use crate::params::Request;
 use crate::rotation::euler_from_matrix;
@@ -916,7 +915,7 @@ impl NodeCore {
 
     /// Every body's pose in the ground body's frame, at the configuration joint_states reports.
     pub fn tf(&mut self, stamp: Time) -> TfMessage {
-        forward(&self.model, &self.tracked, &mut self.ws.kinematics);
+        crate::kinematics::residual(&self.model, &self.tracked, &mut self.ws.kinematics);
         let parent = self.frame(self.model.ground);
         let transforms = (0..self.model.bodies.len())
             .filter(|&b| b != self.model.ground)

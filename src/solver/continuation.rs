@@ -6,7 +6,7 @@ use std::time::Instant;
 use super::blocks::Method;
 use super::workspace::Scratch;
 use super::{Failure, SolveOptions};
-use crate::kinematics::{forward_with, residual, stage_skips, Workspace};
+use crate::kinematics::{forward_with, residual, visit_skips, Workspace};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change};
 
@@ -50,7 +50,7 @@ pub(super) struct Solver<'a> {
     rotations: usize,
 }
 
-enum Stage {
+enum StageEnd {
     Converged,
     Failed,
     /// Out of iterations or time: stop everything.
@@ -101,22 +101,22 @@ impl<'a> Solver<'a> {
             self.sc.plan.places.copy(x, &mut start);
             self.move_design(x, target);
             match self.corrector(x, target) {
-                Stage::Converged => {
+                StageEnd::Converged => {
                     t = target;
                     stages += 1;
                     dt = (dt * 2.0).min(1.0);
                     self.fresh = t >= 1.0;
                 }
-                Stage::Exhausted => {
+                StageEnd::Exhausted => {
                     let why = if self.timed_out { Failure::TimedOut } else { Failure::IterationLimit };
                     result = Some(why);
                     break;
                 }
-                Stage::Failed if !self.opts.continuation => {
+                StageEnd::Failed if !self.opts.continuation => {
                     result = Some(Failure::NotContracting);
                     break;
                 }
-                Stage::Failed => {
+                StageEnd::Failed => {
                     // Back to the stage's start.
                     self.sc.plan.places.copy(&start, x);
                     self.move_design(x, t);
@@ -147,7 +147,7 @@ impl<'a> Solver<'a> {
             let mut trial = std::mem::take(&mut self.sc.trial);
             trial.clone_from(x);
             let stage = self.corrector(&mut trial, 1.0);
-            if matches!(stage, Stage::Converged) {
+            if matches!(stage, StageEnd::Converged) {
                 std::mem::swap(x, &mut trial);
                 self.sc.trial = trial;
                 self.fresh = true;
@@ -202,7 +202,7 @@ impl<'a> Solver<'a> {
     /// parameters), for [`Solver::homotopy_residual`].
     fn find_skips(&mut self, x: &Design) {
         let Scratch { plan, skips, .. } = &mut *self.sc;
-        stage_skips(self.model, x, |joint, field| plan.varies(joint, field), skips);
+        visit_skips(self.model, x, |joint, field| plan.varies(joint, field), skips);
         self.turn_all = true;
     }
 
@@ -223,7 +223,7 @@ impl<'a> Solver<'a> {
 
     /// Newton's iteration at stage `t`. Intermediate stages stop at a looser tolerance; the
     /// last needs `||Phi|| <= epsilon_e` and a last step `<= epsilon_s`.
-    fn corrector(&mut self, x: &mut Design, t: f64) -> Stage {
+    fn corrector(&mut self, x: &mut Design, t: f64) -> StageEnd {
         self.find_skips(x);
         let last = t >= 1.0;
         let tol = if last { self.opts.tolerance } else { self.opts.tolerance.max(1e-6) };
@@ -235,19 +235,19 @@ impl<'a> Solver<'a> {
         let mut reuse = false;
         loop {
             if !norm.is_finite() {
-                return Stage::Failed;
+                return StageEnd::Failed;
             }
             if norm <= tol && (!last || last_step <= self.opts.step_tolerance) {
-                return Stage::Converged;
+                return StageEnd::Converged;
             }
             if self.sc.plan.unknowns.is_empty() {
-                return Stage::Failed;
+                return StageEnd::Failed;
             }
             if self.out_of_budget() {
-                return Stage::Exhausted;
+                return StageEnd::Exhausted;
             }
             if taken >= STAGE_ITERATIONS && self.opts.continuation {
-                return Stage::Failed;
+                return StageEnd::Failed;
             }
             let chord = if reuse {
                 self.sc.plan.places.copy(x, &mut self.sc.base);
@@ -274,7 +274,7 @@ impl<'a> Solver<'a> {
                     reuse = false;
                     continue;
                 }
-                return Stage::Failed;
+                return StageEnd::Failed;
             }
             reuse = new <= REUSE_CONTRACTION * norm;
             norm = new;

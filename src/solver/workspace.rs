@@ -70,7 +70,7 @@ pub(super) struct Scratch {
     pub(super) path: Vec<Leg>,
     dx: Vec<f64>,
     /// What forward kinematics skips at the design of the iteration under way (see
-    /// `kinematics::stage_skips`): the parameters it holds do not change within it.
+    /// `kinematics::visit_skips`): the parameters it holds do not change within it.
     pub(super) skips: Vec<u8>,
 }
 
@@ -111,7 +111,7 @@ impl Scratch {
         if self.phi0.len() != model.nrows {
             self.phi0 = DVector::zeros(model.nrows);
         }
-        self.skips.resize(model.stages.len(), 0);
+        self.skips.resize(model.visits.len(), 0);
         for d in [&mut self.base, &mut self.trial] {
             if d.q.len() != model.nq || d.joints.len() != model.joints.len() {
                 // `Places::copy` into it needs a design of this mechanism.
@@ -135,8 +135,8 @@ impl Scratch {
             free_fields,
             turning: vec![false; model.nq],
         };
-        // The angles among the coordinates of the tree joints (the stages) that are free.
-        for st in &model.stages {
+        // The angles among the coordinates of the tree joints (the visits) that are free.
+        for st in &model.visits {
             if plan.varies(st.joint, Field::Q) {
                 let at = st.q..st.q + st.kind.nq();
                 plan.turning[at.clone()].copy_from_slice(&model.angles[at]);

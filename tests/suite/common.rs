@@ -151,7 +151,7 @@ pub fn close_at(mut file: MechanismFile, q: &[f64]) -> MechanismFile {
     let mut design = model.nominal.clone();
     design.q.copy_from_slice(q);
     let mut ws = Workspace::new(&model);
-    kinematics::forward(&model, &design, &mut ws);
+    kinematics::residual(&model, &design, &mut ws);
     for c in &model.cuts {
         let j = &model.joints[c.joint];
         let (ab, rb) = (ws.body_rot[j.child], ws.body_pos[j.child]);
