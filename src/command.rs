@@ -32,6 +32,26 @@ enum Command {
     Render(RenderArgs),
     /// Write the re-assembled design back in the mechanism file's format (SDF, URDF) or YAML.
     Export(ExportArgs),
+    /// Every assembly mode of the design (after the --set changes), loop by loop, nearest first.
+    Modes(ModesArgs),
+}
+
+#[derive(clap::Args)]
+struct ModesArgs {
+    /// The changes apply before the search; the free unknowns are the joint coordinates the
+    /// modes differ in (the others held; a loop that still moves with them free has no isolated
+    /// modes: hold more).
+    #[command(flatten)]
+    change: ChangeArgs,
+    /// Starts of the search per loop block (the design itself and pseudo-random ones).
+    #[arg(long, default_value_t = 64)]
+    starts: usize,
+    /// Most assemblies of the whole mechanism listed (the count is always complete).
+    #[arg(long, default_value_t = 64)]
+    limit: usize,
+    /// One JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// The mechanism of a command: `--config` in any format, with a URDF's `--loops`.
@@ -46,19 +66,35 @@ struct ModelArgs {
     loops: Option<std::path::PathBuf>,
 }
 
+/// The mechanism, design changes and free unknowns of render, export and modes.
+#[derive(clap::Args)]
+struct ChangeArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the file's design).
+    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
+    set: Vec<String>,
+    /// Free unknowns (groups q, s, p and parameter names), as for solve.
+    #[arg(long, default_value = "q")]
+    free: String,
+}
+
+impl ChangeArgs {
+    /// The changes and the free list, checked against `model`.
+    fn request(&self, model: &Mechanism) -> Result<Request, String> {
+        let sets = self.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+        let free: Vec<String> = self.free.split(',').map(|s| s.trim().to_string()).collect();
+        Request::parse(model, &sets, &free).map_err(|e| e.to_string())
+    }
+}
+
 #[derive(clap::Args)]
 struct ExportArgs {
     #[command(flatten)]
-    model: ModelArgs,
+    change: ChangeArgs,
     /// sdf, urdf or yaml (default: the format of --config).
     #[arg(long)]
     format: Option<String>,
-    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled file).
-    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
-    set: Vec<String>,
-    /// Free unknowns (groups q, s, p and parameter names).
-    #[arg(long, default_value = "q")]
-    free: String,
     /// The file to write (default: standard output). A URDF's loop-closure file goes beside it,
     /// as FILE.loops.yaml.
     #[arg(long, short)]
@@ -68,13 +104,7 @@ struct ExportArgs {
 #[derive(clap::Args)]
 struct RenderArgs {
     #[command(flatten)]
-    model: ModelArgs,
-    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the assembled design alone).
-    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
-    set: Vec<String>,
-    /// Free unknowns (groups q, s, p and parameter names).
-    #[arg(long, default_value = "q")]
-    free: String,
+    change: ChangeArgs,
     /// The SVG file to write (default: standard output).
     #[arg(long, short)]
     output: Option<std::path::PathBuf>,
@@ -189,6 +219,7 @@ pub fn main() -> ExitCode {
         Command::Render(a) => render(a),
         Command::Generate(a) => generate(a),
         Command::Export(a) => export(a),
+        Command::Modes(a) => modes(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),
@@ -371,14 +402,12 @@ fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
 
 fn export(args: ExportArgs) -> Result<u8, String> {
     use reassembly::import::{self, Format};
-    let (model, source) = load_with_source(&args.model)?;
+    let (model, source) = load_with_source(&args.change.model)?;
     let format = match &args.format {
         None => source.format(),
         Some(f) => Format::parse(f).ok_or_else(|| format!("--format {f}: sdf, urdf or yaml"))?,
     };
-    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
-    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
-    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    let request = args.change.request(&model)?;
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&model);
     let initial = solver::assemble(&model, &mut ws, &opts);
@@ -413,10 +442,8 @@ fn export(args: ExportArgs) -> Result<u8, String> {
 
 fn render(args: RenderArgs) -> Result<u8, String> {
     use reassembly::render;
-    let model = load(&args.model)?;
-    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
-    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
-    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    let model = load(&args.change.model)?;
+    let request = args.change.request(&model)?;
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&model);
     let initial = solver::assemble(&model, &mut ws, &opts);
@@ -428,7 +455,7 @@ fn render(args: RenderArgs) -> Result<u8, String> {
     if !request.changes.is_empty() {
         let o = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
         converged = o.report.converged;
-        let what = args.set.join(" ");
+        let what = args.change.set.join(" ");
         let label = if converged {
             format!("after {what}")
         } else {
@@ -508,4 +535,93 @@ fn generate(args: GenerateArgs) -> Result<u8, String> {
     println!("# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.", args.loops, args.kind);
     print!("{yaml}");
     Ok(0)
+}
+
+/// The names of design coordinates, as on joint_states.
+fn coordinate_names(model: &Mechanism, qs: &[usize]) -> Vec<String> {
+    qs.iter()
+        .map(|&q| {
+            let j = model.joints.iter().find(|j| !j.cut && (j.q_offset..j.q_offset + j.nq()).contains(&q)).expect("a tree joint's coordinate");
+            j.coordinate_names[q - j.q_offset].clone()
+        })
+        .collect()
+}
+
+fn modes(args: ModesArgs) -> Result<u8, String> {
+    use reassembly::modes::{self, ModeOptions};
+    let model = load(&args.change.model)?;
+    let request = args.change.request(&model)?;
+    if !(1..=100_000).contains(&args.starts) {
+        return Err(format!("--starts must be from 1 to 100000, not {}", args.starts));
+    }
+    // The configuration the modes are measured from: the assembled file, else its estimates.
+    let mut ws = SolverWorkspace::new(&model);
+    let initial = solver::assemble(&model, &mut ws, &SolveOptions::default());
+    let mut design = if initial.report.converged { initial.design } else { model.nominal.clone() };
+    for c in &request.changes {
+        reassembly::params::set(&model, &mut design, c.param, &c.value);
+    }
+    let opts = ModeOptions { starts: args.starts, limit: args.limit, ..ModeOptions::default() };
+    let found = modes::modes(&model, &mut ws.kinematics, &design, &request.free, &opts).map_err(|e| e.to_string())?;
+    let cut_names = |cuts: &[usize]| -> Vec<String> { cuts.iter().map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect() };
+    if args.json {
+        let loops: Vec<serde_json::Value> = found
+            .loops
+            .iter()
+            .map(|l| {
+                serde_json::json!({
+                    "cuts": cut_names(&l.cuts),
+                    "coordinates": coordinate_names(&model, &l.coordinates),
+                    "idle": coordinate_names(&model, &l.idle),
+                    "count": l.modes.len(),
+                    "starts": l.starts,
+                    "converged_starts": l.converged_starts,
+                    "last_new_at": l.last_new_at,
+                    "modes": l.modes.iter().zip(&l.distances).zip(&l.residuals)
+                        .map(|((q, d), r)| serde_json::json!({"q": q, "distance": d, "residual_norm": r})).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        let listed: Vec<serde_json::Value> = found
+            .modes
+            .iter()
+            .map(|m| serde_json::json!({"joints": report::joints_json(&model, &m.design), "residual_norm": m.residual_norm, "distance": m.distance, "loops": m.of_loop}))
+            .collect();
+        println!("{}", serde_json::json!({"count": found.count, "modes": listed, "loops": loops}));
+    } else {
+        for l in &found.loops {
+            let names = coordinate_names(&model, &l.coordinates);
+            let idle = coordinate_names(&model, &l.idle);
+            println!(
+                "loop(s) closed by {}: {} mode(s) ({} starts, {} converged, the last new one at start {}){}",
+                cut_names(&l.cuts).join(", "),
+                l.modes.len(),
+                l.starts,
+                l.converged_starts,
+                l.last_new_at,
+                if idle.is_empty() { String::new() } else { format!("; idle: {}", idle.join(", ")) }
+            );
+            if l.coordinates.is_empty() || l.modes.is_empty() {
+                continue;
+            }
+            println!("  {:>4} {:>10} {:>10}  {}", "mode", "distance", "||Phi||", names.iter().map(|n| format!("{n:>12}")).collect::<String>());
+            for (k, q) in l.modes.iter().enumerate() {
+                // Degrees for angles in a table for people.
+                let values: String = l.coordinates.iter().zip(q).map(|(&i, v)| if model_angle(&model, i) { format!("{:>11.4}d", v.to_degrees()) } else { format!("{v:>12.6}") }).collect();
+                println!("  {:>4} {:>10.4} {:>10.2e}  {values}", k + 1, l.distances[k], l.residuals[k]);
+            }
+        }
+        println!("{} assembly mode(s) of the whole mechanism{}", found.count, if found.modes.len() < found.count as usize { format!(", the nearest {} listed by --json", found.modes.len()) } else { String::new() });
+    }
+    if found.count == 0.0 {
+        let none: Vec<String> = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| cut_names(&l.cuts)).collect();
+        eprintln!("no assembly: the loop(s) closed by {} closed from none of {} starts", none.join(", "), args.starts);
+        return Ok(1);
+    }
+    Ok(0)
+}
+
+/// Whether design coordinate `q` is an angle.
+fn model_angle(model: &Mechanism, q: usize) -> bool {
+    reassembly::modes::is_angle(model, q)
 }

@@ -443,7 +443,7 @@ impl Source {
 
 /// The joint-space Jacobian of every cut equation with respect to `unknowns`, into
 /// `ws.jacobian` (rows: cut equations in order; columns: unknowns in order), at the design
-/// [`residual`] (or [`residual`]) last ran on. Prepares its [`Columns`] on every call; a caller
+/// [`residual`] last ran on. Prepares its [`Columns`] on every call; a caller
 /// that evaluates the same unknowns again and again prepares them once and calls
 /// [`jacobian_into`].
 pub fn jacobian(model: &Mechanism, ws: &mut Workspace, unknowns: &[Unknown]) {

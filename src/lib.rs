@@ -45,6 +45,7 @@ pub mod generate;
 pub mod import;
 pub mod kinematics;
 pub mod model;
+pub mod modes;
 pub mod paper;
 pub mod params;
 pub mod render;

@@ -13,6 +13,7 @@ mod interfaces;
 mod node_core;
 mod jacobian;
 mod mechanisms;
+mod modes;
 mod paper;
 mod properties;
 #[cfg(feature = "cli")]

@@ -1,0 +1,264 @@
+//! Assembly modes against counts known independently: closed forms (a planar four-bar and a
+//! spatial RSSR with the crank held), and a brute-force count of the zeros of the closure
+//! conditions written from the joint definitions (the Bennett linkage with one joint held, the
+//! paper's spatial four-bar).
+
+use std::f64::consts::PI;
+
+use nalgebra::Vector3;
+use reassembly::modes::{modes, ModeError, ModeOptions, Modes};
+use reassembly::params::free_params;
+use reassembly::{Design, Mechanism, Workspace};
+
+use super::common::{fourbar, independent_joint_points, independent_violation, independent_world};
+
+fn found(model: &Mechanism, design: &Design, free: &[&str]) -> Result<Modes, ModeError> {
+    let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
+    let free = free_params(model, &free, &[]).expect("valid free list");
+    modes(model, &mut Workspace::new(model), design, &free, &ModeOptions::default())
+}
+
+fn wrap(a: f64) -> f64 {
+    let w = a.rem_euclid(2.0 * PI);
+    if w > PI { w - 2.0 * PI } else { w }
+}
+
+/// The zeros of `g >= 0` on the torus [-pi, pi)^2: the local minima of an n x n grid, each
+/// refined by a pattern search that halves its step, kept if `g` falls below 1e-9 there.
+fn zeros_on_torus(g: impl Fn(f64, f64) -> f64, n: usize) -> Vec<(f64, f64)> {
+    let h = 2.0 * PI / n as f64;
+    let grid: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| g(-PI + h * i as f64, -PI + h * j as f64)).collect()).collect();
+    let v = |i: isize, j: isize| grid[i.rem_euclid(n as isize) as usize][j.rem_euclid(n as isize) as usize];
+    let mut zeros: Vec<(f64, f64)> = Vec::new();
+    for i in 0..n as isize {
+        for j in 0..n as isize {
+            let here = v(i, j);
+            let minimum = (-1..=1).all(|a| (-1..=1).all(|b| (a, b) == (0, 0) || here <= v(i + a, j + b)));
+            if !minimum {
+                continue;
+            }
+            let (mut u, mut w, mut best, mut step) = (-PI + h * i as f64, -PI + h * j as f64, here, h);
+            while step > 1e-12 {
+                let mut moved = false;
+                for (a, b) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0)] {
+                    let t = g(u + a * step, w + b * step);
+                    if t < best {
+                        (u, w, best, moved) = (u + a * step, w + b * step, t, true);
+                    }
+                }
+                if !moved {
+                    step /= 2.0;
+                }
+            }
+            let (u, w) = (wrap(u), wrap(w));
+            if best < 1e-9 && !zeros.iter().any(|z| wrap(z.0 - u).abs() < 1e-5 && wrap(z.1 - w).abs() < 1e-5) {
+                zeros.push((u, w));
+            }
+        }
+    }
+    zeros
+}
+
+/// A planar four-bar (revolute joints about z): ground pivots 3.2 apart, crank 1, coupler 3,
+/// rocker 2.5; the crank at 0.7 rad.
+const PLANAR: &str = "
+name: planar_fourbar
+ground: ground
+bodies: [ground, crank, coupler, rocker]
+joints:
+  - {name: R1, type: revolute, parent: ground, child: crank, q: [0.7]}
+  - {name: R2, type: revolute, parent: crank, child: coupler, s_parent: [1, 0, 0], q: [0.3]}
+  - {name: R3, type: revolute, parent: coupler, child: rocker, s_parent: [3, 0, 0], q: [-2.0]}
+  - {name: R4, type: revolute, parent: ground, child: rocker, s_parent: [3.2, 0, 0], s_child: [2.5, 0, 0], cut: true}
+";
+
+#[test]
+fn a_planar_fourbar_with_its_crank_held_has_the_two_assemblies_of_the_closed_form() {
+    let m = Mechanism::from_yaml(PLANAR).unwrap();
+    let out = found(&m, &m.nominal, &["R2.q", "R3.q"]).unwrap();
+    assert_eq!((out.loops.len(), out.count, out.modes.len()), (1, 2.0, 2));
+    // Closed form: the coupler-rocker pin C is where the circles about B (radius 3) and about
+    // the rocker pivot D (radius 2.5) meet.
+    let b = Vector3::new(0.7f64.cos(), 0.7f64.sin(), 0.0);
+    let d = Vector3::new(3.2, 0.0, 0.0);
+    let (r1, r2, l) = (3.0, 2.5, (d - b).norm());
+    let along = (r1 * r1 - r2 * r2 + l * l) / (2.0 * l);
+    let across = (r1 * r1 - along * along).sqrt();
+    let e = (d - b) / l;
+    let n = Vector3::new(-e.y, e.x, 0.0);
+    let expected = [b + e * along + n * across, b + e * along - n * across];
+    let r3 = m.joint_index("R3").unwrap();
+    let mut matched = [false; 2];
+    for mode in &out.modes {
+        assert!(independent_violation(&m, &mode.design) < 1e-9, "{}", independent_violation(&m, &mode.design));
+        assert_eq!(mode.design.q[0], 0.7, "the crank is held");
+        let c = independent_joint_points(&m, &mode.design)[r3];
+        let k = expected.iter().position(|x| (x - c).norm() < 1e-9).unwrap_or_else(|| panic!("{c} is neither of {expected:?}"));
+        matched[k] = true;
+    }
+    assert_eq!(matched, [true, true]);
+    // Nearest first, the first one at distance 0 when the design is one of them.
+    assert!(out.modes[0].distance <= out.modes[1].distance);
+}
+
+/// A spatial RSSR: crank about z at the origin (held at 0.4 rad), rocker about the global x axis
+/// through (2, 1.5, 0.5), coupler 2.5 between two spheres (its spin about its own axis idle).
+const RSSR: &str = "
+name: rssr
+ground: ground
+bodies: [ground, crank, coupler, rocker]
+joints:
+  - {name: R1, type: revolute, parent: ground, child: crank, q: [0.4]}
+  - {name: S2, type: spherical, parent: crank, child: coupler, s_parent: [1, 0, 0], q: [0.1, 0.2, 0.3]}
+  - {name: R4, type: revolute, parent: ground, child: rocker, s_parent: [2, 1.5, 0.5],
+     frame_parent: [[0, 0, 1], [0, 1, 0], [-1, 0, 0]], q: [1.0]}
+  - {name: S3, type: spherical, parent: coupler, child: rocker, s_parent: [2.5, 0, 0], s_child: [1.2, 0, 0], cut: true}
+";
+
+#[test]
+fn a_spatial_rssr_with_its_crank_held_has_the_two_assemblies_of_the_closed_form() {
+    let m = Mechanism::from_yaml(RSSR).unwrap();
+    let out = found(&m, &m.nominal, &["S2.q", "R4.q"]).unwrap();
+    assert_eq!((out.count, out.modes.len()), (2.0, 2));
+    // The coupler's spin about its axis (S2's last angle) changes no loop.
+    let s2 = m.joints[m.joint_index("S2").unwrap()].q_offset;
+    assert_eq!(out.loops[0].idle, vec![s2 + 2]);
+    // Closed form: the rocker point C(phi) = P4 + Ry(90) Rz(phi) (1.2, 0, 0) at distance 2.5 from
+    // the crank pin B: 2 c (w_y sin phi - w_z cos phi) = b^2 - |w|^2 - c^2, w = P4 - B.
+    let bpin = Vector3::new(0.4f64.cos(), 0.4f64.sin(), 0.0);
+    let p4 = Vector3::new(2.0, 1.5, 0.5);
+    let (b, c) = (2.5, 1.2);
+    let w = p4 - bpin;
+    let rr = (w.y * w.y + w.z * w.z).sqrt();
+    let k = (b * b - w.norm_squared() - c * c) / (2.0 * c * rr);
+    let psi = w.z.atan2(w.y);
+    let point = |phi: f64| p4 + Vector3::new(0.0, phi.sin(), -phi.cos()) * c;
+    let expected = [point(psi + k.asin()), point(psi + PI - k.asin())];
+    let s3 = m.joint_index("S3").unwrap();
+    let mut matched = [false; 2];
+    for mode in &out.modes {
+        assert!(independent_violation(&m, &mode.design) < 1e-9);
+        let p = independent_joint_points(&m, &mode.design)[s3];
+        let k = expected.iter().position(|x| (x - p).norm() < 1e-9).unwrap_or_else(|| panic!("{p} is neither of {expected:?}"));
+        matched[k] = true;
+    }
+    assert_eq!(matched, [true, true]);
+}
+
+#[test]
+fn the_bennett_linkage_with_one_joint_held_has_the_assemblies_a_brute_force_count_finds() {
+    let m = Mechanism::from_yaml(include_str!("../../config/bennett.yaml")).unwrap();
+    let out = found(&m, &m.nominal, &["R2.q", "R3.q"]).unwrap();
+    // Every zero of the closure conditions over (R2, R3), R1 held at the file's 0.6.
+    let at = |u: f64, v: f64| {
+        let mut d = m.nominal.clone();
+        (d.q[1], d.q[2]) = (u, v);
+        independent_violation(&m, &d)
+    };
+    let zeros = zeros_on_torus(at, 180);
+    // One: Bennett's input-output relation, tan(t1/2) tan(t2/2) = const, has one t2 a t1.
+    assert_eq!(zeros.len(), 1, "{zeros:?}");
+    assert_eq!(out.count, zeros.len() as f64, "modes {:?}, zeros {zeros:?}", out.loops[0].modes);
+    for z in &zeros {
+        assert!(out.modes.iter().any(|mode| wrap(mode.design.q[1] - z.0).abs() < 1e-6 && wrap(mode.design.q[2] - z.1).abs() < 1e-6), "{z:?} not found");
+    }
+    // With R1 free too the linkage moves (Bennett's one degree of freedom): no isolated modes.
+    match found(&m, &m.nominal, &["q"]) {
+        Err(ModeError::Mobile { dof: 1, cuts }) => assert_eq!(cuts, vec!["R4".to_string()]),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn the_papers_fourbar_has_the_assemblies_a_brute_force_count_finds() {
+    let m = fourbar();
+    let out = found(&m, &m.nominal, &["q"]).unwrap();
+    // Independently: the rocker's S23 point runs on a circle (three rocker angles fix it); the
+    // coupler's S23 point is a function of R41 and U12's first angle (the second spins the
+    // coupler about the line through it). The modes are the zeros over those two angles of the
+    // coupler point's distance from that circle (in its plane and from its axis).
+    let (u12, r43, s23) = (m.joint_index("U12").unwrap(), m.joint_index("R43").unwrap(), m.joint_index("S23").unwrap());
+    let (qu, qr) = (m.joints[u12].q_offset, m.joints[r43].q_offset);
+    let rocker = m.source.bodies.iter().position(|b| *b == m.source.joints[s23].child).unwrap();
+    let s_child = m.nominal.joints[s23].s_child;
+    let rocker_point = |phi: f64| {
+        let mut d = m.nominal.clone();
+        d.q[qr] = phi;
+        let t = independent_world(&m, &d)[rocker].unwrap();
+        (t * s_child.push(1.0)).xyz()
+    };
+    let (a, b, c) = (rocker_point(0.0), rocker_point(2.0), rocker_point(4.0));
+    let normal = (b - a).cross(&(c - a)).normalize();
+    // The circumcentre of a, b, c.
+    let (ab, ac) = (b - a, c - a);
+    let centre = a + (ab.norm_squared() * ac.cross(&ab.cross(&ac)) + ac.norm_squared() * ab.cross(&ac).cross(&ab)) / (2.0 * ab.cross(&ac).norm_squared());
+    let radius = (a - centre).norm();
+    let off_circle = |u: f64, v: f64| {
+        let mut d = m.nominal.clone();
+        (d.q[0], d.q[qu]) = (u, v);
+        let p = independent_joint_points(&m, &d)[s23];
+        let along = (p - centre).dot(&normal);
+        let radial = ((p - centre).norm_squared() - along * along).sqrt() - radius;
+        along.hypot(radial)
+    };
+    let zeros = zeros_on_torus(off_circle, 180);
+    assert_eq!(out.count, zeros.len() as f64, "modes {:?}, zeros {zeros:?}", out.loops[0].modes);
+    assert_eq!(out.count, 4.0, "the count stated in the module's documentation of the tests");
+    for z in &zeros {
+        assert!(out.modes.iter().any(|mode| wrap(mode.design.q[0] - z.0).abs() < 1e-6 && wrap(mode.design.q[qu] - z.1).abs() < 1e-6), "{z:?} not found");
+    }
+    // U12's second angle is idle, and every mode keeps the design's value of it.
+    assert_eq!(out.loops[0].idle, vec![qu + 1]);
+    for mode in &out.modes {
+        assert_eq!(mode.design.q[qu + 1], m.nominal.q[qu + 1]);
+        assert!(independent_violation(&m, &mode.design) < 1e-9);
+    }
+}
+
+#[test]
+fn an_impossible_design_has_no_mode_and_design_parameters_are_refused() {
+    let m = fourbar();
+    let mut d = m.nominal.clone();
+    // The coupler's S23 attachment 100 long: no closure at all.
+    let s23 = m.joint_index("S23").unwrap();
+    d.joints[s23].s_parent = Vector3::new(0.0, -100.0, 0.0);
+    let out = found(&m, &d, &["q"]).unwrap();
+    assert_eq!((out.count, out.modes.len(), out.loops[0].converged_starts), (0.0, 0, 0));
+    assert!(matches!(found(&m, &m.nominal, &["S23.s_parent"]), Err(ModeError::NotCoordinates(_))));
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
+        (out.status.code().unwrap(), String::from_utf8(out.stdout).unwrap(), String::from_utf8(out.stderr).unwrap())
+    };
+    // Table 2's change: two assemblies, the nearest the paper's column 4 (R41 28.9745 degrees).
+    let (code, stdout, _) = run(&["modes", "--set", "S23.s_parent=0,-10,0", "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["count"], 2.0);
+    let listed = v["modes"].as_array().unwrap();
+    assert_eq!(listed.len(), 2);
+    assert!(listed[0]["distance"].as_f64().unwrap() <= listed[1]["distance"].as_f64().unwrap());
+    let r41 = listed[0]["joints"]["R41"]["q"][0].as_f64().unwrap().to_degrees();
+    assert!((r41 - 28.9745).abs() < 0.01, "{r41}");
+    assert_eq!(v["loops"][0]["cuts"], serde_json::json!(["S23"]));
+    assert_eq!(v["loops"][0]["idle"], serde_json::json!(["U12_2"]));
+    assert_eq!(v["loops"][0]["count"], 2);
+    for m in listed {
+        assert!(m["residual_norm"].as_f64().unwrap() <= 1e-10);
+    }
+    // The impossible design: exit 1, one line saying which loop has no closure.
+    let (code, _, stderr) = run(&["modes", "--set", "S23.s_parent=0,-6,0"]);
+    assert_eq!(code, 1);
+    assert!(stderr.lines().any(|l| l.starts_with("no assembly: the loop(s) closed by S23")), "{stderr}");
+    // Not coordinates, or a loop that still moves: one error line, exit 2.
+    let (code, stdout, stderr) = run(&["modes", "--free", "s"]);
+    assert_eq!((code, stdout.as_str()), (2, ""));
+    assert!(stderr.lines().last().unwrap().starts_with("error: assembly modes are counted over joint coordinates only"), "{stderr}");
+    let (code, _, stderr) = run(&["modes", "--config", "config/bennett.yaml"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("error: the loop(s) closed by R4 move with these coordinates free (1 degree(s) of freedom"), "{stderr}");
+}
