@@ -71,7 +71,7 @@ impl Failure {
             Failure::IterationLimit => "iteration limit reached",
             Failure::NotContracting => "the Newton iteration stopped contracting",
             Failure::NoAssemblyOnPath => "the continuation could not reach the new design",
-            Failure::NothingFree => "nothing is free to move (the free list has no unknown the request does not set)",
+            Failure::NothingFree => "nothing is free to move (the request sets every unknown of the free list)",
         }
     }
 }
@@ -106,6 +106,16 @@ pub fn solve(
     Outcome { design, report: report(model, &ws.kinematics, &summary) }
 }
 
+/// ", largest at cut joint NAME (r)" for the cut with the largest residual, if any.
+fn worst_cut(model: &Mechanism, cut_residuals: &[f64]) -> String {
+    cut_residuals
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(c, r)| format!(", largest at cut joint {} ({r:.3e})", model.joints[model.cuts[c].joint].name))
+        .unwrap_or_default()
+}
+
 /// The report of a solve, from its summary and the residual it left in the workspace.
 fn report(model: &Mechanism, ws: &Workspace, s: &Summary) -> Report {
     let cut_residuals: Vec<f64> = model
@@ -116,13 +126,12 @@ fn report(model: &Mechanism, ws: &Workspace, s: &Summary) -> Report {
     let (iterations, residual_norm) = (s.iterations, s.residual_norm);
     let message = match s.failure {
         None => format!("assembled in {iterations} iterations (||Phi|| = {residual_norm:.3e})"),
+        Some(Failure::NothingFree) => {
+            let worst = worst_cut(model, &cut_residuals);
+            format!("not assembled: {}; the changed design has ||Phi|| = {residual_norm:.3e}{worst}", Failure::NothingFree.describe())
+        }
         Some(why) => {
-            let worst = cut_residuals
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .map(|(c, r)| format!(", largest at cut joint {} ({r:.3e})", model.joints[model.cuts[c].joint].name))
-                .unwrap_or_default();
+            let worst = worst_cut(model, &cut_residuals);
             format!(
                 "not assembled: {} after {iterations} iterations; smallest ||Phi|| reached {residual_norm:.3e}{worst}",
                 why.describe()

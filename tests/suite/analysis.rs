@@ -237,7 +237,8 @@ fn a_solve_with_nothing_free_says_so() {
     let o = solve(&m, &mut ws, &a.design, &r.changes, &[], &SolveOptions::default());
     assert!(!o.report.converged);
     assert_eq!(o.report.iterations, 0);
-    assert!(o.report.message.contains("nothing is free"), "{}", o.report.message);
+    assert!(o.report.message.starts_with("not assembled: nothing is free to move (the request sets every unknown of the free list); the changed design has ||Phi|| = "), "{}", o.report.message);
+    assert!(!o.report.message.contains("iterations") && o.report.message.ends_with(&format!("largest at cut joint S23 ({:.3e})", o.report.residual_norm)), "{}", o.report.message);
     assert_eq!(o.design.joints[3].s_parent, nalgebra::Vector3::new(0.0, -10.0, 0.0), "the change is applied");
     let violation = independent_violation(&m, &o.design);
     assert!((o.report.residual_norm - violation).abs() < 1e-12 && violation > 1.0, "{} {violation}", o.report.residual_norm);
