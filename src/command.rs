@@ -297,13 +297,22 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     };
     let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
     let branch = reassembly::analysis::coordinate_branch(&model, &mut ws.kinematics, &initial.design, opts.rank_tolerance);
-    let result = if initial.report.converged {
-        solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts)
+    use reassembly::modes::Reached;
+    let (mut result, reached) = if initial.report.converged {
+        let mode_opts = reassembly::modes::ModeOptions { tolerance: opts.tolerance, rank_tolerance: opts.rank_tolerance, ..Default::default() };
+        reassembly::modes::solve_in_any_mode(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts, &mode_opts)
     } else {
         let mut r = initial.clone();
         r.report.message = format!("initial assembly failed: {}", initial.report.message);
-        r
+        (r, Reached::FromStart)
     };
+    match &reached {
+        Reached::Nowhere { open, starts } => {
+            result.report.message = format!("{}; no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", result.report.message, open.join(", "))
+        }
+        Reached::NotSearched(why) => result.report.message = format!("{}; its other assembly modes were not searched: {why}", result.report.message),
+        Reached::FromStart | Reached::OtherMode { .. } => {}
+    }
     if let (Some(p), true) = (&args.state_file, result.report.converged) {
         reassembly::state::save(&model, &result.design, p).map_err(|e| e.to_string())?;
     }
@@ -320,15 +329,21 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         (Some(b), true) => Some(reassembly::analysis::left_branch(&model, &mut ws.kinematics, &result.design, b)),
         _ => None,
     };
-    let branch_changed = left.as_ref().map(|(changed, _)| *changed);
-    let branch_note = left.and_then(|(_, note)| note).map(|note| {
-        let why = if opts.continuation {
-            "the continuation found none (it passed a singular configuration)"
-        } else {
-            "the plain Newton iteration jumped; try without --no-continuation"
-        };
-        format!("no assembly on the original branch: {note}; {why}")
-    });
+    let (branch_changed, branch_note) = match (&reached, left) {
+        (Reached::OtherMode { count }, _) => (
+            Some(true),
+            Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
+        ),
+        (_, Some((changed, note))) => {
+            let why = if opts.continuation {
+                "the continuation found none (it passed a singular configuration)"
+            } else {
+                "the plain Newton iteration jumped; try without --no-continuation"
+            };
+            (Some(changed), note.map(|note| format!("no assembly on the original branch: {note}; {why}")))
+        }
+        (_, None) => (None, None),
+    };
     if let Some(note) = &branch_note {
         log::warn!("{note}");
     }

@@ -404,3 +404,61 @@ fn combine(model: &Mechanism, ws: &mut Workspace, design: &Design, loops: &[Loop
 pub fn is_angle(model: &Mechanism, q: usize) -> bool {
     model.angles[q]
 }
+
+/// How [`solve_in_any_mode`] reached its outcome.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Reached {
+    /// The solve from the start's configuration (its assembly mode, unless `branch_changed`).
+    FromStart,
+    /// The solve did not assemble, the changed design has `count` modes, and the nearest to the
+    /// start's configuration is returned: another assembly mode.
+    OtherMode { count: f64 },
+    /// The solve did not assemble and no mode of the changed design closes every loop: these
+    /// cut joints' loops closed from none of `starts` starts.
+    Nowhere { open: Vec<String>, starts: usize },
+    /// The solve did not assemble and the modes could not be searched (why).
+    NotSearched(String),
+}
+
+/// [`solve`](crate::solver::solve), and when it does not assemble, the modes of the changed
+/// design over `free` (joint coordinates): a design is declared impossible only when no mode
+/// closes it. The nearest mode to the start's configuration is then the outcome (assembled, in
+/// another assembly mode).
+pub fn solve_in_any_mode(
+    model: &Mechanism,
+    ws: &mut crate::SolverWorkspace,
+    start: &Design,
+    changes: &[params::Change],
+    free: &[Param],
+    opts: &crate::SolveOptions,
+    mode_opts: &ModeOptions,
+) -> (crate::Outcome, Reached) {
+    let first = crate::solver::solve(model, ws, start, changes, free, opts);
+    if first.report.converged || first.report.timed_out {
+        return (first, Reached::FromStart);
+    }
+    let mut changed = start.clone();
+    for c in changes {
+        params::set(model, &mut changed, c.param, &c.value);
+    }
+    let found = match modes(model, &mut ws.kinematics, &changed, free, &ModeOptions { limit: 1, ..mode_opts.clone() }) {
+        Ok(found) => found,
+        Err(e) => return (first, Reached::NotSearched(e.to_string())),
+    };
+    let Some(nearest) = found.modes.first() else {
+        let open = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| &l.cuts).map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect();
+        return (first, Reached::Nowhere { open, starts: mode_opts.starts });
+    };
+    // Newton from the mode to the solver's own tolerances (it is closed already: a step or none).
+    let mut out = crate::solver::solve(model, ws, &nearest.design, &[], free, opts);
+    if !out.report.converged {
+        return (first, Reached::NotSearched(format!("the nearest mode did not converge again: {}", out.report.message)));
+    }
+    out.report.iterations += first.report.iterations;
+    out.report.message = format!(
+        "assembled in another assembly mode: the solve from the start did not reach the new design ({}); \
+         the new design has {} mode(s), the nearest to the start is returned ({} iterations in all, ||Phi|| = {:.3e})",
+        first.report.message, found.count, out.report.iterations, out.report.residual_norm
+    );
+    (out, Reached::OtherMode { count: found.count })
+}

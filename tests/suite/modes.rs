@@ -261,4 +261,64 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     let (code, _, stderr) = run(&["modes", "--config", "config/bennett.yaml"]);
     assert_eq!(code, 2);
     assert!(stderr.contains("error: the loop(s) closed by R4 move with these coordinates free (1 degree(s) of freedom"), "{stderr}");
+    // solve from another assembly's estimates: the change is reached in another mode, and says so.
+    let other = reassembly::SPATIAL_FOURBAR_YAML.replace("q_deg: [0]", "q_deg: [-128.73]").replace("q_deg: [180, 227.6]", "q_deg: [-62.37, 227.6]").replace("q_deg: [208.3]", "q_deg: [139.17]");
+    assert_ne!(other, reassembly::SPATIAL_FOURBAR_YAML);
+    let path = std::env::temp_dir().join(format!("reassembly-other-mode-{}.yaml", std::process::id()));
+    std::fs::write(&path, other).unwrap();
+    let (code, stdout, _) = run(&["solve", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["result"]["converged"], true);
+    assert_eq!(v["result"]["branch_changed"], true);
+    assert!(v["result"]["branch_note"].as_str().unwrap().starts_with("no assembly in the start's mode: the new design has 2 assembly mode(s)"), "{}", v["result"]);
+    // The impossible change says that no mode closes it.
+    let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
+    assert_eq!(code, 1);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert!(v["result"]["message"].as_str().unwrap().ends_with("no assembly mode of the new design closes the loop(s) of S23 (64 starts)"), "{}", v["result"]["message"]);
+}
+
+/// The paper's four-bar assembled from the estimates of another of its assemblies, then Table 2's
+/// change: the continuation from there finds no assembly on its path, yet the new design has two;
+/// the nearest is returned, and an impossible design is declared so only when no mode closes it.
+#[test]
+fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is_impossible() {
+    use reassembly::modes::{solve_in_any_mode, Reached};
+    use reassembly::params::Change;
+    use reassembly::solver::{assemble, solve};
+    use reassembly::{SolveOptions, SolverWorkspace};
+    let m = fourbar();
+    let mut ws = SolverWorkspace::new(&m);
+    let opts = SolveOptions::default();
+    let mut estimates = m.nominal.clone();
+    estimates.q.copy_from_slice(&[-128.73f64.to_radians(), -62.37f64.to_radians(), 227.6f64.to_radians(), 139.17f64.to_radians()]);
+    let start = solve(&m, &mut ws, &estimates, &[], &free_params(&m, &["q".into()], &[]).unwrap(), &opts);
+    assert!(start.report.converged);
+    let free = free_params(&m, &["q".into()], &[]).unwrap();
+    let change = |y: f64| vec![Change::parse(&m, "S23.s_parent", &[0.0, y, 0.0]).unwrap().0];
+    let (out, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &opts, &ModeOptions::default());
+    assert!(!solve(&m, &mut ws, &start.design, &change(-10.0), &free, &opts).report.converged, "the plain solve fails from there");
+    assert_eq!(reached, Reached::OtherMode { count: 2.0 });
+    assert!(out.report.converged && out.report.message.starts_with("assembled in another assembly mode"), "{}", out.report.message);
+    assert!(independent_violation(&m, &out.design) < 1e-9);
+    // It is the mode of the new design nearest the start's configuration.
+    let mut changed = start.design.clone();
+    changed.joints[m.joint_index("S23").unwrap()].s_parent = Vector3::new(0.0, -10.0, 0.0);
+    let all = found(&m, &changed, &["q"]).unwrap();
+    let nearest = &all.modes[0].design;
+    assert!((0..4).filter(|&q| q != 2).all(|q| wrap(out.design.q[q] - nearest.q[q]).abs() < 1e-8), "{:?} {:?}", out.design.q, nearest.q);
+    // Reached from the start in its own mode: no search.
+    let assembled = assemble(&m, &mut ws, &opts).design;
+    let (ok, reached) = solve_in_any_mode(&m, &mut ws, &assembled, &change(-10.0), &free, &opts, &ModeOptions::default());
+    assert!(ok.report.converged && reached == Reached::FromStart);
+    // Impossible: no mode anywhere, and the solve's own failure is kept.
+    let (bad, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &free, &opts, &ModeOptions::default());
+    assert!(!bad.report.converged);
+    assert_eq!(reached, Reached::Nowhere { open: vec!["S23".to_string()], starts: 64 });
+    // Not coordinates: the other modes cannot be searched, and that is said.
+    let s_free = free_params(&m, &["s".into()], &[]).unwrap();
+    let (_, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-60.0), &s_free, &SolveOptions { max_iterations: 1, ..opts.clone() }, &ModeOptions::default());
+    assert!(matches!(reached, Reached::NotSearched(ref why) if why.contains("joint coordinates only")), "{reached:?}");
 }
