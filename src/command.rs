@@ -296,7 +296,6 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         None => solver::assemble(&model, &mut ws, &opts),
     };
     let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
-    let branch = reassembly::analysis::coordinate_branch(&model, &mut ws.kinematics, &initial.design, opts.rank_tolerance);
     use reassembly::modes::Reached;
     let (mut result, reached) = if initial.report.converged {
         let mode_opts = reassembly::modes::ModeOptions { tolerance: opts.tolerance, rank_tolerance: opts.rank_tolerance, ..Default::default() };
@@ -325,24 +324,27 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| e.to_string())?,
     };
-    let left = match (&branch, result.report.converged) {
-        (Some(b), true) => Some(reassembly::analysis::left_branch(&model, &mut ws.kinematics, &result.design, b)),
-        _ => None,
-    };
-    let (branch_changed, branch_note) = match (&reached, left) {
-        (Reached::OtherMode { count }, _) => (
+    let (branch_changed, branch_note) = match &reached {
+        Reached::OtherMode { count } => (
             Some(true),
             Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
         ),
-        (_, Some((changed, note))) => {
-            let why = if opts.continuation {
-                "the continuation found none (it passed a singular configuration)"
-            } else {
-                "the plain Newton iteration jumped; try without --no-continuation"
-            };
-            (Some(changed), note.map(|note| format!("no assembly on the original branch: {note}; {why}")))
+        Reached::FromStart if result.report.converged && initial.report.converged => {
+            match reassembly::modes::changed_loops(&model, &mut ws, &initial.design, &result.design, &request.changes, &request.free, &opts) {
+                Ok(loops) if loops.is_empty() => (Some(false), None),
+                Ok(loops) => {
+                    let why = if opts.continuation {
+                        "the continuation found none in the start's (it passed a singular configuration)"
+                    } else {
+                        "the plain Newton iteration jumped; try without --no-continuation"
+                    };
+                    let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
+                    (Some(true), Some(format!("the loop(s) closed by {} are in another assembly mode: {why}", names.join("; "))))
+                }
+                Err(why) => (None, Some(format!("the assembly mode could not be compared: {why}"))),
+            }
         }
-        (_, None) => (None, None),
+        _ => (None, None),
     };
     if let Some(note) = &branch_note {
         log::warn!("{note}");

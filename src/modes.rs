@@ -462,3 +462,48 @@ pub fn solve_in_any_mode(
     );
     (out, Reached::OtherMode { count: found.count })
 }
+
+/// The loops whose assembly mode `result` changed from `start`'s: `result`, at `start` with
+/// `changes` applied (those of the parameters not in `free`: the design changes, not the
+/// estimates), is carried back to `start`'s design by the continuation (the changed parameters
+/// moved back, the free ones solved), and the closure reached there is compared with `start`'s,
+/// block by block, by the configuration itself ([`LoopModes`]'s identity: joint points and
+/// axes, idle spins apart). `Ok` has the cut joints of each block in another mode (empty: the
+/// same mode everywhere); `Err` says why the way back did not close.
+pub fn changed_loops(
+    model: &Mechanism,
+    ws: &mut crate::SolverWorkspace,
+    start: &Design,
+    result: &Design,
+    changes: &[params::Change],
+    free: &[Param],
+    opts: &crate::SolveOptions,
+) -> Result<Vec<Vec<String>>, String> {
+    let back: Vec<params::Change> =
+        changes.iter().filter(|c| !free.contains(&c.param)).map(|c| params::Change { param: c.param, value: params::get(model, start, c.param) }).collect();
+    let home = crate::solver::solve(model, ws, result, &back, free, opts);
+    if !home.report.converged {
+        return Err(format!("the way back to the start's design did not close: {}", home.report.message));
+    }
+    let unknowns = params::unknowns(model, free);
+    let extent = start.joints.iter().map(|j| j.s_parent.norm() + j.s_child.norm()).sum::<f64>().max(1.0);
+    let mut changed = Vec::new();
+    for (cuts, _) in Blocks::new(model, &unknowns).iter() {
+        let joints: Vec<usize> = cuts
+            .iter()
+            .flat_map(|&c| {
+                let cut = &model.cuts[c];
+                std::iter::once(cut.joint).chain(cut.parent_chain.iter().copied()).chain(cut.child_chain.iter().copied())
+            })
+            .collect();
+        let block = Block { model, rows: Vec::new(), unknowns: Vec::new(), coordinates: Vec::new(), joints };
+        residual(model, start, &mut ws.kinematics);
+        let a = block.identity(&ws.kinematics, extent);
+        residual(model, &home.design, &mut ws.kinematics);
+        let b = block.identity(&ws.kinematics, extent);
+        if a.iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-6) {
+            changed.push(cuts.iter().map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect());
+        }
+    }
+    Ok(changed)
+}

@@ -322,3 +322,36 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     let (_, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-60.0), &s_free, &SolveOptions { max_iterations: 1, ..opts.clone() }, &ModeOptions::default());
     assert!(matches!(reached, Reached::NotSearched(ref why) if why.contains("joint coordinates only")), "{reached:?}");
 }
+
+/// Every other mode of the paper's four-bar is reported as another mode by the identity
+/// comparison (whatever sign a determinant has there), the mode itself is not, and a design
+/// change carried out in the start's mode is not either.
+#[test]
+fn changed_loops_tells_every_other_mode_apart_and_a_change_in_the_same_mode_not() {
+    use reassembly::modes::changed_loops;
+    use reassembly::params::Change;
+    use reassembly::solver::{assemble, solve};
+    use reassembly::{SolveOptions, SolverWorkspace};
+    let m = fourbar();
+    let mut ws = SolverWorkspace::new(&m);
+    let opts = SolveOptions::default();
+    let start = assemble(&m, &mut ws, &opts).design;
+    let free = free_params(&m, &["q".into()], &[]).unwrap();
+    let all = found(&m, &start, &["q"]).unwrap();
+    assert_eq!(all.modes.len(), 4);
+    assert!(all.modes[0].distance < 1e-9, "the start is the nearest mode");
+    for (k, mode) in all.modes.iter().enumerate() {
+        let changed = changed_loops(&m, &mut ws, &start, &mode.design, &[], &free, &opts).unwrap();
+        let expected: Vec<Vec<String>> = if k == 0 { vec![] } else { vec![vec!["S23".to_string()]] };
+        assert_eq!(changed, expected, "mode {k}");
+    }
+    // Table 2's change from the start: the same mode. From mode 2's configuration (the same
+    // change, solved there): another.
+    let change = vec![Change::parse(&m, "S23.s_parent", &[0.0, -10.0, 0.0]).unwrap().0];
+    let same = solve(&m, &mut ws, &start, &change, &free, &opts);
+    assert!(same.report.converged);
+    assert_eq!(changed_loops(&m, &mut ws, &start, &same.design, &change, &free, &opts).unwrap(), Vec::<Vec<String>>::new());
+    let other = solve(&m, &mut ws, &all.modes[1].design, &change, &free, &opts);
+    assert!(other.report.converged);
+    assert_eq!(changed_loops(&m, &mut ws, &start, &other.design, &change, &free, &opts).unwrap(), vec![vec!["S23".to_string()]]);
+}
