@@ -420,9 +420,9 @@ pub enum Reached {
     NotSearched(String),
 }
 
-/// [`solve`](crate::solver::solve), and when it does not assemble, the modes of the changed
-/// design over `free` (joint coordinates): a design is declared impossible only when no mode
-/// closes it. The nearest mode to the start's configuration is then the outcome (assembled, in
+/// [`solve`](crate::solver::solve), and when it finds no assembly within its budget, the modes
+/// of the changed design over `free` (joint coordinates): a design is declared impossible only
+/// when no mode closes it. The nearest mode to the start's configuration is then the outcome (assembled, in
 /// another assembly mode).
 pub fn solve_in_any_mode(
     model: &Mechanism,
@@ -434,7 +434,8 @@ pub fn solve_in_any_mode(
     mode_opts: &ModeOptions,
 ) -> (crate::Outcome, Reached) {
     let first = crate::solver::solve(model, ws, start, changes, free, opts);
-    if first.report.converged || first.report.timed_out {
+    // Out of time or iterations is the caller's budget, not a design without an assembly.
+    if first.report.converged || first.report.timed_out || first.report.iterations >= opts.max_iterations {
         return (first, Reached::FromStart);
     }
     let mut changed = start.clone();
@@ -506,4 +507,15 @@ pub fn changed_loops(
         }
     }
     Ok(changed)
+}
+
+/// The design changes (attachment vectors and joint frames, not coordinates) that make `from`
+/// into `to`: what [`changed_loops`] carries back when two designs are compared.
+pub fn design_changes(model: &Mechanism, from: &Design, to: &Design) -> Vec<params::Change> {
+    let fields = [Field::SParent, Field::SChild, Field::FrameParent, Field::FrameChild];
+    (0..model.joints.len())
+        .flat_map(|joint| fields.iter().map(move |&field| Param { joint, field }))
+        .filter(|&p| params::get(model, from, p) != params::get(model, to, p))
+        .map(|p| params::Change { param: p, value: params::get(model, to, p) })
+        .collect()
 }

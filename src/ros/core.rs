@@ -264,12 +264,7 @@ pub struct NodeCore {
     /// The file's design as assembled at start-up: what `reset` returns to, and its residual.
     assembled: Design,
     assembled_residual: f64,
-    /// The branch (assembly mode) of `assembled`, joint coordinates free (small mechanisms).
-    branch: Option<Vec<crate::analysis::Branch>>,
     design: Design,
-    /// The branch of `design` and the rank tolerance it was found with: found at the first
-    /// request after the held design changes (a dense SVD), kept until it changes again.
-    held_branch: Option<(f64, Option<Vec<crate::analysis::Branch>>)>,
     residual_norm: f64,
     accepted_at: Time,
     pub settings: Settings,
@@ -334,16 +329,13 @@ impl NodeCore {
                 return Err(format!("parameter actuated: '{name}' is not a joint coordinate of {} (names as on joint_states)", model.name));
             }
         }
-        let branch = crate::analysis::coordinate_branch(&model, &mut ws.kinematics, &a.design, opts.rank_tolerance);
         Ok(NodeCore {
             tracked: design.clone(),
             completions: Completions::default(),
             held_mobility: None,
-            branch,
             assembled_residual: a.report.residual_norm,
             assembled: a.design,
             design,
-            held_branch: None,
             residual_norm,
             accepted_at: stamp,
             settings,
@@ -378,11 +370,10 @@ impl NodeCore {
         }
     }
 
-    /// Holds `design` from now on (its branch is found again when a request needs it).
+    /// Holds `design` from now on.
     fn set_design(&mut self, design: Design) {
         self.tracked = design.clone();
         self.design = design;
-        self.held_branch = None;
         self.held_mobility = None;
     }
 
@@ -405,22 +396,33 @@ impl NodeCore {
         if self.settings.read_only && !req.dry_run {
             return (self.refusal(READ_ONLY_REFUSAL, stamp), Outputs::default());
         }
-        // The branch the held design is on, to tell whether the change left it.
-        let before = match self.held_branch.take() {
-            Some((tol, b)) if tol == opts.rank_tolerance => b,
-            _ => crate::analysis::coordinate_branch(&self.model, &mut self.ws.kinematics, &self.design, opts.rank_tolerance),
-        };
-        let o = solver::solve(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts);
-        let r = &o.report;
+        // A change the held design's mode does not reach is tried in every mode of the new design
+        // before it counts as impossible; the mode reached is compared with the held design's.
+        let mode_opts = crate::modes::ModeOptions { tolerance: opts.tolerance, rank_tolerance: opts.rank_tolerance, ..Default::default() };
+        let (mut o, reached) = crate::modes::solve_in_any_mode(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts, &mode_opts);
         let (mut branch_changed, mut branch_note) = (false, String::new());
-        if let (Some(b), true) = (&before, r.converged) {
-            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws.kinematics, &o.design, b);
-            branch_changed = changed;
-            if let Some(n) = note {
-                branch_note = format!("no assembly on the original branch: {n} than the held design");
+        match &reached {
+            crate::modes::Reached::OtherMode { count } => {
+                branch_changed = true;
+                branch_note = format!("no assembly in the held design's mode: the new design has {count} assembly mode(s) and the nearest is returned");
             }
+            crate::modes::Reached::FromStart if o.report.converged => {
+                match crate::modes::changed_loops(&self.model, &mut self.ws, &self.design, &o.design, &request.changes, &request.free, &opts) {
+                    Ok(loops) if loops.is_empty() => {}
+                    Ok(loops) => {
+                        branch_changed = true;
+                        let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
+                        branch_note = format!("the loop(s) closed by {} are in another assembly mode than in the held design", names.join("; "));
+                    }
+                    Err(why) => branch_note = format!("the assembly mode could not be compared: {why}"),
+                }
+            }
+            crate::modes::Reached::Nowhere { open, starts } => {
+                o.report.message = format!("{}; no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", o.report.message, open.join(", "));
+            }
+            crate::modes::Reached::NotSearched(_) | crate::modes::Reached::FromStart => {}
         }
-        self.held_branch = Some((opts.rank_tolerance, before));
+        let r = &o.report;
         let nearest_feasible = if r.converged || r.timed_out { Vec::new() } else { self.nearest_feasible(&request, &o.design, &opts) };
         let (mut success, mut code) = match (r.converged, r.timed_out) {
             (true, _) => (true, status::CONVERGED),
@@ -588,11 +590,18 @@ impl NodeCore {
                 }
             })
             .collect();
+        // The held design's mode against the start-up design's: carried back to it.
         let (mut branch_changed, mut branch_note) = (false, String::new());
-        if let Some(b) = &self.branch {
-            let (changed, note) = crate::analysis::left_branch(&self.model, &mut self.ws.kinematics, &self.design, b);
-            branch_changed = changed;
-            branch_note = note.map(|n| format!("{n} than at start-up")).unwrap_or_default();
+        let q = crate::params::group(&self.model, "q").unwrap_or_default();
+        let back = crate::modes::design_changes(&self.model, &self.assembled, &self.design);
+        match crate::modes::changed_loops(&self.model, &mut self.ws, &self.assembled, &self.design, &back, &q, &SolveOptions::default()) {
+            Ok(loops) if loops.is_empty() => {}
+            Ok(loops) => {
+                branch_changed = true;
+                let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
+                branch_note = format!("the loop(s) closed by {} are in another assembly mode than at start-up", names.join("; "));
+            }
+            Err(why) => branch_note = format!("the assembly mode could not be compared: {why}"),
         }
         AnalyzeResponse {
             branch_changed,

@@ -118,36 +118,6 @@ fn driving_the_bennett_linkage_solves_the_passive_joints() {
 }
 
 #[test]
-fn branch_signature_tells_assembly_modes_apart() {
-    use reassembly::analysis::{branch_changed, branch_signature};
-    let m = fourbar();
-    let mut ws = SolverWorkspace::new(&m);
-    let opts = SolveOptions::default();
-    let q = group(&m, "q").unwrap();
-    let a = assemble(&m, &mut ws, &opts);
-    let sig = branch_signature(&m, &mut ws.kinematics, &a.design, &q, 1e-9);
-    assert_eq!(sig.len(), 1);
-    assert_eq!(sig[0].cols.len(), 3, "three dependent coordinates, q3 idle");
-    // The paper's change, reached by continuation, stays on the branch.
-    let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &["q".into()]).unwrap();
-    let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &opts);
-    assert_eq!(branch_changed(&m, &mut ws.kinematics, &o.design, &q, &sig), [false]);
-    // Another assembly of the same design, from other estimates: the other mode.
-    let mut d = m.nominal.clone();
-    d.q[1] = 300f64.to_radians();
-    d.q[3] = 250f64.to_radians();
-    let other = solve(&m, &mut ws, &d, &[], &q, &opts);
-    assert!(other.report.converged);
-    assert!(independent_violation(&m, &other.design) < 1e-9);
-    assert!((other.design.q[0] - a.design.q[0]).abs() > 1.0, "a different configuration");
-    assert_eq!(branch_changed(&m, &mut ws.kinematics, &other.design, &q, &sig), [true]);
-    // Said in words, naming the loop by its cut joint; nothing to say when the branch stayed.
-    let note = reassembly::analysis::branch_note(&m, &sig, &[true]).expect("a note");
-    assert!(note.contains("another assembly mode") && note.contains("S23"), "{note}");
-    assert_eq!(reassembly::analysis::branch_note(&m, &sig, &[false]), None);
-}
-
-#[test]
 fn nearest_feasible_design_for_the_impossible_change() {
     let m = fourbar();
     let mut ws = SolverWorkspace::new(&m);

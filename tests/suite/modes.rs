@@ -317,10 +317,15 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     let (bad, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &free, &opts, &ModeOptions::default());
     assert!(!bad.report.converged);
     assert_eq!(reached, Reached::Nowhere { open: vec!["S23".to_string()], starts: 64 });
-    // Not coordinates: the other modes cannot be searched, and that is said.
-    let s_free = free_params(&m, &["s".into()], &[]).unwrap();
-    let (_, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-60.0), &s_free, &SolveOptions { max_iterations: 1, ..opts.clone() }, &ModeOptions::default());
-    assert!(matches!(reached, Reached::NotSearched(ref why) if why.contains("joint coordinates only")), "{reached:?}");
+    // A frame among the free unknowns (which does not help here): the other modes cannot be
+    // searched, and that is said.
+    let mixed = free_params(&m, &["q".into(), "R41.frame_child".into()], &[]).unwrap();
+    let (bad, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &mixed, &opts, &ModeOptions::default());
+    assert!(!bad.report.converged);
+    assert!(matches!(reached, Reached::NotSearched(ref why) if why.contains("joint coordinates only, and R41.frame_child")), "{reached:?}");
+    // Out of iterations is the caller's budget: no search.
+    let (short, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &SolveOptions { max_iterations: 2, ..opts.clone() }, &ModeOptions::default());
+    assert!(!short.report.converged && reached == Reached::FromStart);
 }
 
 /// Every other mode of the paper's four-bar is reported as another mode by the identity
