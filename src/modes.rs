@@ -178,8 +178,8 @@ impl Block<'_> {
         DMatrix::from_fn(self.rows.len(), self.unknowns.len(), |r, c| ws.jacobian[(self.rows[r], c)])
     }
 
-    /// Newton from `x` with a backtracking line search on the block's `||Phi||`; true when the
-    /// block closed.
+    /// Newton from `x` with a backtracking line search on the block's `||Phi||` (the step halved
+    /// until it reduces it, at most ten times); true when the block closed.
     fn close(&self, x: &mut Design, ws: &mut Workspace, opts: &ModeOptions) -> bool {
         let mut norm = self.evaluate(x, ws);
         let mut trial = x.clone();
@@ -199,7 +199,7 @@ impl Block<'_> {
                 let scaled: Vec<f64> = step.iter().map(|s| s * alpha).collect();
                 params::apply_step(self.model, &mut trial, &self.unknowns, &scaled);
                 let n = self.evaluate(&trial, ws);
-                if n < (1.0 - 1e-4 * alpha) * norm || n <= opts.tolerance {
+                if n < norm || n <= opts.tolerance {
                     std::mem::swap(x, &mut trial);
                     norm = n;
                     break;

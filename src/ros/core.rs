@@ -407,15 +407,8 @@ impl NodeCore {
                 branch_note = format!("no assembly in the held design's mode: the new design has {count} assembly mode(s) and the nearest is returned");
             }
             crate::modes::Reached::FromStart if o.report.converged => {
-                match crate::modes::changed_loops(&self.model, &mut self.ws, &self.design, &o.design, &request.changes, &request.free, &opts) {
-                    Ok(loops) if loops.is_empty() => {}
-                    Ok(loops) => {
-                        branch_changed = true;
-                        let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
-                        branch_note = format!("the loop(s) closed by {} are in another assembly mode than in the held design", names.join("; "));
-                    }
-                    Err(why) => branch_note = format!("the assembly mode could not be compared: {why}"),
-                }
+                let loops = crate::modes::changed_loops(&self.model, &mut self.ws, &self.design, &o.design, &request.changes, &request.free, &opts);
+                (branch_changed, branch_note) = mode_note(loops, "in the held design");
             }
             crate::modes::Reached::Nowhere { open, starts } => {
                 o.report.message = format!("{}; no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", o.report.message, open.join(", "));
@@ -591,18 +584,11 @@ impl NodeCore {
             })
             .collect();
         // The held design's mode against the start-up design's: carried back to it.
-        let (mut branch_changed, mut branch_note) = (false, String::new());
+        let (branch_changed, branch_note);
         let q = crate::params::group(&self.model, "q").unwrap_or_default();
         let back = crate::modes::design_changes(&self.model, &self.assembled, &self.design);
-        match crate::modes::changed_loops(&self.model, &mut self.ws, &self.assembled, &self.design, &back, &q, &SolveOptions::default()) {
-            Ok(loops) if loops.is_empty() => {}
-            Ok(loops) => {
-                branch_changed = true;
-                let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
-                branch_note = format!("the loop(s) closed by {} are in another assembly mode than at start-up", names.join("; "));
-            }
-            Err(why) => branch_note = format!("the assembly mode could not be compared: {why}"),
-        }
+        let loops = crate::modes::changed_loops(&self.model, &mut self.ws, &self.assembled, &self.design, &back, &q, &SolveOptions::default());
+        (branch_changed, branch_note) = mode_note(loops, "at start-up");
         AnalyzeResponse {
             branch_changed,
             branch_note,
@@ -954,4 +940,17 @@ fn coordinate(model: &Mechanism, name: &str) -> Option<(usize, usize)> {
 /// checked by [`NodeCore::open`]), so valid.
 fn options(s: &Settings) -> SolveOptions {
     s.solve_options().unwrap_or_default()
+}
+
+/// `branch_changed` and `branch_note` of a response from [`crate::modes::changed_loops`]: which
+/// loops are in another assembly mode than `than` (the held design, start-up).
+fn mode_note(loops: Result<Vec<Vec<String>>, String>, than: &str) -> (bool, String) {
+    match loops {
+        Ok(loops) if loops.is_empty() => (false, String::new()),
+        Ok(loops) => {
+            let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
+            (true, format!("the loop(s) closed by {} are in another assembly mode than {than}", names.join("; ")))
+        }
+        Err(why) => (false, format!("the assembly mode could not be compared: {why}")),
+    }
 }
