@@ -187,6 +187,10 @@ struct SolveArgs {
     /// file's estimates), and write the result to it when it converged (the node's format).
     #[arg(long)]
     state_file: Option<std::path::PathBuf>,
+    /// Start from assembly mode K of the assembled design (1: the nearest, as `modes` lists
+    /// them) and keep the solve in it: no other mode is tried.
+    #[arg(long, value_name = "K")]
+    mode: Option<usize>,
 }
 
 pub fn main() -> ExitCode {
@@ -297,8 +301,15 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     };
     let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
     use reassembly::modes::Reached;
-    let (mut result, reached) = if initial.report.converged {
-        let mode_opts = reassembly::modes::ModeOptions { tolerance: opts.tolerance, rank_tolerance: opts.rank_tolerance, ..Default::default() };
+    let mode_opts = reassembly::modes::ModeOptions { tolerance: opts.tolerance, rank_tolerance: opts.rank_tolerance, ..Default::default() };
+    // Where the solve starts: the assembled design, or its mode K.
+    let mut start = initial.design.clone();
+    let (mut result, reached) = if let (Some(k), true) = (args.mode, initial.report.converged) {
+        let (o, from) = reassembly::modes::solve_in_mode(&model, &mut ws, &initial.design, k, &request.changes, &request.free, &opts, &mode_opts)
+            .map_err(|e| format!("--mode: {e}"))?;
+        start = from;
+        (o, Reached::FromStart)
+    } else if initial.report.converged {
         reassembly::modes::solve_in_any_mode(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts, &mode_opts)
     } else {
         let mut r = initial.clone();
@@ -330,7 +341,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
         ),
         Reached::FromStart if result.report.converged && initial.report.converged => {
-            match reassembly::modes::changed_loops(&model, &mut ws, &initial.design, &result.design, &request.changes, &request.free, &opts) {
+            match reassembly::modes::changed_loops(&model, &mut ws, &start, &result.design, &request.changes, &request.free, &opts) {
                 Ok(loops) if loops.is_empty() => (Some(false), None),
                 Ok(loops) => {
                     let why = if opts.continuation {
@@ -357,6 +368,9 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         out["result"] = report::section_json(&model, &result.design, &result.report);
         for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
             out[section]["mobility"] = report::mobility_json(&model, &mut ws.kinematics, design, opts.rank_tolerance);
+        }
+        if let Some(k) = args.mode {
+            out["result"]["mode"] = serde_json::json!(k);
         }
         if let Some(changed) = branch_changed {
             out["result"]["branch_changed"] = serde_json::json!(changed);

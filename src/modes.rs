@@ -519,3 +519,28 @@ pub fn design_changes(model: &Mechanism, from: &Design, to: &Design) -> Vec<para
         .map(|p| params::Change { param: p, value: params::get(model, to, p) })
         .collect()
 }
+
+/// [`solve`](crate::solver::solve) from assembly mode `k` (1: the nearest, as [`modes`] lists
+/// them) of `start` over the joint coordinates `free`: the continuation then carries that mode
+/// to the changed design. Returns the outcome and the mode's configuration it started from;
+/// `Err` when the modes cannot be counted or there are fewer than `k`.
+pub fn solve_in_mode(
+    model: &Mechanism,
+    ws: &mut crate::SolverWorkspace,
+    start: &Design,
+    k: usize,
+    changes: &[params::Change],
+    free: &[Param],
+    opts: &crate::SolveOptions,
+    mode_opts: &ModeOptions,
+) -> Result<(crate::Outcome, Design), String> {
+    // The changes' parameters the solve holds are not free coordinates of the modes.
+    let held: Vec<Param> = changes.iter().map(|c| c.param).filter(|p| !free.contains(p)).collect();
+    let coordinates: Vec<Param> = free.iter().copied().filter(|p| !held.contains(p)).collect();
+    let found = modes(model, &mut ws.kinematics, start, &coordinates, &ModeOptions { limit: k.max(1), ..mode_opts.clone() }).map_err(|e| e.to_string())?;
+    let Some(mode) = found.modes.get(k.wrapping_sub(1)) else {
+        return Err(format!("mode {k}: the start has {} assembly mode(s) (numbered from 1, nearest first)", found.count));
+    };
+    let from = mode.design.clone();
+    Ok((crate::solver::solve(model, ws, &from, changes, free, opts), from))
+}

@@ -273,6 +273,26 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     assert_eq!(v["result"]["converged"], true);
     assert_eq!(v["result"]["branch_changed"], true);
     assert!(v["result"]["branch_note"].as_str().unwrap().starts_with("no assembly in the start's mode: the new design has 2 assembly mode(s)"), "{}", v["result"]);
+    // --mode K starts from mode K of the assembled design and stays in it: four different
+    // results for a small change, each in its own mode, and no fifth mode.
+    let mut r41 = Vec::new();
+    for k in 1..=4 {
+        let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-11.9,0", "--mode", &k.to_string(), "--json"]);
+        assert_eq!(code, 0, "mode {k}");
+        let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+        assert_eq!((v["result"]["converged"].clone(), v["result"]["branch_changed"].clone(), v["result"]["mode"].clone()), (true.into(), false.into(), k.into()));
+        r41.push(v["result"]["joints"]["R41"]["q"][0].as_f64().unwrap());
+    }
+    assert!(r41.iter().enumerate().all(|(i, a)| r41[..i].iter().all(|b| (a - b).abs() > 0.1)), "{r41:?}");
+    let (code, _, stderr) = run(&["solve", "--mode", "5"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("error: --mode: mode 5: the start has 4 assembly mode(s)"), "{stderr}");
+    // Kept in mode 3, Table 2's change is not reached (the continuation from there finds none),
+    // and no other mode is tried.
+    let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-10,0", "--mode", "3", "--json"]);
+    assert_eq!(code, 1);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert!(v["result"]["message"].as_str().unwrap().starts_with("not assembled: the continuation could not reach"), "{}", v["result"]["message"]);
     // The impossible change says that no mode closes it.
     let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
     assert_eq!(code, 1);
