@@ -17,3 +17,7 @@ bool dry_run
 # Wall-clock limit of the solve, seconds, in (0, 3600]; 0: the node default (parameter
 # solver.timeout). Can only lower the node default.
 float64 timeout
+# Assembly mode to solve in: 0, the held design's (and when the change is out of its reach,
+# the nearest mode of the new design that closes); K >= 1, mode K of the held design as
+# reassembly modes numbers them (nearest first), kept: no other mode is tried.
+uint32 mode

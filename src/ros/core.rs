@@ -396,10 +396,23 @@ impl NodeCore {
         if self.settings.read_only && !req.dry_run {
             return (self.refusal(READ_ONLY_REFUSAL, stamp), Outputs::default());
         }
+        // Modes are closed to 1e-10 at least (they are told apart by the configuration).
         // A change the held design's mode does not reach is tried in every mode of the new design
         // before it counts as impossible; the mode reached is compared with the held design's.
-        let mode_opts = crate::modes::ModeOptions { tolerance: opts.tolerance, rank_tolerance: opts.rank_tolerance, ..Default::default() };
-        let (mut o, reached) = crate::modes::solve_in_any_mode(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts, &mode_opts);
+        let mode_opts = crate::modes::ModeOptions { tolerance: opts.tolerance.min(1e-10), rank_tolerance: opts.rank_tolerance, ..Default::default() };
+        // Mode K of the held design is where the solve starts (and stays), if asked for.
+        let mut start = self.design.clone();
+        let (mut o, reached) = if req.mode == 0 {
+            crate::modes::solve_in_any_mode(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts, &mode_opts)
+        } else {
+            match crate::modes::solve_in_mode(&self.model, &mut self.ws, &self.design, req.mode as usize, &request.changes, &request.free, &opts, &mode_opts) {
+                Ok((o, from)) => {
+                    start = from;
+                    (o, crate::modes::Reached::FromStart)
+                }
+                Err(e) => return (self.refusal(&format!("mode: {e}"), stamp), Outputs::default()),
+            }
+        };
         let (mut branch_changed, mut branch_note) = (false, String::new());
         match &reached {
             crate::modes::Reached::OtherMode { count } => {
@@ -407,8 +420,9 @@ impl NodeCore {
                 branch_note = format!("no assembly in the held design's mode: the new design has {count} assembly mode(s) and the nearest is returned");
             }
             crate::modes::Reached::FromStart if o.report.converged => {
-                let loops = crate::modes::changed_loops(&self.model, &mut self.ws, &self.design, &o.design, &request.changes, &request.free, &opts);
-                (branch_changed, branch_note) = mode_note(loops, "in the held design");
+                let loops = crate::modes::changed_loops(&self.model, &mut self.ws, &start, &o.design, &request.changes, &request.free, &opts);
+                let than = if req.mode == 0 { "in the held design".to_string() } else { format!("in mode {} of the held design", req.mode) };
+                (branch_changed, branch_note) = mode_note(loops, &than);
             }
             crate::modes::Reached::Nowhere { open, starts } => {
                 o.report.message = format!("{}; no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", o.report.message, open.join(", "));

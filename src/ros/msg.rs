@@ -119,6 +119,8 @@ pub struct ReassembleRequest {
     pub max_iterations: u32,
     pub dry_run: bool,
     pub timeout: f64,
+    /// 0: the held design's assembly mode; K: mode K of the held design, kept.
+    pub mode: u32,
 }
 
 /// The `status` constants of the Reassemble response.

@@ -81,6 +81,7 @@ fn change(y: f64, dry_run: bool) -> ReassembleRequest {
         max_iterations: 0,
         dry_run,
         timeout: 0.0,
+        mode: 0,
     }
 }
 

@@ -408,6 +408,19 @@ def main():
         assert fixed.cut_residuals[0] < 1e-9 and len(fixed.nearest_feasible) == 0
         assert h.call(reset, Trigger.Request()).success
 
+    @check("a request's assembly mode: K starts from and stays in mode K of the held design")
+    def modes():
+        seen = []
+        for k in (1, 2, 3, 4):
+            r = h.call(reassemble, Reassemble.Request(changes=[change("S23.s_parent", [0, -11.9, 0])], free=["q"], dry_run=True, mode=k))
+            assert r.success and not r.branch_changed, (k, r.message, r.branch_note)
+            r41 = joint_dict(r.joint_state)["R41"]
+            assert all(abs(r41 - other) > 0.01 for other in seen), (k, r41, seen)
+            seen.append(r41)
+        r = h.call(reassemble, Reassemble.Request(dry_run=True, mode=5))
+        assert not r.success and r.status == Reassemble.Response.STATUS_INVALID_REQUEST, r.message
+        assert "mode 5: the start has 4 assembly mode(s)" in r.message, r.message
+
     @check("remapped namespace and node name on another domain")
     def remapped():
         domain = args.domain + 1 if args.domain < 101 else args.domain - 1
@@ -630,7 +643,7 @@ def main():
         assert stop_node(proc) == 0, proc.returncode
 
     return run_checks((discovered, first_call, paper_change, joint_states, latched, markers, refused, parameters, tf, topic_request,
-                       reset_design, analysis, nearest, remapped, drive, cassie, latest_only, read_only, completion,
+                       reset_design, analysis, nearest, modes, remapped, drive, cassie, latest_only, read_only, completion,
                        cassie_completion, sim_time, shutdown), procs, node)
 
 

@@ -801,3 +801,30 @@ fn velocities_of_joints_of_several_coordinates_keep_the_loop_closed() {
     let js = c.complete(&measured(&["S2_2"], &[held.q[2]], &[0.4], T1)).unwrap();
     assert_eq!((js.velocity[1], js.velocity[2], js.velocity[3]), (0.0, 0.4, 0.0));
 }
+
+/// A request's `mode`: K starts from mode K of the held design (as `reassembly modes` numbers
+/// them) and stays there; a mode the held design does not have is refused, changing nothing.
+#[test]
+fn a_request_can_ask_for_an_assembly_mode() {
+    let mut c = core();
+    let before = c.design().clone();
+    let mut results = Vec::new();
+    for k in 1..=4u32 {
+        let mut r = req(&[("S23.s_parent", &[0.0, -11.9, 0.0])], &["q"]);
+        (r.mode, r.dry_run) = (k, true);
+        let (resp, _) = c.reassemble(&r, T1);
+        assert!(resp.success && !resp.branch_changed, "mode {k}: {} {}", resp.message, resp.branch_note);
+        results.push(deg(&resp.joint_state, "R41"));
+    }
+    assert!(results.iter().enumerate().all(|(i, a)| results[..i].iter().all(|b| (a - b).abs() > 1.0)), "{results:?}");
+    // Mode 1 is the held design's own: the same as no mode asked for.
+    let (plain, _) = c.reassemble(&{ let mut r = req(&[("S23.s_parent", &[0.0, -11.9, 0.0])], &["q"]); r.dry_run = true; r }, T1);
+    assert!((deg(&plain.joint_state, "R41") - results[0]).abs() < 1e-6, "{} {}", deg(&plain.joint_state, "R41"), results[0]);
+    let mut r = req(&[("S23.s_parent", &[0.0, -11.9, 0.0])], &["q"]);
+    r.mode = 5;
+    let (resp, out) = c.reassemble(&r, T1);
+    assert_eq!((resp.success, resp.status), (false, status::INVALID_REQUEST));
+    assert!(resp.message.contains("mode 5: the start has 4 assembly mode(s)"), "{}", resp.message);
+    assert_eq!(out, Default::default());
+    assert_eq!(c.design(), &before);
+}

@@ -129,6 +129,7 @@ proptest! {
         tolerance in prop_oneof![Just(0.0), Just(-1.0), Just(f64::NAN), 1e-12f64..1e-3],
         max_iterations in prop_oneof![Just(0u32), 1u32..200, Just(u32::MAX)],
         dry_run in any::<bool>(),
+        mode in prop_oneof![Just(0u32), 1u32..6, Just(u32::MAX)],
     ) {
         use reassembly::ros::{NodeCore, Settings};
         use reassembly::ros::msg::{ReassembleRequest, Time};
@@ -141,6 +142,7 @@ proptest! {
             max_iterations,
             dry_run,
             timeout: 0.0,
+            mode,
         };
         let (resp, out) = core.reassemble(&req, Time::default());
         if resp.success && !dry_run {
