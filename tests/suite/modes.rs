@@ -77,6 +77,9 @@ fn a_planar_fourbar_with_its_crank_held_has_the_two_assemblies_of_the_closed_for
     let m = Mechanism::from_yaml(PLANAR).unwrap();
     let out = found(&m, &m.nominal, &["R2.q", "R3.q"]).unwrap();
     assert_eq!((out.loops.len(), out.count, out.modes.len()), (1, 2.0, 2));
+    // The search's completeness: with the line search every start closes the loop (the plain
+    // Newton step from the same pseudo-random starts closes 58 of 64).
+    assert_eq!((out.loops[0].starts, out.loops[0].converged_starts), (64, 64));
     // Closed form: the coupler-rocker pin C is where the circles about B (radius 3) and about
     // the rocker pivot D (radius 2.5) meet.
     let b = Vector3::new(0.7f64.cos(), 0.7f64.sin(), 0.0);
@@ -120,6 +123,8 @@ fn a_spatial_rssr_with_its_crank_held_has_the_two_assemblies_of_the_closed_form(
     let m = Mechanism::from_yaml(RSSR).unwrap();
     let out = found(&m, &m.nominal, &["S2.q", "R4.q"]).unwrap();
     assert_eq!((out.count, out.modes.len()), (2.0, 2));
+    // 59 of 64 starts close (the plain Newton step: 47).
+    assert!(out.loops[0].converged_starts >= 56, "{}", out.loops[0].converged_starts);
     // The coupler's spin about its axis (S2's last angle) changes no loop.
     let s2 = m.joints[m.joint_index("S2").unwrap()].q_offset;
     assert_eq!(out.loops[0].idle, vec![s2 + 2]);
