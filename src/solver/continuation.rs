@@ -233,8 +233,16 @@ impl<'a> Solver<'a> {
         let mut taken = 0;
         // Whether the next step may use the last Jacobian again (see [`REUSE_CONTRACTION`]).
         let mut reuse = false;
+        // The plain iteration (no continuation) is not monotone at its start: it goes on while it
+        // beats its smallest residual within STAGE_ITERATIONS steps, and ends at that smallest.
+        let watch = !self.opts.continuation;
+        let (mut best, mut since_best) = (norm, 0);
+        if watch {
+            self.sc.plan.places.copy(x, &mut self.sc.best);
+        }
         loop {
             if !norm.is_finite() {
+                self.back_to_best(watch, x, t);
                 return StageEnd::Failed;
             }
             if norm <= tol && (!last || last_step <= self.opts.step_tolerance) {
@@ -244,6 +252,7 @@ impl<'a> Solver<'a> {
                 return StageEnd::Failed;
             }
             if self.out_of_budget() {
+                self.back_to_best(watch, x, t);
                 return StageEnd::Exhausted;
             }
             if taken >= STAGE_ITERATIONS && self.opts.continuation {
@@ -274,10 +283,33 @@ impl<'a> Solver<'a> {
                     reuse = false;
                     continue;
                 }
-                return StageEnd::Failed;
+                if !watch {
+                    return StageEnd::Failed;
+                }
             }
             reuse = new <= REUSE_CONTRACTION * norm;
             norm = new;
+            if watch {
+                if new < best {
+                    (best, since_best) = (new, 0);
+                    self.sc.plan.places.copy(x, &mut self.sc.best);
+                } else {
+                    since_best += 1;
+                    if since_best >= STAGE_ITERATIONS || !new.is_finite() {
+                        self.back_to_best(true, x, t);
+                        return StageEnd::Failed;
+                    }
+                }
+            }
+        }
+    }
+
+    /// For the plain iteration (`watch`): `x` back to the smallest residual it reached, that
+    /// residual into the workspace.
+    fn back_to_best(&mut self, watch: bool, x: &mut Design, t: f64) {
+        if watch {
+            self.sc.plan.places.copy(&self.sc.best, x);
+            self.homotopy_residual(x, t);
         }
     }
 

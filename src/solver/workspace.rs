@@ -66,6 +66,8 @@ pub(super) struct Scratch {
     planned: bool,
     pub(super) trial: Design,
     pub(super) base: Design,
+    /// The plain Newton iteration's (no continuation) design of smallest residual so far.
+    pub(super) best: Design,
     pub(super) phi0: DVector<f64>,
     pub(super) path: Vec<Leg>,
     dx: Vec<f64>,
@@ -112,7 +114,7 @@ impl Scratch {
             self.phi0 = DVector::zeros(model.nrows);
         }
         self.skips.resize(model.visits.len(), 0);
-        for d in [&mut self.base, &mut self.trial] {
+        for d in [&mut self.base, &mut self.trial, &mut self.best] {
             if d.q.len() != model.nq || d.joints.len() != model.joints.len() {
                 // `Places::copy` into it needs a design of this mechanism.
                 *d = model.nominal.clone();

@@ -385,3 +385,51 @@ fn changed_loops_tells_every_other_mode_apart_and_a_change_in_the_same_mode_not(
     assert!(other.report.converged);
     assert_eq!(changed_loops(&m, &mut ws, &start, &other.design, &change, &free, &opts).unwrap(), vec![vec!["S23".to_string()]]);
 }
+
+/// The plain Newton iteration (no continuation) rises before it converges from many starts: the
+/// solver follows it while it beats its smallest residual, and when it gives up it returns the
+/// smallest residual reached, not the configuration after the last step. Checked on pseudo-random
+/// starts of the RSSR against the undamped iteration written out with `newton_step`.
+#[test]
+fn the_plain_iteration_is_followed_through_a_rise_and_ends_at_its_smallest_residual() {
+    use reassembly::solver::{newton_step, solve};
+    use reassembly::{SolveOptions, SolverWorkspace};
+    let m = Mechanism::from_yaml(RSSR).unwrap();
+    let free = free_params(&m, &["S2.q".into(), "R4.q".into()], &[]).unwrap();
+    let opts = SolveOptions { continuation: false, ..SolveOptions::default() };
+    let mut ws = SolverWorkspace::new(&m);
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 * PI - PI
+    };
+    let (mut through_a_rise, mut gave_up) = (0, 0);
+    for _ in 0..300 {
+        let mut start = m.nominal.clone();
+        for q in 1..5 {
+            start.q[q] = next();
+        }
+        // The undamped iteration, step by step: its residuals.
+        let mut x = start.clone();
+        let mut norms = Vec::new();
+        for _ in 0..40 {
+            norms.push(newton_step(&m, &mut ws, &mut x, &free, &opts).0);
+        }
+        let converged_plainly = *norms.last().unwrap() < 1e-12 && norms.iter().all(|n| n.is_finite());
+        let rises = norms.windows(2).take(4).any(|w| w[1] > w[0]);
+        let out = solve(&m, &mut ws, &start, &[], &free, &opts);
+        if converged_plainly && rises && norms.iter().position(|n| *n < 1e-12).unwrap() < 8 {
+            assert!(out.report.converged, "{} from {:?}: {:?}", out.report.message, start.q, &norms[..8]);
+            through_a_rise += 1;
+        }
+        if !out.report.converged {
+            gave_up += 1;
+            // What it reports is a residual it reached, no larger than where it started.
+            assert!(out.report.residual_norm <= norms[0] * (1.0 + 1e-12), "{} > {}", out.report.residual_norm, norms[0]);
+            assert!((out.report.residual_norm - independent_violation(&m, &out.design)).abs() < 1e-9 * (1.0 + norms[0]));
+        }
+    }
+    assert!(through_a_rise >= 5 && gave_up >= 1, "{through_a_rise} {gave_up}");
+}
