@@ -189,12 +189,16 @@ fn table3_converges_within_the_papers_iterations_for_both_readings_of_p3() {
     }
 }
 
+/// Table 3's q-only case by the plain Newton iteration: it rises before it converges, and is
+/// followed through the rise (it beats its smallest residual within 8 steps), reaching an
+/// assembly within the paper's 34 iterations.
 #[test]
-fn table3_plain_newton_does_not_reach_the_q_only_case() {
+fn table3_plain_newton_reaches_the_q_only_case_through_a_rise() {
     let opts = SolveOptions { continuation: false, ..Default::default() };
     let (m, mut ws, d) = assembled(&opts);
     let o = paper::run(&m, &mut ws, &d, ("R43.frame_parent", &TABLE3_MATRIX), &TABLE3[0], &opts);
-    assert!(!o.report.converged || o.report.iterations > TABLE3[0].iterations);
+    assert!(o.report.converged && o.report.iterations <= TABLE3[0].iterations, "{}", o.report.message);
+    assert!(independent_violation(&m, &o.design) < 1e-9);
 }
 
 /// The paper prints the new C43 twice, as a matrix and as Euler parameters, and they differ.
