@@ -110,23 +110,30 @@ pub fn nearest_feasible(model: &Mechanism, ws: &mut crate::SolverWorkspace, clos
     crate::solver::solve(model, ws, closest, &[], free, opts)
 }
 
-/// [`nearest_feasible`] over the attachment vectors a request did not set (`held` are the
-/// parameters it set), with the vectors it moved and their suggested values: what the CLI and
-/// the node tell the designer to change.
-pub fn nearest_feasible_attachments(
+/// [`nearest_feasible`] over the parameter groups `groups` (`s`: attachment vectors, `p`: joint
+/// frames) a request did not set (`held` are the parameters it set), with the parameters it
+/// moved and their suggested values: what the CLI and the node tell the designer to change.
+pub fn nearest_feasible_in(
     model: &Mechanism,
     ws: &mut crate::SolverWorkspace,
     closest: &Design,
+    groups: &[&str],
     held: &[Param],
     opts: &crate::SolveOptions,
-) -> crate::Result<(crate::Outcome, Vec<(Param, nalgebra::Vector3<f64>)>)> {
-    let free = params::free_params(model, &["s".to_string()], held)?;
+) -> crate::Result<(crate::Outcome, Vec<(Param, params::Value)>)> {
+    let groups: Vec<String> = groups.iter().map(|g| g.to_string()).collect();
+    let free = params::free_params(model, &groups, held)?;
     let nf = nearest_feasible(model, ws, closest, &free, opts);
     let moved = free
         .iter()
-        .filter_map(|p| match (params::get(model, closest, *p), params::get(model, &nf.design, *p)) {
-            (params::Value::Vector(a), params::Value::Vector(b)) if (b - a).norm() > 1e-12 => Some((*p, b)),
-            _ => None,
+        .filter_map(|p| {
+            let (a, b) = (params::get(model, closest, *p), params::get(model, &nf.design, *p));
+            let apart = match (&a, &b) {
+                (params::Value::Vector(a), params::Value::Vector(b)) => (b - a).norm(),
+                (params::Value::Frame(a), params::Value::Frame(b)) => (b - a).norm(),
+                _ => 0.0,
+            };
+            (apart > 1e-12).then_some((*p, b))
         })
         .collect();
     Ok((nf, moved))

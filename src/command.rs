@@ -381,17 +381,18 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         if !result.report.converged && initial.report.converged {
             // What to change so that it assembles: the smallest move of the attachment vectors
             // (those the request did not set) from the closest configuration.
+            // over the closest configurations of the new design's modes (the solve's and the
+            // multi-start search's).
             let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
-            let (nf, moved) = reassembly::analysis::nearest_feasible_attachments(&model, &mut ws, &result.design, &held, &opts)
-                .map_err(|e| e.to_string())?;
-            let changes: serde_json::Map<String, serde_json::Value> =
-                moved.iter().map(|(p, v)| (p.display(&model).to_string(), serde_json::json!(v.as_slice()))).collect();
-            out["result"]["nearest_feasible"] = serde_json::json!({
-                "free": "s",
-                "converged": nf.report.converged,
-                "residual_norm": nf.report.residual_norm,
-                "set": changes,
-            });
+            let found = reassembly::modes::nearest_feasible_over_modes(&model, &mut ws, &result.design, &request.free, &held, &opts, &mode_opts, 8);
+            out["result"]["nearest_feasible"] = match found {
+                Some(s) => {
+                    let changes: serde_json::Map<String, serde_json::Value> =
+                        s.moved.iter().map(|(p, v)| (p.display(&model).to_string(), serde_json::json!(v.numbers()))).collect();
+                    serde_json::json!({"free": s.groups, "converged": true, "residual_norm": s.outcome.report.residual_norm, "size": s.size, "set": changes})
+                }
+                None => serde_json::json!({"free": "s,p", "converged": false, "set": {}}),
+            };
         }
         if !sensitivities.is_empty() {
             let mut map = serde_json::Map::new();

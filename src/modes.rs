@@ -544,3 +544,99 @@ pub fn solve_in_mode(
     let from = mode.design.clone();
     Ok((crate::solver::solve(model, ws, &from, changes, free, opts), from))
 }
+
+/// The closest configurations of a design (local minima of `||Phi||` over the joint coordinates
+/// `free`), one per distinct configuration the multi-start search of [`modes`] stops at when it
+/// cannot close the loops (its line search finds no decrease), smallest residual first.
+pub fn closest_configurations(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], opts: &ModeOptions) -> Vec<(Design, f64)> {
+    if free.iter().any(|p| p.field != Field::Q) {
+        return Vec::new();
+    }
+    let unknowns = params::unknowns(model, free);
+    let coordinates: Vec<usize> = unknowns.iter().map(|u| params::coordinate_index(model, u)).collect();
+    let joints: Vec<usize> = (0..model.joints.len()).collect();
+    let block = Block { model, rows: (0..model.nrows).collect(), unknowns, coordinates, joints };
+    let extent = design.joints.iter().map(|j| j.s_parent.norm() + j.s_child.norm()).sum::<f64>().max(1.0);
+    let mut random = Uniform(opts.seed | 1);
+    let mut found: Vec<(Design, f64, Vec<f64>)> = Vec::new();
+    for start in 0..opts.starts.max(1) {
+        let mut x = design.clone();
+        if start > 0 {
+            for &q in &block.coordinates {
+                x.q[q] = if model.angles[q] { PI * (2.0 * random.next() - 1.0) } else { design.q[q] + extent * (2.0 * random.next() - 1.0) };
+            }
+        }
+        block.close(&mut x, ws, opts);
+        let r = block.evaluate(&x, ws);
+        if !r.is_finite() {
+            continue;
+        }
+        let identity = block.identity(ws, extent);
+        if !found.iter().any(|f| f.2.iter().zip(&identity).all(|(a, b)| (a - b).abs() <= 1e-4)) {
+            found.push((x, r, identity));
+        }
+    }
+    found.sort_by(|a, b| a.1.total_cmp(&b.1));
+    found.into_iter().map(|(d, r, _)| (d, r)).collect()
+}
+
+/// What [`nearest_feasible_over_modes`] suggests.
+#[derive(Clone, Debug)]
+pub struct Suggestion {
+    /// The assembled design with the suggested parameters.
+    pub outcome: crate::Outcome,
+    /// The groups it changed: `s` (attachment vectors), or `s,p` (and joint frames) when the
+    /// attachment vectors alone cannot close the loops (a revolute cut's axis equations).
+    pub groups: &'static str,
+    /// The parameters it moved, with their suggested values.
+    pub moved: Vec<(Param, params::Value)>,
+    /// The size of the change: the norm of the attachment vectors' moves and the frames'
+    /// rotation angles (radians) together.
+    pub size: f64,
+}
+
+/// The smallest change of the design parameters a request did not set (`held` are those it
+/// set) that makes a design with no assembly assemble, over its closest configurations: the
+/// solve's own `closest` and the best `tries` others of [`closest_configurations`] over the joint
+/// coordinates among `free`, each carried to closure by
+/// [`nearest_feasible_in`](crate::analysis::nearest_feasible_in), attachment vectors first, with
+/// the joint frames too when those alone close from no configuration. `None` when neither does.
+pub fn nearest_feasible_over_modes(
+    model: &Mechanism,
+    ws: &mut crate::SolverWorkspace,
+    closest: &Design,
+    free: &[Param],
+    held: &[Param],
+    opts: &crate::SolveOptions,
+    mode_opts: &ModeOptions,
+    tries: usize,
+) -> Option<Suggestion> {
+    let coordinates: Vec<Param> = free.iter().copied().filter(|p| p.field == Field::Q).collect();
+    let mut candidates = vec![closest.clone()];
+    candidates.extend(closest_configurations(model, &mut ws.kinematics, closest, &coordinates, mode_opts).into_iter().take(tries).map(|c| c.0));
+    for groups in [&["s"][..], &["s", "p"][..]] {
+        let mut best: Option<Suggestion> = None;
+        for c in &candidates {
+            let Ok((outcome, moved)) = crate::analysis::nearest_feasible_in(model, ws, c, groups, held, opts) else { continue };
+            if !outcome.report.converged {
+                continue;
+            }
+            let size = moved
+                .iter()
+                .map(|(p, v)| match (params::get(model, closest, *p), v) {
+                    (params::Value::Vector(a), params::Value::Vector(b)) => (b - a).norm_squared(),
+                    (params::Value::Frame(a), params::Value::Frame(b)) => nalgebra::Rotation3::from_matrix_unchecked(a.transpose() * b).angle().powi(2),
+                    _ => 0.0,
+                })
+                .sum::<f64>()
+                .sqrt();
+            if best.as_ref().is_none_or(|b| size < b.size) {
+                best = Some(Suggestion { outcome, groups: if groups.len() == 1 { "s" } else { "s,p" }, moved, size });
+            }
+        }
+        if best.is_some() {
+            return best;
+        }
+    }
+    None
+}

@@ -159,6 +159,18 @@ pub enum Value {
     Frame(Matrix3<f64>),
 }
 
+impl Value {
+    /// The numbers a change of the parameter is written with (`--set`, a request's
+    /// DesignChange): coordinates, the vector's three, or the frame's four Euler parameters.
+    pub fn numbers(&self) -> Vec<f64> {
+        match self {
+            Value::Q(q) => q.clone(),
+            Value::Vector(v) => v.iter().copied().collect(),
+            Value::Frame(m) => crate::rotation::euler_from_matrix(m).to_vec(),
+        }
+    }
+}
+
 /// A design change: set one parameter.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Change {

@@ -491,12 +491,10 @@ impl NodeCore {
     /// mechanism assemble from `closest`, as design changes (empty if none was found).
     fn nearest_feasible(&mut self, request: &Request, closest: &Design, opts: &SolveOptions) -> Vec<DesignChange> {
         let held: Vec<crate::params::Param> = request.changes.iter().map(|c| c.param).collect();
-        match crate::analysis::nearest_feasible_attachments(&self.model, &mut self.ws, closest, &held, opts) {
-            Ok((nf, moved)) if nf.report.converged => moved
-                .iter()
-                .map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.iter().copied().collect() })
-                .collect(),
-            _ => Vec::new(),
+        let mode_opts = crate::modes::ModeOptions { tolerance: opts.tolerance.min(1e-10), rank_tolerance: opts.rank_tolerance, ..Default::default() };
+        match crate::modes::nearest_feasible_over_modes(&self.model, &mut self.ws, closest, &request.free, &held, opts, &mode_opts, 8) {
+            Some(s) => s.moved.iter().map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() }).collect(),
+            None => Vec::new(),
         }
     }
 

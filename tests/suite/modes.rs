@@ -433,3 +433,60 @@ fn the_plain_iteration_is_followed_through_a_rise_and_ends_at_its_smallest_resid
     }
     assert!(through_a_rise >= 5 && gave_up >= 1, "{through_a_rise} {gave_up}");
 }
+
+/// The nearest feasible design over the closest configurations of every mode: for the paper's
+/// impossible change the attachment vectors suffice and the suggestion, sent back, assembles;
+/// a Bennett linkage whose link is lengthened closes by no move of attachment vectors from any
+/// closest configuration (its revolute cut's axis equations), and the suggestion then turns
+/// joint frames too, saying so.
+#[test]
+fn the_nearest_feasible_design_is_the_smallest_over_the_modes_and_turns_frames_when_it_must() {
+    use reassembly::analysis::nearest_feasible_in;
+    use reassembly::modes::nearest_feasible_over_modes;
+    use reassembly::params::{set, Change};
+    use reassembly::solver::{assemble, solve};
+    use reassembly::{SolveOptions, SolverWorkspace};
+    let opts = SolveOptions::default();
+    let check = |m: &Mechanism, changes: &[Change], expect_groups: &str| {
+        let mut ws = SolverWorkspace::new(m);
+        let start = assemble(m, &mut ws, &opts);
+        assert!(start.report.converged);
+        let free = free_params(m, &["q".into()], &[]).unwrap();
+        let failed = solve(m, &mut ws, &start.design, changes, &free, &opts);
+        assert!(!failed.report.converged);
+        let held: Vec<_> = changes.iter().map(|c| c.param).collect();
+        let s = nearest_feasible_over_modes(m, &mut ws, &failed.design, &free, &held, &opts, &ModeOptions::default(), 8).expect("a suggestion");
+        assert_eq!(s.groups, expect_groups);
+        // The suggestion, set on the changed design with the held change, closes (independently).
+        let mut d = s.outcome.design.clone();
+        for c in changes {
+            set(m, &mut d, c.param, &c.value);
+        }
+        assert!(independent_violation(m, &d) < 1e-9);
+        let mut applied = failed.design.clone();
+        for (p, v) in &s.moved {
+            set(m, &mut applied, *p, v);
+        }
+        let again = solve(m, &mut ws, &applied, &[], &free, &opts);
+        assert!(again.report.converged, "{}", again.report.message);
+        // Never larger than the move from the solve's own closest configuration.
+        let (single, moved) = nearest_feasible_in(m, &mut ws, &failed.design, &["s"], &held, &opts).unwrap();
+        if single.report.converged {
+            let size: f64 = moved
+                .iter()
+                .map(|(p, v)| match (reassembly::params::get(m, &failed.design, *p), v) {
+                    (reassembly::params::Value::Vector(a), reassembly::params::Value::Vector(b)) => (b - a).norm_squared(),
+                    _ => 0.0,
+                })
+                .sum::<f64>()
+                .sqrt();
+            assert!(s.size <= size + 1e-12, "{} > {size}", s.size);
+        } else {
+            assert_eq!(expect_groups, "s,p", "attachments alone fail from the solve's closest");
+        }
+    };
+    let m = fourbar();
+    check(&m, &[Change::parse(&m, "S23.s_parent", &[0.0, -6.0, 0.0]).unwrap().0], "s");
+    let b = Mechanism::from_yaml(include_str!("../../config/bennett.yaml")).unwrap();
+    check(&b, &[Change::parse(&b, "R2.s_parent", &[2.5, 0.0, 0.0]).unwrap().0], "s,p");
+}
