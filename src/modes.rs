@@ -183,12 +183,15 @@ impl Block<'_> {
     fn close(&self, x: &mut Design, ws: &mut Workspace, opts: &ModeOptions) -> bool {
         let mut norm = self.evaluate(x, ws);
         let mut trial = x.clone();
-        for _ in 0..opts.max_iterations {
+        for iteration in 0..=opts.max_iterations {
             if !norm.is_finite() {
                 return false;
             }
             if norm <= opts.tolerance {
                 return true;
+            }
+            if iteration == opts.max_iterations {
+                return false;
             }
             let j = self.jacobian(ws);
             let r = DVector::from_iterator(self.rows.len(), self.rows.iter().map(|&r| ws.residual[r]));
@@ -210,7 +213,7 @@ impl Block<'_> {
                 }
             }
         }
-        self.evaluate(x, ws) <= opts.tolerance
+        false
     }
 }
 

@@ -490,3 +490,29 @@ fn the_nearest_feasible_design_is_the_smallest_over_the_modes_and_turns_frames_w
     let b = Mechanism::from_yaml(include_str!("../../config/bennett.yaml")).unwrap();
     check(&b, &[Change::parse(&b, "R2.s_parent", &[2.5, 0.0, 0.0]).unwrap().0], "s,p");
 }
+
+/// Four independent copies of the paper's four-bar: four blocks of 4 modes each, 256 assemblies
+/// of the whole mechanism, listed nearest first up to the limit; mode 100 can be solved in
+/// (beyond the default listing limit of 64), and the plain iteration's cap stops a search start.
+#[test]
+fn independent_loops_multiply_their_modes() {
+    use reassembly::generate::{fourbars, Kind};
+    use reassembly::modes::solve_in_mode;
+    use reassembly::{SolveOptions, SolverWorkspace};
+    let m = Mechanism::from_file(fourbars(4, Kind::Independent)).unwrap();
+    let mut ws = SolverWorkspace::new(&m);
+    let start = reassembly::solver::assemble(&m, &mut ws, &SolveOptions::default()).design;
+    let out = found(&m, &start, &["q"]).unwrap();
+    assert_eq!(out.loops.len(), 4);
+    assert!(out.loops.iter().all(|l| l.modes.len() == 4), "{:?}", out.loops.iter().map(|l| l.modes.len()).collect::<Vec<_>>());
+    assert_eq!((out.count, out.modes.len()), (256.0, 64));
+    assert!(out.modes.windows(2).all(|w| w[0].distance <= w[1].distance + 1e-12));
+    assert!(out.modes[0].distance < 1e-9 && out.modes.iter().all(|md| independent_violation(&m, &md.design) < 1e-9));
+    let free = free_params(&m, &["q".into()], &[]).unwrap();
+    let (o, from) = solve_in_mode(&m, &mut ws, &start, 100, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap();
+    assert!(o.report.converged && independent_violation(&m, &from) < 1e-9);
+    assert!(solve_in_mode(&m, &mut ws, &start, 257, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap_err().contains("256 assembly mode(s)"));
+    // No Newton step allowed: only the design itself, which is closed, is a mode of each block.
+    let none = modes(&m, &mut Workspace::new(&m), &start, &free, &ModeOptions { max_iterations: 0, ..ModeOptions::default() }).unwrap();
+    assert!(none.loops.iter().all(|l| l.modes.len() == 1 && l.converged_starts == 1), "{:?}", none.loops.iter().map(|l| l.converged_starts).collect::<Vec<_>>());
+}
