@@ -301,7 +301,7 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     };
     let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
     use reassembly::modes::Reached;
-    let mode_opts = reassembly::modes::ModeOptions { tolerance: opts.tolerance.min(1e-10), rank_tolerance: opts.rank_tolerance, ..Default::default() };
+    let mode_opts = reassembly::modes::ModeOptions::for_solve(&opts);
     // Where the solve starts: the assembled design, or its mode K.
     let mut start = initial.design.clone();
     let (mut result, reached) = if let (Some(k), true) = (args.mode, initial.report.converged) {

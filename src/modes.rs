@@ -41,6 +41,14 @@ pub struct ModeOptions {
     pub limit: usize,
 }
 
+impl ModeOptions {
+    /// The defaults, with a solve's rank tolerance and its tolerance where that is tighter than
+    /// 1e-10 (modes are told apart by their configuration, so they close to 1e-10 at least).
+    pub fn for_solve(opts: &crate::SolveOptions) -> ModeOptions {
+        ModeOptions { tolerance: opts.tolerance.min(1e-10), rank_tolerance: opts.rank_tolerance, ..ModeOptions::default() }
+    }
+}
+
 impl Default for ModeOptions {
     fn default() -> Self {
         ModeOptions { starts: 64, max_iterations: 100, tolerance: 1e-10, rank_tolerance: 1e-9, seed: 0x5eed_1e55_ba5e_ba11, limit: 64 }
@@ -143,7 +151,37 @@ struct Block<'a> {
     joints: Vec<usize>,
 }
 
-impl Block<'_> {
+/// The scale of lengths a search draws starts and compares joint points in: the sum of the
+/// attachment vectors' lengths, at least 1.
+fn extent(design: &Design) -> f64 {
+    design.joints.iter().map(|j| j.s_parent.norm() + j.s_child.norm()).sum::<f64>().max(1.0)
+}
+
+impl<'a> Block<'a> {
+    /// The block of the loops closed by `cuts`, moved by `unknowns` (joint coordinates).
+    fn of_loops(model: &'a Mechanism, cuts: &[usize], unknowns: Vec<Unknown>) -> Block<'a> {
+        let rows = cuts.iter().flat_map(|&c| model.cuts[c].row..model.cuts[c].row + model.cuts[c].equations.len()).collect();
+        let coordinates = unknowns.iter().map(|u| params::coordinate_index(model, u)).collect();
+        let mut joints: Vec<usize> = cuts
+            .iter()
+            .flat_map(|&c| {
+                let cut = &model.cuts[c];
+                std::iter::once(cut.joint).chain(cut.parent_chain.iter().copied()).chain(cut.child_chain.iter().copied())
+            })
+            .collect();
+        joints.sort_unstable();
+        joints.dedup();
+        Block { model, rows, unknowns, coordinates, joints }
+    }
+
+    /// A pseudo-random start: the block's angles over the circle, its lengths within `extent`
+    /// of `design`'s.
+    fn scatter(&self, x: &mut Design, design: &Design, extent: f64, random: &mut Uniform) {
+        for &q in &self.coordinates {
+            x.q[q] = if self.model.angles[q] { PI * (2.0 * random.next() - 1.0) } else { design.q[q] + extent * (2.0 * random.next() - 1.0) };
+        }
+    }
+
     /// What tells a closure of the block apart from another, at the design last evaluated: the
     /// global joint origins on both sides of its joints (over `extent`) and the global axes of
     /// its tree joints' coordinates, spheres' apart (their angles are one of two
@@ -226,15 +264,13 @@ pub fn modes(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Par
     }
     let unknowns = params::unknowns(model, free);
     let blocks = Blocks::new(model, &unknowns);
-    let extent = design.joints.iter().map(|j| j.s_parent.norm() + j.s_child.norm()).sum::<f64>().max(1.0);
+    let extent = extent(design);
     let mut random = Uniform(opts.seed | 1);
     let mut loops = Vec::new();
     for (cuts, cols) in blocks.iter() {
         if cols.is_empty() {
             // Nothing free moves these loops: the design closes them or not.
-            let rows: Vec<usize> = cuts.iter().flat_map(|&c| model.cuts[c].row..model.cuts[c].row + model.cuts[c].equations.len()).collect();
-            let b = Block { model, rows, unknowns: Vec::new(), coordinates: Vec::new(), joints: Vec::new() };
-            let r = b.evaluate(design, ws);
+            let r = Block::of_loops(model, &cuts, Vec::new()).evaluate(design, ws);
             let closed = r <= opts.tolerance;
             loops.push(LoopModes {
                 cuts,
@@ -249,16 +285,7 @@ pub fn modes(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Par
             });
             continue;
         }
-        let own: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
-        let coordinates: Vec<usize> = own.iter().map(|u| params::coordinate_index(model, u)).collect();
-        let rows: Vec<usize> = cuts.iter().flat_map(|&c| model.cuts[c].row..model.cuts[c].row + model.cuts[c].equations.len()).collect();
-        let mut joints: Vec<usize> = cuts.iter().flat_map(|&c| {
-            let cut = &model.cuts[c];
-            std::iter::once(cut.joint).chain(cut.parent_chain.iter().copied()).chain(cut.child_chain.iter().copied())
-        }).collect();
-        joints.sort_unstable();
-        joints.dedup();
-        let block = Block { model, rows, unknowns: own, coordinates, joints };
+        let block = Block::of_loops(model, &cuts, cols.iter().map(|&i| unknowns[i]).collect());
         loops.push(search(&block, cuts, ws, design, extent, &mut random, opts)?);
     }
     let count = loops.iter().map(|l| l.modes.len() as f64).product();
@@ -286,9 +313,7 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
     for start in 0..opts.starts.max(1) {
         x.clone_from(design);
         if start > 0 {
-            for &q in &block.coordinates {
-                x.q[q] = if model.angles[q] { PI * (2.0 * random.next() - 1.0) } else { design.q[q] + extent * (2.0 * random.next() - 1.0) };
-            }
+            block.scatter(&mut x, design, extent, random);
         }
         if !block.close(&mut x, ws, opts) {
             continue;
@@ -490,17 +515,10 @@ pub fn changed_loops(
         return Err(format!("the way back to the start's design did not close: {}", home.report.message));
     }
     let unknowns = params::unknowns(model, free);
-    let extent = start.joints.iter().map(|j| j.s_parent.norm() + j.s_child.norm()).sum::<f64>().max(1.0);
+    let extent = extent(start);
     let mut changed = Vec::new();
     for (cuts, _) in Blocks::new(model, &unknowns).iter() {
-        let joints: Vec<usize> = cuts
-            .iter()
-            .flat_map(|&c| {
-                let cut = &model.cuts[c];
-                std::iter::once(cut.joint).chain(cut.parent_chain.iter().copied()).chain(cut.child_chain.iter().copied())
-            })
-            .collect();
-        let block = Block { model, rows: Vec::new(), unknowns: Vec::new(), coordinates: Vec::new(), joints };
+        let block = Block::of_loops(model, &cuts, Vec::new());
         residual(model, start, &mut ws.kinematics);
         let a = block.identity(&ws.kinematics, extent);
         residual(model, &home.design, &mut ws.kinematics);
@@ -559,15 +577,13 @@ pub fn closest_configurations(model: &Mechanism, ws: &mut Workspace, design: &De
     let coordinates: Vec<usize> = unknowns.iter().map(|u| params::coordinate_index(model, u)).collect();
     let joints: Vec<usize> = (0..model.joints.len()).collect();
     let block = Block { model, rows: (0..model.nrows).collect(), unknowns, coordinates, joints };
-    let extent = design.joints.iter().map(|j| j.s_parent.norm() + j.s_child.norm()).sum::<f64>().max(1.0);
+    let extent = extent(design);
     let mut random = Uniform(opts.seed | 1);
     let mut found: Vec<(Design, f64, Vec<f64>)> = Vec::new();
     for start in 0..opts.starts.max(1) {
         let mut x = design.clone();
         if start > 0 {
-            for &q in &block.coordinates {
-                x.q[q] = if model.angles[q] { PI * (2.0 * random.next() - 1.0) } else { design.q[q] + extent * (2.0 * random.next() - 1.0) };
-            }
+            block.scatter(&mut x, design, extent, &mut random);
         }
         block.close(&mut x, ws, opts);
         let r = block.evaluate(&x, ws);

@@ -399,7 +399,7 @@ impl NodeCore {
         // Modes are closed to 1e-10 at least (they are told apart by the configuration).
         // A change the held design's mode does not reach is tried in every mode of the new design
         // before it counts as impossible; the mode reached is compared with the held design's.
-        let mode_opts = crate::modes::ModeOptions { tolerance: opts.tolerance.min(1e-10), rank_tolerance: opts.rank_tolerance, ..Default::default() };
+        let mode_opts = crate::modes::ModeOptions::for_solve(&opts);
         // Mode K of the held design is where the solve starts (and stays), if asked for.
         let mut start = self.design.clone();
         let (mut o, reached) = if req.mode == 0 {
@@ -491,7 +491,7 @@ impl NodeCore {
     /// mechanism assemble from `closest`, as design changes (empty if none was found).
     fn nearest_feasible(&mut self, request: &Request, closest: &Design, opts: &SolveOptions) -> Vec<DesignChange> {
         let held: Vec<crate::params::Param> = request.changes.iter().map(|c| c.param).collect();
-        let mode_opts = crate::modes::ModeOptions { tolerance: opts.tolerance.min(1e-10), rank_tolerance: opts.rank_tolerance, ..Default::default() };
+        let mode_opts = crate::modes::ModeOptions::for_solve(&opts);
         match crate::modes::nearest_feasible_over_modes(&self.model, &mut self.ws, closest, &request.free, &held, opts, &mode_opts, 8) {
             Some(s) => s.moved.iter().map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() }).collect(),
             None => Vec::new(),
