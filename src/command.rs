@@ -108,6 +108,11 @@ struct RenderArgs {
     /// The SVG file to write (default: standard output).
     #[arg(long, short)]
     output: Option<std::path::PathBuf>,
+    /// Draw every assembly mode of the design after the changes side by side, a row of views
+    /// each, nearest first (as `reassembly modes` lists them, at most 64), instead of the design
+    /// before and after.
+    #[arg(long)]
+    modes: bool,
 }
 
 #[derive(clap::Args)]
@@ -316,12 +321,8 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         r.report.message = format!("initial assembly failed: {}", initial.report.message);
         (r, Reached::FromStart)
     };
-    match &reached {
-        Reached::Nowhere { open, starts } => {
-            result.report.message = format!("{}; no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", result.report.message, open.join(", "))
-        }
-        Reached::NotSearched(why) => result.report.message = format!("{}; its other assembly modes were not searched: {why}", result.report.message),
-        Reached::FromStart | Reached::OtherMode { .. } => {}
+    if let Some(note) = reached.note() {
+        result.report.message = format!("{}; {note}", result.report.message);
     }
     if let (Some(p), true) = (&args.state_file, result.report.converged) {
         reassembly::state::save(&model, &result.design, p).map_err(|e| e.to_string())?;
@@ -478,6 +479,26 @@ fn render(args: RenderArgs) -> Result<u8, String> {
     let request = args.change.request(&model)?;
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&model);
+    if args.modes {
+        let mode_opts = reassembly::modes::ModeOptions::default();
+        let found = search_modes(&model, &request, &mode_opts)?;
+        if found.count == 0.0 {
+            return Err(no_mode(&model, &found, mode_opts.starts));
+        }
+        let rows: Vec<[render::Layer; 1]> = found
+            .modes
+            .iter()
+            .enumerate()
+            .map(|(k, m)| {
+                let label = format!("mode {}: distance {:.4}, ||Phi|| = {:.2e}", k + 1, m.distance, m.residual_norm);
+                [render::layer(&model, &mut ws.kinematics, &m.design, &label)]
+            })
+            .collect();
+        let rows: Vec<&[render::Layer]> = rows.iter().map(|r| &r[..]).collect();
+        let title = format!("{}: {} assembly mode(s)", model.name, found.count);
+        write_svg(&args.output, &render::svg_rows(&title, &rows))?;
+        return Ok(0);
+    }
     let initial = solver::assemble(&model, &mut ws, &opts);
     if !initial.report.converged {
         return Err(format!("initial assembly failed: {}", initial.report.message));
@@ -498,12 +519,15 @@ fn render(args: RenderArgs) -> Result<u8, String> {
         }
         layers.push(render::layer(&model, &mut ws.kinematics, &o.design, &label));
     }
-    let svg = render::svg(&model.name, &layers);
-    match &args.output {
-        Some(p) => std::fs::write(p, svg).map_err(|e| format!("cannot write {}: {e}", p.display()))?,
-        None => print!("{svg}"),
-    }
+    write_svg(&args.output, &render::svg(&model.name, &layers))?;
     Ok(if converged { 0 } else { 1 })
+}
+
+fn write_svg(output: &Option<std::path::PathBuf>, svg: &str) -> Result<(), String> {
+    match output {
+        Some(p) => std::fs::write(p, svg).map_err(|e| format!("cannot write {}: {e}", p.display())),
+        None => Ok(print!("{svg}")),
+    }
 }
 
 fn sweep(args: SweepArgs) -> Result<u8, String> {
@@ -569,91 +593,41 @@ fn generate(args: GenerateArgs) -> Result<u8, String> {
     Ok(0)
 }
 
-/// The names of design coordinates, as on joint_states.
-fn coordinate_names(model: &Mechanism, qs: &[usize]) -> Vec<String> {
-    qs.iter()
-        .map(|&q| {
-            let j = model.joints.iter().find(|j| !j.cut && (j.q_offset..j.q_offset + j.nq()).contains(&q)).expect("a tree joint's coordinate");
-            j.coordinate_names[q - j.q_offset].clone()
-        })
-        .collect()
+/// The modes of the file's design after `request`'s changes, measured from the assembled file
+/// (else its estimates).
+fn search_modes(model: &Mechanism, request: &Request, opts: &reassembly::modes::ModeOptions) -> Result<reassembly::modes::Modes, String> {
+    let mut ws = SolverWorkspace::new(model);
+    let initial = solver::assemble(model, &mut ws, &SolveOptions::default());
+    let mut design = if initial.report.converged { initial.design } else { model.nominal.clone() };
+    for c in &request.changes {
+        reassembly::params::set(model, &mut design, c.param, &c.value);
+    }
+    reassembly::modes::modes(model, &mut ws.kinematics, &design, &request.free, opts).map_err(|e| e.to_string())
+}
+
+/// The one line for a design none of whose modes closes.
+fn no_mode(model: &Mechanism, found: &reassembly::modes::Modes, starts: usize) -> String {
+    let none: Vec<String> = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| report::cut_names(model, &l.cuts)).collect();
+    format!("no assembly: the loop(s) closed by {} closed from none of {starts} starts", none.join(", "))
 }
 
 fn modes(args: ModesArgs) -> Result<u8, String> {
-    use reassembly::modes::{self, ModeOptions};
+    use reassembly::modes::ModeOptions;
     let model = load(&args.change.model)?;
     let request = args.change.request(&model)?;
     if !(1..=100_000).contains(&args.starts) {
         return Err(format!("--starts must be from 1 to 100000, not {}", args.starts));
     }
-    // The configuration the modes are measured from: the assembled file, else its estimates.
-    let mut ws = SolverWorkspace::new(&model);
-    let initial = solver::assemble(&model, &mut ws, &SolveOptions::default());
-    let mut design = if initial.report.converged { initial.design } else { model.nominal.clone() };
-    for c in &request.changes {
-        reassembly::params::set(&model, &mut design, c.param, &c.value);
-    }
     let opts = ModeOptions { starts: args.starts, limit: args.limit, ..ModeOptions::default() };
-    let found = modes::modes(&model, &mut ws.kinematics, &design, &request.free, &opts).map_err(|e| e.to_string())?;
-    let cut_names = |cuts: &[usize]| -> Vec<String> { cuts.iter().map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect() };
+    let found = search_modes(&model, &request, &opts)?;
     if args.json {
-        let loops: Vec<serde_json::Value> = found
-            .loops
-            .iter()
-            .map(|l| {
-                serde_json::json!({
-                    "cuts": cut_names(&l.cuts),
-                    "coordinates": coordinate_names(&model, &l.coordinates),
-                    "idle": coordinate_names(&model, &l.idle),
-                    "count": l.modes.len(),
-                    "starts": l.starts,
-                    "converged_starts": l.converged_starts,
-                    "last_new_at": l.last_new_at,
-                    "modes": l.modes.iter().zip(&l.distances).zip(&l.residuals)
-                        .map(|((q, d), r)| serde_json::json!({"q": q, "distance": d, "residual_norm": r})).collect::<Vec<_>>(),
-                })
-            })
-            .collect();
-        let listed: Vec<serde_json::Value> = found
-            .modes
-            .iter()
-            .map(|m| serde_json::json!({"joints": report::joints_json(&model, &m.design), "residual_norm": m.residual_norm, "distance": m.distance, "loops": m.of_loop}))
-            .collect();
-        println!("{}", serde_json::json!({"count": found.count, "modes": listed, "loops": loops}));
+        println!("{}", report::modes_json(&model, &found));
     } else {
-        for l in &found.loops {
-            let names = coordinate_names(&model, &l.coordinates);
-            let idle = coordinate_names(&model, &l.idle);
-            println!(
-                "loop(s) closed by {}: {} mode(s) ({} starts, {} converged, the last new one at start {}){}",
-                cut_names(&l.cuts).join(", "),
-                l.modes.len(),
-                l.starts,
-                l.converged_starts,
-                l.last_new_at,
-                if idle.is_empty() { String::new() } else { format!("; idle: {}", idle.join(", ")) }
-            );
-            if l.coordinates.is_empty() || l.modes.is_empty() {
-                continue;
-            }
-            println!("  {:>4} {:>10} {:>10}  {}", "mode", "distance", "||Phi||", names.iter().map(|n| format!("{n:>12}")).collect::<String>());
-            for (k, q) in l.modes.iter().enumerate() {
-                // Degrees for angles in a table for people.
-                let values: String = l.coordinates.iter().zip(q).map(|(&i, v)| if model_angle(&model, i) { format!("{:>11.4}d", v.to_degrees()) } else { format!("{v:>12.6}") }).collect();
-                println!("  {:>4} {:>10.4} {:>10.2e}  {values}", k + 1, l.distances[k], l.residuals[k]);
-            }
-        }
-        println!("{} assembly mode(s) of the whole mechanism{}", found.count, if found.modes.len() < found.count as usize { format!(", the nearest {} listed by --json", found.modes.len()) } else { String::new() });
+        print!("{}", report::modes_table(&model, &found));
     }
     if found.count == 0.0 {
-        let none: Vec<String> = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| cut_names(&l.cuts)).collect();
-        eprintln!("no assembly: the loop(s) closed by {} closed from none of {} starts", none.join(", "), args.starts);
+        eprintln!("{}", no_mode(&model, &found, args.starts));
         return Ok(1);
     }
     Ok(0)
-}
-
-/// Whether design coordinate `q` is an angle.
-fn model_angle(model: &Mechanism, q: usize) -> bool {
-    reassembly::modes::is_angle(model, q)
 }

@@ -16,6 +16,7 @@
 
 use std::collections::{BTreeSet, BinaryHeap};
 use std::f64::consts::PI;
+use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -39,19 +40,33 @@ pub struct ModeOptions {
     pub seed: u64,
     /// Most modes of the whole mechanism listed (nearest first); the count is always complete.
     pub limit: usize,
+    /// When the search stops making starts (the starts made so far are reported, the design
+    /// itself always one of them): a request's time limit. `None`: no limit.
+    pub deadline: Option<Instant>,
 }
 
 impl ModeOptions {
-    /// The defaults, with a solve's rank tolerance and its tolerance where that is tighter than
-    /// 1e-10 (modes are told apart by their configuration, so they close to 1e-10 at least).
+    /// The defaults, with a solve's rank tolerance, its tolerance where that is tighter than
+    /// 1e-10 (modes are told apart by their configuration, so they close to 1e-10 at least), and
+    /// the end of its time limit from now: a request's solve and its search for modes share it.
     pub fn for_solve(opts: &crate::SolveOptions) -> ModeOptions {
-        ModeOptions { tolerance: opts.tolerance.min(1e-10), rank_tolerance: opts.rank_tolerance, ..ModeOptions::default() }
+        ModeOptions {
+            tolerance: opts.tolerance.min(1e-10),
+            rank_tolerance: opts.rank_tolerance,
+            deadline: opts.timeout.and_then(|t| Instant::now().checked_add(t)),
+            ..ModeOptions::default()
+        }
+    }
+
+    /// Whether the search is past its deadline.
+    fn out_of_time(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 }
 
 impl Default for ModeOptions {
     fn default() -> Self {
-        ModeOptions { starts: 64, max_iterations: 100, tolerance: 1e-10, rank_tolerance: 1e-9, seed: 0x5eed_1e55_ba5e_ba11, limit: 64 }
+        ModeOptions { starts: 64, max_iterations: 100, tolerance: 1e-10, rank_tolerance: 1e-9, seed: 0x5eed_1e55_ba5e_ba11, limit: 64, deadline: None }
     }
 }
 
@@ -71,7 +86,10 @@ pub struct LoopModes {
     pub distances: Vec<f64>,
     /// Each mode's `||Phi||` over the block's equations.
     pub residuals: Vec<f64>,
+    /// Starts made: [`ModeOptions::starts`], fewer when the deadline came first.
     pub starts: usize,
+    /// Whether the deadline ended the search before all its starts were made.
+    pub timed_out: bool,
     pub converged_starts: usize,
     /// The start (0: the design itself) at which the last new mode was found.
     pub last_new_at: usize,
@@ -280,6 +298,7 @@ pub fn modes(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Par
                 distances: if closed { vec![0.0] } else { Vec::new() },
                 residuals: if closed { vec![r] } else { Vec::new() },
                 starts: 1,
+                timed_out: false,
                 converged_starts: closed as usize,
                 last_new_at: 0,
             });
@@ -310,11 +329,16 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
     let mut idle: BTreeSet<usize> = BTreeSet::new();
     let (mut converged_starts, mut last_new_at) = (0, 0);
     let mut x = design.clone();
+    let mut starts = 0;
     for start in 0..opts.starts.max(1) {
         x.clone_from(design);
         if start > 0 {
+            if opts.out_of_time() {
+                break;
+            }
             block.scatter(&mut x, design, extent, random);
         }
+        starts += 1;
         if !block.close(&mut x, ws, opts) {
             continue;
         }
@@ -366,7 +390,8 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
         distances: ranked.iter().map(|m| m.1).collect(),
         residuals: ranked.iter().map(|m| m.2).collect(),
         modes: ranked.into_iter().map(|m| m.0).collect(),
-        starts: opts.starts.max(1),
+        starts,
+        timed_out: starts < opts.starts.max(1),
         converged_starts,
         last_new_at,
     })
@@ -448,6 +473,17 @@ pub enum Reached {
     NotSearched(String),
 }
 
+impl Reached {
+    /// What to add to the solve's message: why no other mode was returned, if none was.
+    pub fn note(&self) -> Option<String> {
+        match self {
+            Reached::Nowhere { open, starts } => Some(format!("no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", open.join(", "))),
+            Reached::NotSearched(why) => Some(format!("its other assembly modes were not searched: {why}")),
+            Reached::FromStart | Reached::OtherMode { .. } => None,
+        }
+    }
+}
+
 /// [`solve`](crate::solver::solve), and when it finds no assembly within its budget, the modes
 /// of the changed design over `free` (joint coordinates): a design is declared impossible only
 /// when no mode closes it. The nearest mode to the start's configuration is then the outcome (assembled, in
@@ -475,6 +511,9 @@ pub fn solve_in_any_mode(
         Err(e) => return (first, Reached::NotSearched(e.to_string())),
     };
     let Some(nearest) = found.modes.first() else {
+        if let Some(l) = found.loops.iter().find(|l| l.timed_out) {
+            return (first, Reached::NotSearched(format!("out of time after {} of {} starts", l.starts, mode_opts.starts.max(1))));
+        }
         let open = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| &l.cuts).map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect();
         return (first, Reached::Nowhere { open, starts: mode_opts.starts });
     };
@@ -544,7 +583,8 @@ pub fn design_changes(model: &Mechanism, from: &Design, to: &Design) -> Vec<para
 /// [`solve`](crate::solver::solve) from assembly mode `k` (1: the nearest, as [`modes`] lists
 /// them) of `start` over the joint coordinates `free`: the continuation then carries that mode
 /// to the changed design. Returns the outcome and the mode's configuration it started from;
-/// `Err` when the modes cannot be counted or there are fewer than `k`.
+/// `Err` when the modes cannot be counted, there are fewer than `k`, or the deadline cut the
+/// search short.
 pub fn solve_in_mode(
     model: &Mechanism,
     ws: &mut crate::SolverWorkspace,
@@ -559,6 +599,10 @@ pub fn solve_in_mode(
     let held: Vec<Param> = changes.iter().map(|c| c.param).filter(|p| !free.contains(p)).collect();
     let coordinates: Vec<Param> = free.iter().copied().filter(|p| !held.contains(p)).collect();
     let found = modes(model, &mut ws.kinematics, start, &coordinates, &ModeOptions { limit: k.max(1), ..mode_opts.clone() }).map_err(|e| e.to_string())?;
+    // Modes are numbered over a complete search: a cut one may number them otherwise.
+    if let Some(l) = found.loops.iter().find(|l| l.timed_out) {
+        return Err(format!("mode {k}: out of time after {} of {} starts of the search for the start's modes", l.starts, mode_opts.starts.max(1)));
+    }
     let Some(mode) = found.modes.get(k.wrapping_sub(1)) else {
         return Err(format!("mode {k}: the start has {} assembly mode(s) (numbered from 1, nearest first)", found.count));
     };
@@ -583,6 +627,9 @@ pub fn closest_configurations(model: &Mechanism, ws: &mut Workspace, design: &De
     for start in 0..opts.starts.max(1) {
         let mut x = design.clone();
         if start > 0 {
+            if opts.out_of_time() {
+                break;
+            }
             block.scatter(&mut x, design, extent, &mut random);
         }
         block.close(&mut x, ws, opts);

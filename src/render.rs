@@ -1,7 +1,8 @@
 //! Pictures of a mechanism for people: three orthographic views (front, side, top, like the
 //! paper's Fig. 4) of one or more designs drawn over each other, as an SVG. Links are drawn as
 //! lines between the joint points on each body, joints as circles; the first design is drawn
-//! grey and dashed (before), the others in colour (after).
+//! grey and dashed (before), the others in colour (after). Several such rows of views, one under
+//! the other at one common scale, show designs side by side (the assembly modes of a design).
 //!
 //! Written out rather than through an SVG crate: a handful of elements, and their attributes
 //! (`data-joint`, `data-view`, `data-layer`) are what the tests read back.
@@ -76,9 +77,9 @@ pub struct Projection {
 }
 
 impl Projection {
-    pub fn fit(layers: &[Layer]) -> Projection {
+    pub fn fit<'a>(layers: impl IntoIterator<Item = &'a Layer>) -> Projection {
         let Some((lo, hi)) = layers
-            .iter()
+            .into_iter()
             .filter_map(Layer::bounds)
             .reduce(|(lo, hi), (l, h)| (lo.inf(&l), hi.sup(&h)))
         else {
@@ -88,43 +89,67 @@ impl Projection {
         Projection { scale: (PANEL - 2.0 * MARGIN) / extent, mid: (lo + hi) / 2.0 }
     }
 
-    /// Pixel coordinates of `p` in view `v` (SVG's y grows downwards).
-    pub fn at(&self, v: usize, p: &Vector3<f64>) -> (f64, f64) {
+    /// Pixel coordinates of `p` in view `v` of row `row` (SVG's y grows downwards).
+    pub fn at(&self, row: usize, v: usize, p: &Vector3<f64>) -> (f64, f64) {
         let (_, a, b) = VIEWS[v];
         let x0 = v as f64 * PANEL + PANEL / 2.0;
-        let y0 = TOP + PANEL / 2.0;
+        let y0 = row_top(row) + PANEL / 2.0;
         (x0 + self.scale * (p[a] - self.mid[a]), y0 - self.scale * (p[b] - self.mid[b]))
     }
 }
 
+/// The top of row `row`'s panels: each row has its views and their captions below them.
+fn row_top(row: usize) -> f64 {
+    TOP + row as f64 * (PANEL + ROW_GAP)
+}
+
+/// Height of a row's captions below its panels.
+const ROW_GAP: f64 = 30.0;
+
 /// The SVG of `layers` in the three views.
 pub fn svg(title: &str, layers: &[Layer]) -> String {
-    let pr = Projection::fit(layers);
-    let (w, h) = (3.0 * PANEL, TOP + PANEL + 30.0);
+    svg_rows(title, &[layers])
+}
+
+/// The SVG of several rows of the three views, one under the other at one common scale, each
+/// row's layers drawn over each other.
+pub fn svg_rows(title: &str, rows: &[&[Layer]]) -> String {
+    let pr = Projection::fit(rows.iter().flat_map(|r| r.iter()));
+    let (w, h) = (3.0 * PANEL, row_top(rows.len()));
     let mut s = String::new();
     let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="11">"#);
     let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
     let _ = writeln!(s, r#"<text x="{}" y="18" text-anchor="middle" font-size="14">{}</text>"#, w / 2.0, escape(title));
+    for (row, layers) in rows.iter().enumerate() {
+        draw_row(&mut s, &pr, row, layers);
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// One row: its three panels, each with every layer, and the layers' labels.
+fn draw_row(s: &mut String, pr: &Projection, row: usize, layers: &[Layer]) {
+    let top = row_top(row);
     for (v, (name, a, b)) in VIEWS.iter().enumerate() {
         let x0 = v as f64 * PANEL;
-        let _ = writeln!(s, r##"<rect x="{}" y="{TOP}" width="{}" height="{PANEL}" fill="none" stroke="#ccc"/>"##, x0 + 2.0, PANEL - 4.0);
+        let _ = writeln!(s, r##"<rect x="{}" y="{top}" width="{}" height="{PANEL}" fill="none" stroke="#ccc"/>"##, x0 + 2.0, PANEL - 4.0);
         let _ = writeln!(
             s,
             r#"<text x="{}" y="{}" text-anchor="middle">{name} view: {} to the right, {} up</text>"#,
             x0 + PANEL / 2.0,
-            TOP + PANEL + 18.0,
+            top + PANEL + 18.0,
             AXES[*a],
             AXES[*b]
         );
         for (i, layer) in layers.iter().enumerate() {
             let colour = colour(i, layers.len());
             let dash = if before(i, layers.len()) { r#" stroke-dasharray="5 3""# } else { "" };
-            let _ = writeln!(s, r#"<g data-view="{name}" data-layer="{}">"#, escape(&layer.label));
+            let _ = writeln!(s, r#"<g data-view="{name}" data-layer="{}" data-row="{row}">"#, escape(&layer.label));
             for outline in layer.outlines() {
                 let pts: Vec<String> = outline
                     .into_iter()
                     .map(|p| {
-                        let (x, y) = pr.at(v, p);
+                        let (x, y) = pr.at(row, v, p);
                         format!("{x:.2},{y:.2}")
                     })
                     .collect();
@@ -135,7 +160,7 @@ pub fn svg(title: &str, layers: &[Layer]) -> String {
                     if side == "child" && (p - q).norm() * pr.scale < 0.5 {
                         continue; // closed: one circle
                     }
-                    let (x, y) = pr.at(v, point);
+                    let (x, y) = pr.at(row, v, point);
                     let _ = writeln!(
                         s,
                         r#"<circle cx="{x:.2}" cy="{y:.2}" r="4" fill="white" stroke="{colour}" stroke-width="1.5" data-joint="{}" data-side="{side}"/>"#,
@@ -143,7 +168,7 @@ pub fn svg(title: &str, layers: &[Layer]) -> String {
                     );
                 }
                 if i + 1 == layers.len() {
-                    let (x, y) = pr.at(v, p);
+                    let (x, y) = pr.at(row, v, p);
                     let _ = writeln!(s, r##"<text x="{:.2}" y="{:.2}" fill="#333">{}</text>"##, x + 6.0, y - 6.0, escape(joint));
                 }
             }
@@ -152,10 +177,8 @@ pub fn svg(title: &str, layers: &[Layer]) -> String {
     }
     for (i, layer) in layers.iter().enumerate() {
         let colour = colour(i, layers.len());
-        let _ = writeln!(s, r#"<text x="12" y="{}" fill="{colour}">{}</text>"#, TOP + 16.0 + 14.0 * i as f64, escape(&layer.label));
+        let _ = writeln!(s, r#"<text x="12" y="{}" fill="{colour}">{}</text>"#, top + 16.0 + 14.0 * i as f64, escape(&layer.label));
     }
-    s.push_str("</svg>\n");
-    s
 }
 
 const PALETTE: [&str; 4] = ["#c0392b", "#c0392b", "#2471a3", "#1e8449"];

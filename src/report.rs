@@ -2,8 +2,11 @@
 
 use serde_json::{json, Map, Value};
 
+use std::fmt::Write;
+
 use crate::analysis::MOBILITY_MAX_UNKNOWNS;
 use crate::model::{Design, Mechanism};
+use crate::modes::Modes;
 use crate::rotation::euler_from_matrix;
 use crate::solver::Report;
 
@@ -121,4 +124,87 @@ pub fn mobility_json(model: &Mechanism, ws: &mut crate::Workspace, design: &Desi
         "smallest_singular_value": m.smallest_singular_value,
         "smallest_nonzero_singular_value": m.smallest_nonzero_singular_value,
     })
+}
+
+/// The names of cut joints (indices into `Mechanism::cuts`).
+pub fn cut_names(model: &Mechanism, cuts: &[usize]) -> Vec<String> {
+    cuts.iter().map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect()
+}
+
+fn coordinate_names(model: &Mechanism, qs: &[usize]) -> Vec<String> {
+    qs.iter().map(|&q| model.coordinate_name(q).to_string()).collect()
+}
+
+/// The assembly modes: `{"count": n, "modes": [{"joints": {..as joints_json..}, "residual_norm",
+/// "distance", "loops": [mode of each block]}, ..], "loops": [{"cuts", "coordinates", "idle",
+/// "count", "starts", "converged_starts", "last_new_at", "modes": [{"q", "distance",
+/// "residual_norm"}, ..]}, ..]}` (`reassembly modes --json`).
+pub fn modes_json(model: &Mechanism, found: &Modes) -> Value {
+    let loops: Vec<Value> = found
+        .loops
+        .iter()
+        .map(|l| {
+            json!({
+                "cuts": cut_names(model, &l.cuts),
+                "coordinates": coordinate_names(model, &l.coordinates),
+                "idle": coordinate_names(model, &l.idle),
+                "count": l.modes.len(),
+                "starts": l.starts,
+                "converged_starts": l.converged_starts,
+                "last_new_at": l.last_new_at,
+                "modes": l.modes.iter().zip(&l.distances).zip(&l.residuals)
+                    .map(|((q, d), r)| json!({"q": q, "distance": d, "residual_norm": r})).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let listed: Vec<Value> = found
+        .modes
+        .iter()
+        .map(|m| json!({"joints": joints_json(model, &m.design), "residual_norm": m.residual_norm, "distance": m.distance, "loops": m.of_loop}))
+        .collect();
+    json!({"count": found.count, "modes": listed, "loops": loops})
+}
+
+/// The assembly modes as a table for people: per block its search and a row a mode (angles in
+/// degrees), then the count of the whole mechanism.
+pub fn modes_table(model: &Mechanism, found: &Modes) -> String {
+    let mut s = String::new();
+    for l in &found.loops {
+        let idle = coordinate_names(model, &l.idle);
+        let _ = writeln!(
+            s,
+            "loop(s) closed by {}: {} mode(s) ({} starts, {} converged, the last new one at start {}){}",
+            cut_names(model, &l.cuts).join(", "),
+            l.modes.len(),
+            l.starts,
+            l.converged_starts,
+            l.last_new_at,
+            if idle.is_empty() { String::new() } else { format!("; idle: {}", idle.join(", ")) }
+        );
+        if l.coordinates.is_empty() || l.modes.is_empty() {
+            continue;
+        }
+        let names = coordinate_names(model, &l.coordinates);
+        let widths: Vec<usize> = names.iter().map(|n| n.len().max(12)).collect();
+        let header: String = names.iter().zip(&widths).map(|(n, w)| format!(" {n:>w$}")).collect();
+        let _ = writeln!(s, "  {:>4} {:>10} {:>10} {header}", "mode", "distance", "||Phi||");
+        for (k, q) in l.modes.iter().enumerate() {
+            // Degrees for angles in a table for people.
+            let values: String = l
+                .coordinates
+                .iter()
+                .zip(q)
+                .zip(&widths)
+                .map(|((&i, v), w)| if model.angles[i] { format!(" {:>1$.4}d", v.to_degrees(), w - 1) } else { format!(" {v:>w$.6}") })
+                .collect();
+            let _ = writeln!(s, "  {:>4} {:>10.4} {:>10.2e} {values}", k + 1, l.distances[k], l.residuals[k]);
+        }
+    }
+    let _ = writeln!(
+        s,
+        "{} assembly mode(s) of the whole mechanism{}",
+        found.count,
+        if found.modes.len() < found.count as usize { format!(", the nearest {} listed by --json", found.modes.len()) } else { String::new() }
+    );
+    s
 }

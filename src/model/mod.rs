@@ -174,6 +174,13 @@ impl Mechanism {
         &design.q[j.q_offset..j.q_offset + j.nq()]
     }
 
+    /// The name of joint coordinate `q` (an index into [`Design::q`]), as on joint_states.
+    /// Panics if no tree joint has it.
+    pub fn coordinate_name(&self, q: usize) -> &str {
+        let j = self.joints.iter().find(|j| !j.cut && (j.q_offset..j.q_offset + j.nq()).contains(&q)).expect("a tree joint's coordinate");
+        &j.coordinate_names[q - j.q_offset]
+    }
+
     /// The design written back in the file's schema (q in radians, frames as Euler parameters).
     pub fn to_file(&self, design: &Design) -> MechanismFile {
         let mut f = self.source.clone();

@@ -424,13 +424,13 @@ impl NodeCore {
                 let than = if req.mode == 0 { "in the held design".to_string() } else { format!("in mode {} of the held design", req.mode) };
                 (branch_changed, branch_note) = mode_note(loops, &than);
             }
-            crate::modes::Reached::Nowhere { open, starts } => {
-                o.report.message = format!("{}; no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", o.report.message, open.join(", "));
-            }
-            crate::modes::Reached::NotSearched(_) | crate::modes::Reached::FromStart => {}
+            crate::modes::Reached::Nowhere { .. } | crate::modes::Reached::NotSearched(_) | crate::modes::Reached::FromStart => {}
+        }
+        if let Some(note) = reached.note() {
+            o.report.message = format!("{}; {note}", o.report.message);
         }
         let r = &o.report;
-        let nearest_feasible = if r.converged || r.timed_out { Vec::new() } else { self.nearest_feasible(&request, &o.design, &opts) };
+        let nearest_feasible = if r.converged || r.timed_out { Vec::new() } else { self.nearest_feasible(&request, &o.design, &opts, &mode_opts) };
         let (mut success, mut code) = match (r.converged, r.timed_out) {
             (true, _) => (true, status::CONVERGED),
             (false, true) => (false, status::TIMED_OUT),
@@ -489,10 +489,9 @@ impl NodeCore {
 
     /// The smallest change of the attachment vectors the request did not set that makes the
     /// mechanism assemble from `closest`, as design changes (empty if none was found).
-    fn nearest_feasible(&mut self, request: &Request, closest: &Design, opts: &SolveOptions) -> Vec<DesignChange> {
+    fn nearest_feasible(&mut self, request: &Request, closest: &Design, opts: &SolveOptions, mode_opts: &crate::modes::ModeOptions) -> Vec<DesignChange> {
         let held: Vec<crate::params::Param> = request.changes.iter().map(|c| c.param).collect();
-        let mode_opts = crate::modes::ModeOptions::for_solve(&opts);
-        match crate::modes::nearest_feasible_over_modes(&self.model, &mut self.ws, closest, &request.free, &held, opts, &mode_opts, 8) {
+        match crate::modes::nearest_feasible_over_modes(&self.model, &mut self.ws, closest, &request.free, &held, opts, mode_opts, 8) {
             Some(s) => s.moved.iter().map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() }).collect(),
             None => Vec::new(),
         }

@@ -1,7 +1,7 @@
 //! `cargo bench --bench solve`: the paper's design changes, one Newton iteration, the initial
-//! assembly, building a workspace, the scale mechanisms of `reassembly generate`, and Cassie
+//! assembly, building a workspace, the scale mechanisms of `reassembly generate`, Cassie
 //! (example-robot-data's cassie_simple.sdf: `bash tests/robots/setup.sh` installs it; the
-//! folder it prints may be given as REASSEMBLY_ROBOTS).
+//! folder it prints may be given as REASSEMBLY_ROBOTS), and the search for every assembly mode.
 //! (Kept under tests/ so that the top level stays Cargo.toml, src, msg, config, tests, README.md.)
 
 mod handwritten;
@@ -107,15 +107,45 @@ fn scale(c: &mut Criterion) {
     }
 }
 
-/// Cassie from the file's pose: the left achilles rod 1 cm longer, and the left knee driven by
-/// 0.3 rad, free q (the passive joints of both loops of the leg, and every other coordinate).
-fn cassie(c: &mut Criterion) {
+/// Cassie's model (example-robot-data's cassie_simple.sdf).
+fn cassie_model() -> Mechanism {
     let dir = std::env::var_os("REASSEMBLY_ROBOTS").map(std::path::PathBuf::from).unwrap_or_else(|| {
         std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/robots/example-robot-data-6.0.0/cmeel.prefix/share/example-robot-data/robots")
     });
     let path = dir.join("cassie_description/robots/cassie_simple.sdf");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run bash tests/robots/setup.sh)", path.display()));
-    let m = Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap();
+    Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap()
+}
+
+/// Every assembly mode (`reassembly::modes::modes`, 64 starts a block): the paper's four-bar
+/// with q free (4 modes), and two loops of Cassie's left leg with three of their coordinates
+/// free, the others held (the foot's: foot, crank and plantar rod, 4 modes; the knee's: ankle,
+/// heel spring and achilles rod, 2 modes). The throughput is in modes found: its inverse is
+/// the time per mode.
+fn modes(c: &mut Criterion) {
+    use reassembly::modes::{modes, ModeOptions};
+    let fourbar = Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).unwrap();
+    let cassie = cassie_model();
+    let foot = ["left-foot-op.q", "left-crank-rod-joint.q", "left-tarsus-crank-joint.q"];
+    let knee = ["left-shin-tarsus-joint.q", "left-achilles-spring-joint.q", "left-tarsus-spring-joint.q"];
+    let mut group = c.benchmark_group("modes");
+    group.sample_size(20);
+    for (name, m, free) in [("four-bar, q", &fourbar, &["q"][..]), ("cassie foot loop", &cassie, &foot), ("cassie knee loop", &cassie, &knee)] {
+        let mut ws = SolverWorkspace::new(m);
+        let start = assemble(m, &mut ws, &SolveOptions::default()).design;
+        let r = request(m, &[], free);
+        let opts = ModeOptions::default();
+        let count = modes(m, &mut ws.kinematics, &start, &r.free, &opts).expect("isolated modes").modes.len();
+        group.throughput(criterion::Throughput::Elements(count as u64));
+        group.bench_function(format!("{name} ({count} modes)"), |b| b.iter(|| modes(m, &mut ws.kinematics, &start, &r.free, &opts)));
+    }
+    group.finish();
+}
+
+/// Cassie from the file's pose: the left achilles rod 1 cm longer, and the left knee driven by
+/// 0.3 rad, free q (the passive joints of both loops of the leg, and every other coordinate).
+fn cassie(c: &mut Criterion) {
+    let m = cassie_model();
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&m);
     let start = assemble(&m, &mut ws, &opts).design;
@@ -136,5 +166,5 @@ fn cassie(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, paper, scale, cassie);
+criterion_group!(benches, paper, scale, cassie, modes);
 criterion_main!(benches);

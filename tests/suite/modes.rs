@@ -255,6 +255,26 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     for m in listed {
         assert!(m["residual_norm"].as_f64().unwrap() <= 1e-10);
     }
+    // The table: a column a coordinate, each value right-aligned under its name however long the
+    // name (R41 renamed here), angles in degrees.
+    let long = reassembly::SPATIAL_FOURBAR_YAML.replace("    type: revolute\n    parent: ground\n", "    type: revolute\n    coordinate_names: [left_crank_angle_of_the_linkage]\n    parent: ground\n");
+    assert_ne!(long, reassembly::SPATIAL_FOURBAR_YAML);
+    let path = std::env::temp_dir().join(format!("reassembly-long-names-{}.yaml", std::process::id()));
+    std::fs::write(&path, long).unwrap();
+    let (code, stdout, _) = run(&["modes", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0"]);
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(code, 0);
+    let lines: Vec<&str> = stdout.lines().collect();
+    let header = lines.iter().position(|l| l.trim_start().starts_with("mode")).expect("a header");
+    let names = ["left_crank_angle_of_the_linkage", "U12_1", "U12_2", "R43"];
+    let ends: Vec<usize> = names.iter().map(|n| lines[header].find(&format!(" {n}")).expect(n) + 1 + n.len()).collect();
+    let row = lines[header + 1];
+    assert_eq!(row.split_whitespace().count(), 3 + names.len(), "{stdout}");
+    for (n, &end) in names.iter().zip(&ends) {
+        assert!(row.len() >= end && row.as_bytes()[end - 1] == b'd' && (end == row.len() || row.as_bytes()[end] == b' '), "{n} column: {stdout}");
+    }
+    let shown: f64 = row[..ends[0] - 1].rsplit(' ').next().unwrap().parse().unwrap();
+    assert!((shown - r41).abs() <= 0.5e-4, "the JSON's nearest mode, to the table's 4 decimals: {shown} {r41}");
     // The impossible design: exit 1, one line saying which loop has no closure.
     let (code, _, stderr) = run(&["modes", "--set", "S23.s_parent=0,-6,0"]);
     assert_eq!(code, 1);
@@ -351,6 +371,44 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     // Out of iterations is the caller's budget: no search.
     let (short, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &SolveOptions { max_iterations: 2, ..opts.clone() }, &ModeOptions::default());
     assert!(!short.report.converged && reached == Reached::FromStart);
+}
+
+/// A request's time limit bounds the search for modes too: past its deadline the search makes
+/// no more starts (the design itself is always one), says so, and a design is then neither
+/// declared impossible nor solved in a mode numbered by a search cut short.
+#[test]
+fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
+    use reassembly::modes::{solve_in_any_mode, solve_in_mode, Reached};
+    use reassembly::params::Change;
+    use reassembly::solver::assemble;
+    use reassembly::{SolveOptions, SolverWorkspace};
+    let m = fourbar();
+    let mut ws = SolverWorkspace::new(&m);
+    let opts = SolveOptions::default();
+    let start = assemble(&m, &mut ws, &opts).design;
+    let free = free_params(&m, &["q".into()], &[]).unwrap();
+    let past = ModeOptions { deadline: Some(std::time::Instant::now()), ..ModeOptions::default() };
+    let cut = modes(&m, &mut ws.kinematics, &start, &free, &past).unwrap();
+    assert_eq!((cut.loops[0].starts, cut.loops[0].timed_out, cut.loops[0].modes.len()), (1, true, 1), "the design itself only");
+    let later = ModeOptions { deadline: std::time::Instant::now().checked_add(std::time::Duration::from_secs(3600)), ..ModeOptions::default() };
+    let whole = modes(&m, &mut ws.kinematics, &start, &free, &later).unwrap();
+    assert_eq!((whole.loops[0].starts, whole.loops[0].timed_out, whole.loops[0].modes.len()), (64, false, 4));
+    // The impossible change of Table 2's kind: out of time is not "no assembly anywhere".
+    let change = vec![Change::parse(&m, "S23.s_parent", &[0.0, -6.0, 0.0]).unwrap().0];
+    let (bad, reached) = solve_in_any_mode(&m, &mut ws, &start, &change, &free, &opts, &past);
+    assert!(!bad.report.converged);
+    assert_eq!(reached, Reached::NotSearched("out of time after 1 of 64 starts".to_string()));
+    let (_, reached) = solve_in_any_mode(&m, &mut ws, &start, &change, &free, &opts, &later);
+    assert_eq!(reached, Reached::Nowhere { open: vec!["S23".to_string()], starts: 64 });
+    // Mode 1 is the start's own: still not given from a search cut short.
+    let err = solve_in_mode(&m, &mut ws, &start, 1, &[], &free, &opts, &past).unwrap_err();
+    assert!(err.contains("out of time after 1 of 64 starts"), "{err}");
+    assert!(solve_in_mode(&m, &mut ws, &start, 3, &[], &free, &opts, &later).unwrap().0.report.converged);
+    // A solve's options give the search their time limit from now, and none without one.
+    let limited = ModeOptions::for_solve(&SolveOptions { timeout: Some(std::time::Duration::from_secs(60)), ..opts.clone() });
+    let left = limited.deadline.unwrap().duration_since(std::time::Instant::now());
+    assert!(left <= std::time::Duration::from_secs(60) && left > std::time::Duration::from_secs(50), "{left:?}");
+    assert_eq!(ModeOptions::for_solve(&opts).deadline, None);
 }
 
 /// Every other mode of the paper's four-bar is reported as another mode by the identity

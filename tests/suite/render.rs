@@ -50,33 +50,72 @@ fn render_projects_the_joints_of_both_designs_in_three_views() {
     let r = reassembly::params::Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &["q".into()]).unwrap();
     let after = solve(&m, &mut ws, &before, &r.changes, &r.free, &opts).design;
     let layers = [("spatial_fourbar as assembled", &before), ("after S23.s_parent=0,-10,0", &after)];
-    let names = ["R41", "U12", "R43", "S23"];
-    assert_eq!(c.len(), 3 * 2 * names.len(), "one circle a joint, view and design (all joints closed)");
-    // The scale from one pair, then every pair in every view and layer must agree with it.
-    let views = [("front", 0, 2), ("side", 1, 2), ("top", 0, 1)];
+    assert_eq!(c.len(), 3 * 2 * NAMES.len(), "one circle a joint, view and design (all joints closed)");
     let mut scale = None;
     for (label, design) in layers {
-        let pts = independent_joint_points(&m, design);
-        for (view, a, b) in views {
-            let at = |j: usize| c[&(view.to_string(), label.to_string(), names[j].to_string(), "parent".to_string())];
-            for i in 0..names.len() {
-                for j in 0..names.len() {
-                    let (pi, pj) = (at(i), at(j));
-                    let (dx, dy) = (pts[i][a] - pts[j][a], pts[i][b] - pts[j][b]);
-                    if scale.is_none() && dx.abs() > 1.0 {
-                        scale = Some((pi.0 - pj.0) / dx);
-                    }
-                    let s = scale.unwrap_or(0.0);
-                    if scale.is_some() {
-                        assert!(s > 0.0);
-                        assert!((pi.0 - pj.0 - s * dx).abs() < 0.02, "{view} {label} {i}-{j}: x");
-                        assert!((pi.1 - pj.1 + s * dy).abs() < 0.02, "{view} {label} {i}-{j}: y (up is -y in SVG)");
-                    }
+        assert_projected(&c, &m, label, design, &mut scale);
+    }
+    assert!(scale.is_some());
+}
+
+const NAMES: [&str; 4] = ["R41", "U12", "R43", "S23"];
+
+/// Every pair of the four-bar's joint circles of layer `label`, in every view, is the
+/// orthographic projection of the pair of joint points of `design` (computed independently) at
+/// one scale: the first that can be measured, kept in `scale` for the next layers.
+fn assert_projected(c: &HashMap<(String, String, String, String), (f64, f64)>, m: &reassembly::Mechanism, label: &str, design: &reassembly::Design, scale: &mut Option<f64>) {
+    let pts = independent_joint_points(m, design);
+    let views = [("front", 0, 2), ("side", 1, 2), ("top", 0, 1)];
+    for (view, a, b) in views {
+        let at = |j: usize| c[&(view.to_string(), label.to_string(), NAMES[j].to_string(), "parent".to_string())];
+        for i in 0..NAMES.len() {
+            for j in 0..NAMES.len() {
+                let (pi, pj) = (at(i), at(j));
+                let (dx, dy) = (pts[i][a] - pts[j][a], pts[i][b] - pts[j][b]);
+                if scale.is_none() && dx.abs() > 1.0 {
+                    *scale = Some((pi.0 - pj.0) / dx);
+                }
+                if let Some(s) = *scale {
+                    assert!(s > 0.0);
+                    assert!((pi.0 - pj.0 - s * dx).abs() < 0.02, "{view} {label} {i}-{j}: x");
+                    assert!((pi.1 - pj.1 + s * dy).abs() < 0.02, "{view} {label} {i}-{j}: y (up is -y in SVG)");
                 }
             }
         }
     }
-    assert!(scale.is_some());
+}
+
+/// `render --modes`: a row of three views for each of the paper's four assemblies (the count
+/// that tests/suite/modes.rs checks by brute force), each row the projection of that mode's
+/// joint points at the scale common to all rows, the rows one under the other.
+#[test]
+fn render_draws_every_assembly_mode_in_a_row_of_its_own() {
+    let (code, svg, err) = render(&["--modes"]);
+    assert_eq!(code, 0, "{err}");
+    let c = circles(&svg);
+    let m = fourbar();
+    let mut ws = SolverWorkspace::new(&m);
+    let start = assemble(&m, &mut ws, &SolveOptions::default()).design;
+    let q: Vec<reassembly::params::Param> = reassembly::params::Request::parse(&m, &[], &["q".into()]).unwrap().free;
+    let found = reassembly::modes::modes(&m, &mut ws.kinematics, &start, &q, &Default::default()).unwrap();
+    assert_eq!(found.modes.len(), 4);
+    assert_eq!(c.len(), 4 * 3 * NAMES.len(), "one circle a joint, view and mode (every mode closed)");
+    let mut scale = None;
+    let mut tops = Vec::new();
+    for (k, mode) in found.modes.iter().enumerate() {
+        let label = format!("mode {}: distance {:.4}, ||Phi|| = {:.2e}", k + 1, mode.distance, mode.residual_norm);
+        assert_projected(&c, &m, &label, &mode.design, &mut scale);
+        // The row's place: the ground joint R41 does not move between modes, so its circle moves
+        // down by one row's height from a mode to the next, and not across.
+        tops.push(c[&("front".to_string(), label, "R41".to_string(), "parent".to_string())]);
+        let row = format!(r#"data-row="{k}""#);
+        assert_eq!(svg.lines().filter(|l| l.starts_with("<g ") && l.contains(&row)).count(), 3, "three views in row {k}");
+    }
+    let step = tops[1].1 - tops[0].1;
+    assert!(step > 320.0, "rows below each other, not overlapping: {step}");
+    for w in tops.windows(2) {
+        assert!((w[1].0 - w[0].0).abs() < 0.01 && (w[1].1 - w[0].1 - step).abs() < 0.01, "{tops:?}");
+    }
 }
 
 #[test]
@@ -98,5 +137,11 @@ fn render_shows_an_open_cut_joint_and_refuses_bad_input() {
     assert!(out.is_empty() && !bad.exists());
     let errors: Vec<&str> = err.lines().filter(|l| !l.starts_with("[WARN")).collect();
     assert!(errors.len() == 1 && errors[0].starts_with("error:") && errors[0].contains("X99"), "{err}");
+    // No mode to draw: one line, no picture.
+    let (code, out, err) = render(&["--modes", "--set", "S23.s_parent=0,-6,0", "-o", bad.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(out.is_empty() && !bad.exists());
+    let errors: Vec<&str> = err.lines().filter(|l| !l.starts_with("[WARN")).collect();
+    assert!(errors.len() == 1 && errors[0].starts_with("error: no assembly") && errors[0].contains("S23"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
