@@ -342,19 +342,13 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
         ),
         Reached::FromStart if result.report.converged && initial.report.converged => {
-            match reassembly::modes::changed_loops(&model, &mut ws, &start, &result.design, &request.changes, &request.free, &opts) {
-                Ok(loops) if loops.is_empty() => (Some(false), None),
-                Ok(loops) => {
-                    let why = if opts.continuation {
-                        "the continuation found none in the start's (it passed a singular configuration)"
-                    } else {
-                        "the plain Newton iteration jumped; try without --no-continuation"
-                    };
-                    let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
-                    (Some(true), Some(format!("the loop(s) closed by {} are in another assembly mode: {why}", names.join("; "))))
-                }
-                Err(why) => (None, Some(format!("the assembly mode could not be compared: {why}"))),
-            }
+            let loops = reassembly::modes::changed_loops(&model, &mut ws, &start, &result.design, &request.changes, &request.free, &opts);
+            let why = if opts.continuation {
+                "the continuation found none in the start's (it passed a singular configuration)"
+            } else {
+                "the plain Newton iteration jumped; try without --no-continuation"
+            };
+            reassembly::modes::mode_note(&loops, &format!(": {why}"))
         }
         _ => (None, None),
     };

@@ -1,7 +1,12 @@
-//! The library's one error type. Each variant says which entrance refused the input; the text is
-//! one line meant for the user.
+//! The library's one error type. Each variant carries what the caller may act on (the
+//! parameter, the value and the range or count it must have); its text is one line meant for the
+//! user, and only the command line and the node turn it into text.
 
 use std::fmt;
+
+use crate::modes::ModeError;
+use crate::rotation::RotationError;
+use crate::solver::OptionError;
 
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
@@ -10,8 +15,37 @@ pub enum Error {
     Parse(String),
     /// The mechanism described is not valid (names, topology, values).
     Model(String),
-    /// A design change or a list of free unknowns is not valid for this mechanism.
+    /// A parameter name that is not `JOINT.FIELD`.
+    NotAParameter(String),
+    /// No joint named `joint` (in the parameter `text`).
+    UnknownJoint { joint: String, text: String },
+    /// No field named `field` (in the parameter `text`).
+    UnknownField { field: String, text: String },
+    /// `q` of a joint without coordinates: a cut joint (`cut`) or a fixed one.
+    NoCoordinates { joint: String, cut: bool },
+    /// A value of `parameter` is NaN or infinite.
+    NotFinite { parameter: String },
+    /// `parameter` takes `expected` values and was given `given`.
+    Count { parameter: String, expected: usize, given: usize },
+    /// The values of the frame `parameter` are not a rotation.
+    Rotation { parameter: String, error: RotationError },
+    /// More than `limit` changes or free entries in one request.
+    TooManyEntries { limit: usize },
+    /// `parameter` is set twice in one request.
+    SetTwice { parameter: String },
+    /// A design or an export the request asks for cannot be written (why).
     Request(String),
+    /// A solver option out of its range.
+    Option(OptionError),
+    /// The assembly modes cannot be counted.
+    Modes(ModeError),
+    /// Mode `mode` was asked of a design that has `count`.
+    NoSuchMode { mode: usize, count: f64 },
+    /// The search for the modes that number mode `mode` ran out of time after `starts` of `of`.
+    ModesOutOfTime { mode: usize, starts: usize, of: usize },
+    /// A result could not be carried back to the start's design to compare their modes: the
+    /// solve back stopped after `iterations` at `residual_norm` (its message).
+    NotCarriedBack { iterations: usize, residual_norm: f64, message: String },
     /// Reading or writing a file failed.
     Io(String),
 }
@@ -21,12 +55,44 @@ impl fmt::Display for Error {
         match self {
             Error::Parse(m) => write!(f, "mechanism file: {m}"),
             Error::Model(m) => write!(f, "mechanism: {m}"),
+            Error::NotAParameter(s) => write!(f, "request: '{s}' is not JOINT.FIELD"),
+            Error::UnknownJoint { joint, text } => write!(f, "request: unknown joint '{joint}' in '{text}'"),
+            Error::UnknownField { field, text } => {
+                write!(f, "request: unknown field '{field}' in '{text}' (q, s_parent, s_child, frame_parent or frame_child)")
+            }
+            Error::NoCoordinates { joint, cut } => {
+                write!(f, "request: joint {joint} {} and has no coordinates", if *cut { "is cut" } else { "is fixed" })
+            }
+            Error::NotFinite { parameter } => write!(f, "request: {parameter}: values must be finite"),
+            Error::Count { parameter, expected, given } => write!(f, "request: {parameter}: needs {expected} values, {given} given"),
+            Error::Rotation { parameter, error } => write!(f, "request: {parameter}: {error}"),
+            Error::TooManyEntries { limit } => write!(f, "request: at most {limit} changes and free entries per request"),
+            Error::SetTwice { parameter } => write!(f, "request: {parameter} is set twice"),
             Error::Request(m) => write!(f, "request: {m}"),
+            Error::Option(e) => write!(f, "{e}"),
+            Error::Modes(e) => write!(f, "{e}"),
+            Error::NoSuchMode { mode, count } => write!(f, "mode {mode}: the start has {count} assembly mode(s) (numbered from 1, nearest first)"),
+            Error::ModesOutOfTime { mode, starts, of } => {
+                write!(f, "mode {mode}: out of time after {starts} of {of} starts of the search for the start's modes")
+            }
+            Error::NotCarriedBack { message, .. } => write!(f, "the way back to the start's design did not close: {message}"),
             Error::Io(m) => write!(f, "{m}"),
         }
     }
 }
 
 impl std::error::Error for Error {}
+
+impl From<OptionError> for Error {
+    fn from(e: OptionError) -> Error {
+        Error::Option(e)
+    }
+}
+
+impl From<ModeError> for Error {
+    fn from(e: ModeError) -> Error {
+        Error::Modes(e)
+    }
+}
 
 pub type Result<T> = std::result::Result<T, Error>;

@@ -546,12 +546,13 @@ pub fn changed_loops(
     changes: &[params::Change],
     free: &[Param],
     opts: &crate::SolveOptions,
-) -> Result<Vec<Vec<String>>, String> {
+) -> crate::Result<Vec<Vec<String>>> {
     let back: Vec<params::Change> =
         changes.iter().filter(|c| !free.contains(&c.param)).map(|c| params::Change { param: c.param, value: params::get(model, start, c.param) }).collect();
     let home = crate::solver::solve(model, ws, result, &back, free, opts);
     if !home.report.converged {
-        return Err(format!("the way back to the start's design did not close: {}", home.report.message));
+        let r = home.report;
+        return Err(crate::Error::NotCarriedBack { iterations: r.iterations, residual_norm: r.residual_norm, message: r.message });
     }
     let unknowns = params::unknowns(model, free);
     let extent = extent(start);
@@ -567,6 +568,20 @@ pub fn changed_loops(
         }
     }
     Ok(changed)
+}
+
+/// What [`changed_loops`] found, for people: whether a loop is in another mode (`None`: the
+/// modes could not be compared) and a note naming those loops, `after` ending its sentence
+/// (" than the held design", or ": why").
+pub fn mode_note(loops: &crate::Result<Vec<Vec<String>>>, after: &str) -> (Option<bool>, Option<String>) {
+    match loops {
+        Ok(loops) if loops.is_empty() => (Some(false), None),
+        Ok(loops) => {
+            let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
+            (Some(true), Some(format!("the loop(s) closed by {} are in another assembly mode{after}", names.join("; "))))
+        }
+        Err(why) => (None, Some(format!("the assembly mode could not be compared: {why}"))),
+    }
 }
 
 /// The design changes (attachment vectors and joint frames, not coordinates) that make `from`
@@ -594,17 +609,17 @@ pub fn solve_in_mode(
     free: &[Param],
     opts: &crate::SolveOptions,
     mode_opts: &ModeOptions,
-) -> Result<(crate::Outcome, Design), String> {
+) -> crate::Result<(crate::Outcome, Design)> {
     // The changes' parameters the solve holds are not free coordinates of the modes.
     let held: Vec<Param> = changes.iter().map(|c| c.param).filter(|p| !free.contains(p)).collect();
     let coordinates: Vec<Param> = free.iter().copied().filter(|p| !held.contains(p)).collect();
-    let found = modes(model, &mut ws.kinematics, start, &coordinates, &ModeOptions { limit: k.max(1), ..mode_opts.clone() }).map_err(|e| e.to_string())?;
+    let found = modes(model, &mut ws.kinematics, start, &coordinates, &ModeOptions { limit: k.max(1), ..mode_opts.clone() })?;
     // Modes are numbered over a complete search: a cut one may number them otherwise.
     if let Some(l) = found.loops.iter().find(|l| l.timed_out) {
-        return Err(format!("mode {k}: out of time after {} of {} starts of the search for the start's modes", l.starts, mode_opts.starts.max(1)));
+        return Err(crate::Error::ModesOutOfTime { mode: k, starts: l.starts, of: mode_opts.starts.max(1) });
     }
     let Some(mode) = found.modes.get(k.wrapping_sub(1)) else {
-        return Err(format!("mode {k}: the start has {} assembly mode(s) (numbered from 1, nearest first)", found.count));
+        return Err(crate::Error::NoSuchMode { mode: k, count: found.count });
     };
     let from = mode.design.clone();
     Ok((crate::solver::solve(model, ws, &from, changes, free, opts), from))

@@ -50,18 +50,16 @@ impl Param {
     pub fn parse(model: &Mechanism, s: &str) -> Result<Param> {
         let (joint, field) = s
             .rsplit_once('.')
-            .ok_or_else(|| Error::Request(format!("'{s}' is not JOINT.FIELD")))?;
+            .ok_or_else(|| Error::NotAParameter(s.to_string()))?;
         let j = model
             .joint_index(joint)
-            .ok_or_else(|| Error::Request(format!("unknown joint '{joint}' in '{s}'")))?;
-        let field = Field::ALL.into_iter().find(|f| f.name() == field).ok_or_else(|| {
-            Error::Request(format!(
-                "unknown field '{field}' in '{s}' (q, s_parent, s_child, frame_parent or frame_child)"
-            ))
-        })?;
+            .ok_or_else(|| Error::UnknownJoint { joint: joint.to_string(), text: s.to_string() })?;
+        let field = Field::ALL
+            .into_iter()
+            .find(|f| f.name() == field)
+            .ok_or_else(|| Error::UnknownField { field: field.to_string(), text: s.to_string() })?;
         if field == Field::Q && model.joints[j].nq() == 0 {
-            let why = if model.joints[j].cut { "is cut" } else { "is fixed" };
-            return Err(Error::Request(format!("joint {joint} {why} and has no coordinates")));
+            return Err(Error::NoCoordinates { joint: joint.to_string(), cut: model.joints[j].cut });
         }
         Ok(Param { joint: j, field })
     }
@@ -185,25 +183,25 @@ impl Change {
     pub fn parse(model: &Mechanism, parameter: &str, values: &[f64]) -> Result<(Change, Option<String>)> {
         let param = Param::parse(model, parameter)?;
         if values.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Request(format!("{parameter}: values must be finite")));
+            return Err(Error::NotFinite { parameter: parameter.to_string() });
         }
         let mut warning = None;
         let value = match param.field {
             Field::Q => {
                 let n = param.dim(model);
                 if values.len() != n {
-                    return Err(Error::Request(format!("{parameter}: needs {n} values, {} given", values.len())));
+                    return Err(Error::Count { parameter: parameter.to_string(), expected: n, given: values.len() });
                 }
                 Value::Q(values.to_vec())
             }
             Field::SParent | Field::SChild => {
                 if values.len() != 3 {
-                    return Err(Error::Request(format!("{parameter}: needs 3 values, {} given", values.len())));
+                    return Err(Error::Count { parameter: parameter.to_string(), expected: 3, given: values.len() });
                 }
                 Value::Vector(Vector3::new(values[0], values[1], values[2]))
             }
             Field::FrameParent | Field::FrameChild => {
-                let (r, w) = rotation_from_values(values).map_err(|e| Error::Request(format!("{parameter}: {e}")))?;
+                let (r, w) = rotation_from_values(values).map_err(|error| Error::Rotation { parameter: parameter.to_string(), error })?;
                 warning = w.map(|w| format!("{parameter}: {w}"));
                 Value::Frame(r)
             }
@@ -455,7 +453,7 @@ impl Request {
     /// error; the changed parameters are held fixed unless the free list names them.
     pub fn parse(model: &Mechanism, changes: &[(String, Vec<f64>)], free: &[String]) -> Result<Request> {
         if changes.len() > MAX_CHANGES || free.len() > MAX_CHANGES {
-            return Err(Error::Request(format!("at most {MAX_CHANGES} changes and free entries per request")));
+            return Err(Error::TooManyEntries { limit: MAX_CHANGES });
         }
         let mut out = Vec::with_capacity(changes.len());
         let mut seen = std::collections::HashSet::new();
@@ -463,7 +461,7 @@ impl Request {
         for (name, values) in changes {
             let (c, w) = Change::parse(model, name, values)?;
             if !seen.insert(c.param) {
-                return Err(Error::Request(format!("{name} is set twice")));
+                return Err(Error::SetTwice { parameter: name.clone() });
             }
             warnings.extend(w);
             out.push(c);

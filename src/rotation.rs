@@ -74,25 +74,58 @@ pub const SILENT_ROTATION_DISTANCE: f64 = 1e-9;
 /// normalised.
 pub const MAX_EULER_NORM_ERROR: f64 = 1e-3;
 
+/// Why values are not a rotation.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RotationError {
+    /// An entry is NaN or infinite.
+    NotFinite,
+    /// A matrix with this determinant (a rotation has +1).
+    Determinant(f64),
+    /// The SVD of the matrix did not converge.
+    NoSvd,
+    /// The nearest orthogonal matrix is a reflection.
+    Reflection,
+    /// Euler parameters of this norm (at most [`MAX_EULER_NORM_ERROR`] from one is normalised).
+    EulerNorm(f64),
+    /// A matrix this far (Frobenius) from the nearest rotation (at most
+    /// [`MAX_ROTATION_DISTANCE`] is projected).
+    TooFar(f64),
+    /// This many values: a rotation takes 4 Euler parameters or 9 matrix entries.
+    Count(usize),
+}
+
+impl std::fmt::Display for RotationError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            RotationError::NotFinite => write!(f, "a rotation must have finite entries"),
+            RotationError::Determinant(d) => write!(f, "matrix has determinant {d:.4} (a rotation has +1)"),
+            RotationError::NoSvd => write!(f, "SVD of the matrix failed"),
+            RotationError::Reflection => write!(f, "matrix is a reflection, not a rotation"),
+            RotationError::EulerNorm(n) => write!(f, "Euler parameters must have unit norm, these have norm {n:.6}"),
+            RotationError::TooFar(d) => write!(f, "matrix is {d:.3e} away from the nearest rotation (at most {MAX_ROTATION_DISTANCE:e} is projected)"),
+            RotationError::Count(n) => write!(f, "a rotation takes 4 Euler parameters or 9 matrix entries, not {n}"),
+        }
+    }
+}
+
+impl std::error::Error for RotationError {}
+
 /// The nearest rotation to `m` (polar decomposition through the SVD) and the Frobenius distance
 /// to it. Errors if `m` is a reflection, degenerate, or not finite.
-pub fn nearest_rotation(m: &Matrix3<f64>) -> Result<(Matrix3<f64>, f64), String> {
+pub fn nearest_rotation(m: &Matrix3<f64>) -> Result<(Matrix3<f64>, f64), RotationError> {
     if m.iter().any(|v| !v.is_finite()) {
-        return Err("matrix has a non-finite entry".into());
+        return Err(RotationError::NotFinite);
     }
     if m.determinant() <= 0.0 {
-        return Err(format!(
-            "matrix has determinant {:.4} (a rotation has +1)",
-            m.determinant()
-        ));
+        return Err(RotationError::Determinant(m.determinant()));
     }
     let svd = m.svd(true, true);
     let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-        return Err("SVD of the matrix failed".into());
+        return Err(RotationError::NoSvd);
     };
     let r = u * vt;
     if r.determinant() <= 0.0 {
-        return Err("matrix is a reflection, not a rotation".into());
+        return Err(RotationError::Reflection);
     }
     Ok((r, (m - r).norm()))
 }
@@ -100,17 +133,15 @@ pub fn nearest_rotation(m: &Matrix3<f64>) -> Result<(Matrix3<f64>, f64), String>
 /// A rotation from user input: 4 Euler parameters or 9 row-major matrix entries. Near-unit Euler
 /// parameters are normalised and near-orthonormal matrices projected; the returned string, if
 /// any, is a warning to show the user.
-pub fn rotation_from_values(values: &[f64]) -> Result<(Matrix3<f64>, Option<String>), String> {
+pub fn rotation_from_values(values: &[f64]) -> Result<(Matrix3<f64>, Option<String>), RotationError> {
     if values.iter().any(|v| !v.is_finite()) {
-        return Err("a rotation must have finite entries".into());
+        return Err(RotationError::NotFinite);
     }
     match values.len() {
         4 => {
             let n = values.iter().map(|v| v * v).sum::<f64>().sqrt();
             if (n - 1.0).abs() > MAX_EULER_NORM_ERROR {
-                return Err(format!(
-                    "Euler parameters must have unit norm, these have norm {n:.6}"
-                ));
+                return Err(RotationError::EulerNorm(n));
             }
             let p = [values[0] / n, values[1] / n, values[2] / n, values[3] / n];
             let warning = ((n - 1.0).abs() > 1e-12)
@@ -121,17 +152,13 @@ pub fn rotation_from_values(values: &[f64]) -> Result<(Matrix3<f64>, Option<Stri
             let m = Matrix3::from_row_slice(values);
             let (r, d) = nearest_rotation(&m)?;
             if d > MAX_ROTATION_DISTANCE {
-                return Err(format!(
-                    "matrix is {d:.3e} away from the nearest rotation (at most {MAX_ROTATION_DISTANCE:e} is projected)"
-                ));
+                return Err(RotationError::TooFar(d));
             }
             let warning = (d > SILENT_ROTATION_DISTANCE)
                 .then(|| format!("matrix projected to the nearest rotation (distance {d:.2e})"));
             Ok((r, warning))
         }
-        n => Err(format!(
-            "a rotation takes 4 Euler parameters or 9 matrix entries, not {n}"
-        )),
+        n => Err(RotationError::Count(n)),
     }
 }
 

@@ -25,7 +25,7 @@ if [ ! -s "$diff" ]; then
   exit 0
 fi
 status=0
-cargo mutants --in-diff "$diff" --timeout 180 -o target/mutants "$@" || status=$?
+cargo mutants --in-diff "$diff" --timeout 60 -o target/mutants "$@" || status=$?
 echo "missed (add a test, or list as equivalent in tests/MUTANTS.md):"
 cat target/mutants/mutants.out/missed.txt 2>/dev/null || true
 exit $status

@@ -955,13 +955,7 @@ fn options(s: &Settings) -> SolveOptions {
 
 /// `branch_changed` and `branch_note` of a response from [`crate::modes::changed_loops`]: which
 /// loops are in another assembly mode than `than` (the held design, start-up).
-fn mode_note(loops: Result<Vec<Vec<String>>, String>, than: &str) -> (bool, String) {
-    match loops {
-        Ok(loops) if loops.is_empty() => (false, String::new()),
-        Ok(loops) => {
-            let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
-            (true, format!("the loop(s) closed by {} are in another assembly mode than {than}", names.join("; ")))
-        }
-        Err(why) => (false, format!("the assembly mode could not be compared: {why}")),
-    }
+fn mode_note(loops: crate::Result<Vec<Vec<String>>>, than: &str) -> (bool, String) {
+    let (changed, note) = crate::modes::mode_note(&loops, &format!(" than {than}"));
+    (changed.unwrap_or(false), note.unwrap_or_default())
 }

@@ -7,6 +7,7 @@ mod analysis;
 #[cfg(feature = "cli")]
 mod cli;
 mod directions;
+mod errors;
 #[cfg(feature = "cli")]
 mod import;
 mod interfaces;

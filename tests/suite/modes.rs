@@ -402,7 +402,8 @@ fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
     assert_eq!(reached, Reached::Nowhere { open: vec!["S23".to_string()], starts: 64 });
     // Mode 1 is the start's own: still not given from a search cut short.
     let err = solve_in_mode(&m, &mut ws, &start, 1, &[], &free, &opts, &past).unwrap_err();
-    assert!(err.contains("out of time after 1 of 64 starts"), "{err}");
+    assert_eq!(err, reassembly::Error::ModesOutOfTime { mode: 1, starts: 1, of: 64 });
+    assert_eq!(err.to_string(), "mode 1: out of time after 1 of 64 starts of the search for the start's modes");
     assert!(solve_in_mode(&m, &mut ws, &start, 3, &[], &free, &opts, &later).unwrap().0.report.converged);
     // A solve's options give the search their time limit from now, and none without one.
     let limited = ModeOptions::for_solve(&SolveOptions { timeout: Some(std::time::Duration::from_secs(60)), ..opts.clone() });
@@ -569,7 +570,9 @@ fn independent_loops_multiply_their_modes() {
     let free = free_params(&m, &["q".into()], &[]).unwrap();
     let (o, from) = solve_in_mode(&m, &mut ws, &start, 100, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap();
     assert!(o.report.converged && independent_violation(&m, &from) < 1e-9);
-    assert!(solve_in_mode(&m, &mut ws, &start, 257, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap_err().contains("256 assembly mode(s)"));
+    let err = solve_in_mode(&m, &mut ws, &start, 257, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap_err();
+    assert_eq!(err, reassembly::Error::NoSuchMode { mode: 257, count: 256.0 });
+    assert!(err.to_string().contains("the start has 256 assembly mode(s)"), "{err}");
     // No Newton step allowed: only the design itself, which is closed, is a mode of each block.
     let none = modes(&m, &mut Workspace::new(&m), &start, &free, &ModeOptions { max_iterations: 0, ..ModeOptions::default() }).unwrap();
     assert!(none.loops.iter().all(|l| l.modes.len() == 1 && l.converged_starts == 1), "{:?}", none.loops.iter().map(|l| l.converged_starts).collect::<Vec<_>>());
