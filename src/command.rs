@@ -581,7 +581,7 @@ fn generate(args: GenerateArgs) -> Result<u8, String> {
     }
     let kind = if args.kind == "chain" { reassembly::generate::Kind::Chain } else { reassembly::generate::Kind::Independent };
     let file = reassembly::generate::fourbars(args.loops, kind);
-    let yaml = reassembly::model::file::to_yaml(&file)?;
+    let yaml = reassembly::model::file::to_yaml(&file).map_err(|e| e.to_string())?;
     println!("# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.", args.loops, args.kind);
     print!("{yaml}");
     Ok(0)

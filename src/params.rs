@@ -149,10 +149,40 @@ pub fn unknowns(model: &Mechanism, params: &[Param]) -> Vec<Unknown> {
         .collect()
 }
 
+/// The coordinates of one joint (at most three: a spherical joint's), kept inline so that a
+/// value is copied without allocating (the continuation keeps where each change started).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Coordinates {
+    values: [f64; 3],
+    len: usize,
+}
+
+impl Coordinates {
+    /// Panics if there are more than three.
+    pub fn new(q: &[f64]) -> Coordinates {
+        let mut values = [0.0; 3];
+        values[..q.len()].copy_from_slice(q);
+        Coordinates { values, len: q.len() }
+    }
+}
+
+impl std::ops::Deref for Coordinates {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.values[..self.len]
+    }
+}
+
+impl std::ops::DerefMut for Coordinates {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        &mut self.values[..self.len]
+    }
+}
+
 /// A value for a parameter.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Value {
-    Q(Vec<f64>),
+    Q(Coordinates),
     Vector(Vector3<f64>),
     Frame(Matrix3<f64>),
 }
@@ -162,7 +192,7 @@ impl Value {
     /// DesignChange): coordinates, the vector's three, or the frame's four Euler parameters.
     pub fn numbers(&self) -> Vec<f64> {
         match self {
-            Value::Q(q) => q.clone(),
+            Value::Q(q) => q.to_vec(),
             Value::Vector(v) => v.iter().copied().collect(),
             Value::Frame(m) => crate::rotation::euler_from_matrix(m).to_vec(),
         }
@@ -192,7 +222,7 @@ impl Change {
                 if values.len() != n {
                     return Err(Error::Count { parameter: parameter.to_string(), expected: n, given: values.len() });
                 }
-                Value::Q(values.to_vec())
+                Value::Q(Coordinates::new(values))
             }
             Field::SParent | Field::SChild => {
                 if values.len() != 3 {
@@ -214,7 +244,7 @@ impl Change {
 pub fn get(model: &Mechanism, design: &Design, p: Param) -> Value {
     let jp = &design.joints[p.joint];
     match p.field {
-        Field::Q => Value::Q(model.q_of(design, p.joint).to_vec()),
+        Field::Q => Value::Q(Coordinates::new(model.q_of(design, p.joint))),
         Field::SParent => Value::Vector(jp.s_parent),
         Field::SChild => Value::Vector(jp.s_child),
         Field::FrameParent => Value::Frame(jp.frame_parent),
@@ -238,61 +268,20 @@ pub fn set(model: &Mechanism, design: &mut Design, p: Param, value: &Value) {
     }
 }
 
-/// The value of a parameter kept without allocating: where a continuation starts from.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Snapshot {
-    Q([f64; 3]),
-    Vector(Vector3<f64>),
-    Frame(Matrix3<f64>),
-}
-
-/// The current value of a parameter, as a [`Snapshot`].
-pub fn snapshot(model: &Mechanism, design: &Design, p: Param) -> Snapshot {
-    let jp = &design.joints[p.joint];
-    match p.field {
-        Field::Q => {
-            let mut q = [0.0; 3];
-            let v = model.q_of(design, p.joint);
-            q[..v.len()].copy_from_slice(v);
-            Snapshot::Q(q)
-        }
-        Field::SParent => Snapshot::Vector(jp.s_parent),
-        Field::SChild => Snapshot::Vector(jp.s_child),
-        Field::FrameParent => Snapshot::Frame(jp.frame_parent),
-        Field::FrameChild => Snapshot::Frame(jp.frame_child),
-    }
-}
-
-/// Sets a parameter back to its [`snapshot`].
-pub fn restore(model: &Mechanism, design: &mut Design, p: Param, from: &Snapshot) {
-    let jp = &mut design.joints[p.joint];
-    match (p.field, from) {
-        (Field::Q, Snapshot::Q(a)) => {
-            let (off, n) = (model.joints[p.joint].q_offset, model.joints[p.joint].nq());
-            design.q[off..off + n].copy_from_slice(&a[..n]);
-        }
-        (Field::SParent, Snapshot::Vector(a)) => jp.s_parent = *a,
-        (Field::SChild, Snapshot::Vector(a)) => jp.s_child = *a,
-        (Field::FrameParent, Snapshot::Frame(a)) => jp.frame_parent = *a,
-        (Field::FrameChild, Snapshot::Frame(a)) => jp.frame_child = *a,
-        _ => panic!("a snapshot of another kind for {:?}", p.field),
-    }
-}
-
 /// Sets a parameter to the value a fraction `t` of the way from `from` to `to`: linear for
 /// coordinates and vectors, along the geodesic for frames.
-pub fn set_between(model: &Mechanism, design: &mut Design, p: Param, from: &Snapshot, to: &Value, t: f64) {
+pub fn set_between(model: &Mechanism, design: &mut Design, p: Param, from: &Value, to: &Value, t: f64) {
     let jp = &mut design.joints[p.joint];
     match (p.field, from, to) {
-        (Field::Q, Snapshot::Q(a), Value::Q(b)) => {
+        (Field::Q, Value::Q(a), Value::Q(b)) => {
             let off = model.joints[p.joint].q_offset;
             for (k, y) in b.iter().enumerate() {
                 design.q[off + k] = a[k] + t * (y - a[k]);
             }
         }
-        (Field::SParent, Snapshot::Vector(a), Value::Vector(b)) => jp.s_parent = a + (b - a) * t,
-        (Field::SChild, Snapshot::Vector(a), Value::Vector(b)) => jp.s_child = a + (b - a) * t,
-        (Field::FrameParent | Field::FrameChild, Snapshot::Frame(a), Value::Frame(b)) => {
+        (Field::SParent, Value::Vector(a), Value::Vector(b)) => jp.s_parent = a + (b - a) * t,
+        (Field::SChild, Value::Vector(a), Value::Vector(b)) => jp.s_child = a + (b - a) * t,
+        (Field::FrameParent | Field::FrameChild, Value::Frame(a), Value::Frame(b)) => {
             let m = exp(&(log(&(b * a.transpose())) * t)) * a;
             if p.field == Field::FrameParent {
                 jp.frame_parent = m;

@@ -68,7 +68,7 @@ pub fn export(model: &Mechanism, source: &Source, design: &Design, format: Forma
     let refuse = |m: String| crate::Error::Request(m);
     match (format, source) {
         (Format::Yaml, _) => {
-            let text = crate::model::file::to_yaml(&model.to_file(design)).map_err(refuse)?;
+            let text = crate::model::file::to_yaml(&model.to_file(design))?;
             Ok(Exported { text, loops: None })
         }
         (Format::Sdf, Source::Sdf(s)) => Ok(Exported { text: sdf(model, s, design, placement)?, loops: None }),

@@ -175,7 +175,7 @@ pub fn import(path: Option<&Path>, text: &str, loops: Option<&str>) -> crate::Re
     }
     match format {
         Format::Yaml => {
-            let file = crate::model::file::parse(text).map_err(crate::Error::Parse)?;
+            let file = crate::model::file::parse(text)?;
             Ok(Imported { file, source: Source::Yaml })
         }
         Format::Sdf => sdf::import(&name, text)

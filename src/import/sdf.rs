@@ -210,7 +210,7 @@ impl Graph<'_, '_, '_> {
 }
 
 /// Reads an SDFormat file into the schema. `name` names the file in errors.
-pub fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSource), String> {
+pub(crate) fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSource), String> {
     let doc = Document::parse(source).map_err(|e| format!("{name}: not well-formed XML: {e}"))?;
     let root = doc.root_element();
     if !root.has_tag_name("sdf") {

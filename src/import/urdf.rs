@@ -54,7 +54,7 @@ fn attr_vector(reader: &(&str, &Document), n: Node, key: &str, default: Vector3<
 }
 
 /// Reads a URDF and its loop-closure file (YAML text) into the schema.
-pub fn import(name: &str, source: &str, loops: Option<&str>) -> Result<(MechanismFile, UrdfSource), String> {
+pub(crate) fn import(name: &str, source: &str, loops: Option<&str>) -> Result<(MechanismFile, UrdfSource), String> {
     let doc = Document::parse(source).map_err(|e| format!("{name}: not well-formed XML: {e}"))?;
     let reader = (name, &doc);
     let err = |n: Node, what: String| format!("{}: {what}", at(name, &doc, n));

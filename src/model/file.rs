@@ -82,7 +82,7 @@ pub enum Frame {
 
 impl Frame {
     /// The entries as a flat list: 9 row-major entries or 4 Euler parameters.
-    pub fn values(&self) -> Result<Vec<f64>, String> {
+    pub(crate) fn values(&self) -> Result<Vec<f64>, String> {
         match self {
             Frame::Euler(v) => Ok(v.clone()),
             Frame::Matrix(rows) => {
@@ -98,12 +98,13 @@ impl Frame {
 /// Largest mechanism file accepted, in bytes.
 pub const MAX_FILE_BYTES: usize = 64 << 20;
 
-pub fn parse(text: &str) -> Result<MechanismFile, String> {
-    parse_as(text)
+/// A mechanism file's text read into the schema.
+pub fn parse(text: &str) -> crate::Result<MechanismFile> {
+    parse_as(text).map_err(crate::Error::Parse)
 }
 
 /// A YAML document of the schema's kind `T` (the mechanism file, a URDF's loop-closure file).
-pub fn parse_as<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+pub(crate) fn parse_as<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
     if text.len() > MAX_FILE_BYTES {
         return Err(format!("file is larger than {MAX_FILE_BYTES} bytes"));
     }
@@ -120,8 +121,9 @@ pub fn parse_as<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String>
     serde_saphyr::from_str_with_options(text, options).map_err(|e| one_line(&e.to_string()))
 }
 
-pub fn to_yaml(file: &MechanismFile) -> Result<String, String> {
-    serde_saphyr::to_string(file).map_err(|e| one_line(&e.to_string()))
+/// The YAML text of a mechanism file (what `reassembly export --format yaml` writes).
+pub fn to_yaml(file: &MechanismFile) -> crate::Result<String> {
+    serde_saphyr::to_string(file).map_err(|e| crate::Error::Request(one_line(&e.to_string())))
 }
 
 /// Error messages end up on one stderr line or one ROS string.

@@ -152,7 +152,7 @@ pub struct JointParams {
 
 impl Mechanism {
     pub fn from_yaml(text: &str) -> crate::Result<Mechanism> {
-        let file = file::parse(text).map_err(crate::Error::Parse)?;
+        let file = file::parse(text)?;
         Mechanism::from_file(file)
     }
 

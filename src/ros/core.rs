@@ -756,7 +756,7 @@ impl NodeCore {
             let at = match changes.iter().position(|x| x.param == param) {
                 Some(at) => at,
                 None => {
-                    let q = self.model.q_of(&self.tracked, k).to_vec();
+                    let q = crate::params::Coordinates::new(self.model.q_of(&self.tracked, k));
                     changes.push(crate::params::Change { param, value: crate::params::Value::Q(q) });
                     changes.len() - 1
                 }

@@ -174,7 +174,7 @@ impl<'a> Solver<'a> {
             if t >= 1.0 {
                 params::set(self.model, x, leg.param, to);
             } else if t <= 0.0 {
-                params::restore(self.model, x, leg.param, &leg.from);
+                params::set(self.model, x, leg.param, &leg.from);
             } else {
                 params::set_between(self.model, x, leg.param, &leg.from, to, t);
             }

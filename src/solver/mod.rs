@@ -169,7 +169,7 @@ pub fn solve_in_place(
         if sc.plan.is_free(c.param) {
             params::set(model, design, c.param, &c.value);
         } else {
-            sc.path.push(Leg { param: c.param, from: params::snapshot(model, design, c.param), change: i });
+            sc.path.push(Leg { param: c.param, from: params::get(model, design, c.param), change: i });
         }
     }
     if sc.plan.unknowns.is_empty() {

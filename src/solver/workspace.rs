@@ -6,13 +6,13 @@ use nalgebra::DVector;
 use super::blocks::{Blocks, Coordinates, Method, Step};
 use crate::kinematics::Workspace;
 use crate::model::{Design, Mechanism};
-use crate::params::{self, Field, Param, Places, Snapshot, Unknown};
+use crate::params::{self, Field, Param, Places, Unknown, Value};
 
 /// A changed parameter the solve holds: it moves from `from` to the value of `changes[change]`.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Leg {
     pub(super) param: Param,
-    pub(super) from: Snapshot,
+    pub(super) from: Value,
     pub(super) change: usize,
 }
 
