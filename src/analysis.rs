@@ -13,7 +13,9 @@ use crate::params::{self, Param, Unknown};
 pub struct Mobility {
     /// Independent constraint equations: the numerical rank of the Jacobian.
     pub rank: usize,
+    /// Rows of the Jacobian: the cut-joint equations.
     pub equations: usize,
+    /// Columns of the Jacobian: the free unknowns.
     pub unknowns: usize,
     /// Degrees of freedom: unknowns - rank.
     pub dof: usize,
@@ -26,6 +28,7 @@ pub struct Mobility {
     /// Smallest singular value of the Jacobian (0 when rank deficient): the distance to a
     /// singular configuration.
     pub smallest_singular_value: f64,
+    /// The largest singular value of the Jacobian.
     pub largest_singular_value: f64,
     /// Smallest singular value above the rank cut (0 when the Jacobian is zero): where the
     /// Jacobian is rank-deficient by construction (an overconstrained linkage such as

@@ -8,6 +8,7 @@ use crate::modes::ModeError;
 use crate::rotation::RotationError;
 use crate::solver::OptionError;
 
+/// Why the library refused an input or could not give a result.
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum Error {
@@ -18,21 +19,57 @@ pub enum Error {
     /// A parameter name that is not `JOINT.FIELD`.
     NotAParameter(String),
     /// No joint named `joint` (in the parameter `text`).
-    UnknownJoint { joint: String, text: String },
+    UnknownJoint {
+        /// The joint's name as given.
+        joint: String,
+        /// The whole parameter name.
+        text: String,
+    },
     /// No field named `field` (in the parameter `text`).
-    UnknownField { field: String, text: String },
+    UnknownField {
+        /// The field's name as given.
+        field: String,
+        /// The whole parameter name.
+        text: String,
+    },
     /// `q` of a joint without coordinates: a cut joint (`cut`) or a fixed one.
-    NoCoordinates { joint: String, cut: bool },
+    NoCoordinates {
+        /// The joint.
+        joint: String,
+        /// Whether it is cut (else fixed).
+        cut: bool,
+    },
     /// A value of `parameter` is NaN or infinite.
-    NotFinite { parameter: String },
+    NotFinite {
+        /// `JOINT.FIELD`.
+        parameter: String,
+    },
     /// `parameter` takes `expected` values and was given `given`.
-    Count { parameter: String, expected: usize, given: usize },
+    Count {
+        /// `JOINT.FIELD`.
+        parameter: String,
+        /// How many it takes.
+        expected: usize,
+        /// How many it was given.
+        given: usize,
+    },
     /// The values of the frame `parameter` are not a rotation.
-    Rotation { parameter: String, error: RotationError },
+    Rotation {
+        /// `JOINT.frame_parent` or `JOINT.frame_child`.
+        parameter: String,
+        /// What is wrong with them.
+        error: RotationError,
+    },
     /// More than `limit` changes or free entries in one request.
-    TooManyEntries { limit: usize },
+    TooManyEntries {
+        /// [`MAX_CHANGES`](crate::params::MAX_CHANGES).
+        limit: usize,
+    },
     /// `parameter` is set twice in one request.
-    SetTwice { parameter: String },
+    SetTwice {
+        /// `JOINT.FIELD`.
+        parameter: String,
+    },
     /// A design or an export the request asks for cannot be written (why).
     Request(String),
     /// A solver option out of its range.
@@ -40,12 +77,31 @@ pub enum Error {
     /// The assembly modes cannot be counted.
     Modes(ModeError),
     /// Mode `mode` was asked of a design that has `count`.
-    NoSuchMode { mode: usize, count: f64 },
+    NoSuchMode {
+        /// The mode asked for (from 1).
+        mode: usize,
+        /// How many the design has.
+        count: f64,
+    },
     /// The search for the modes that number mode `mode` ran out of time after `starts` of `of`.
-    ModesOutOfTime { mode: usize, starts: usize, of: usize },
+    ModesOutOfTime {
+        /// The mode asked for (from 1).
+        mode: usize,
+        /// Starts made.
+        starts: usize,
+        /// Starts the search would have made.
+        of: usize,
+    },
     /// A result could not be carried back to the start's design to compare their modes: the
     /// solve back stopped after `iterations` at `residual_norm` (its message).
-    NotCarriedBack { iterations: usize, residual_norm: f64, message: String },
+    NotCarriedBack {
+        /// Newton iterations of the solve back.
+        iterations: usize,
+        /// `||Phi||` where it stopped.
+        residual_norm: f64,
+        /// Its report's message.
+        message: String,
+    },
     /// Reading or writing a file failed.
     Io(String),
 }
@@ -95,4 +151,5 @@ impl From<ModeError> for Error {
     }
 }
 
+/// A result whose error is [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;

@@ -7,9 +7,12 @@
 
 use crate::model::{Frame, JointFile, MechanismFile};
 
+/// How the generated four-bars hang together.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
+    /// Each loop hangs from the previous loop's rocker: one block of loops.
     Chain,
+    /// Every loop on the ground: independent blocks.
     Independent,
 }
 

@@ -42,7 +42,9 @@ pub struct Workspace {
     /// joint origin, or a translation's), at
     /// [`Joint::q_offset`](crate::model::Joint::q_offset): the columns of `H` (Eq. 35).
     pub axes: Vec<Vector3<f64>>,
+    /// `Phi`: the cut-joint equations at the last evaluation.
     pub residual: DVector<f64>,
+    /// The Jacobian of `Phi` over the unknowns last asked for.
     pub jacobian: DMatrix<f64>,
     /// [`residual`]'s skips ([`visit_skips`]), found at every call.
     skips: Vec<u8>,
@@ -57,6 +59,7 @@ pub struct Workspace {
 }
 
 impl Workspace {
+    /// The workspace for `model`: every buffer sized once.
     pub fn new(model: &Mechanism) -> Workspace {
         let (nb, nj) = (model.bodies.len(), model.joints.len());
         Workspace {

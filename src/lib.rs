@@ -8,7 +8,8 @@
 //! - [`params`]: named parameters, free unknowns, design changes;
 //! - [`solver`]: Newton with the Moore-Penrose step, continuation for large changes, over a
 //!   [`SolverWorkspace`] (the kinematics' workspace and the solver's own memory);
-//! - [`analysis`]: mobility, sensitivities, assembly-mode signatures, nearest feasible designs;
+//! - [`analysis`]: mobility, sensitivities, nearest feasible designs;
+//! - [`modes`]: every assembly mode of a design, solving in one, telling which loops changed;
 //! - [`import`]: SDFormat and URDF in, and the re-assembled design written back;
 //! - [`ros`]: the ROS 2 node's messages and its request handler, [`ros::NodeCore`], without DDS
 //!   (the node itself, `ros::node`, with the default feature `ros`).
@@ -38,6 +39,7 @@
 //!
 //! Features: `cli` (the `reassembly` command) and `ros` (the node over DDS), both default; a
 //! user of the library alone takes `default-features = false` and builds no DDS.
+#![warn(missing_docs)]
 
 pub mod analysis;
 pub mod error;

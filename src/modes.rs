@@ -90,6 +90,7 @@ pub struct LoopModes {
     pub starts: usize,
     /// Whether the deadline ended the search before all its starts were made.
     pub timed_out: bool,
+    /// Starts that closed the block.
     pub converged_starts: usize,
     /// The start (0: the design itself) at which the last new mode was found.
     pub last_new_at: usize,
@@ -98,6 +99,7 @@ pub struct LoopModes {
 /// One assembly of the whole mechanism.
 #[derive(Clone, Debug)]
 pub struct Mode {
+    /// The configuration (the design with the modes' coordinates).
     pub design: Design,
     /// `||Phi||` of the whole mechanism at `design`.
     pub residual_norm: f64,
@@ -107,8 +109,10 @@ pub struct Mode {
     pub of_loop: Vec<usize>,
 }
 
+/// Every assembly mode of a design, per block and for the whole mechanism.
 #[derive(Clone, Debug)]
 pub struct Modes {
+    /// Each block's modes.
     pub loops: Vec<LoopModes>,
     /// The assemblies of the whole mechanism, nearest first, at most [`ModeOptions::limit`].
     pub modes: Vec<Mode>,
@@ -122,7 +126,12 @@ pub enum ModeError {
     /// The free list has a parameter that is not a joint coordinate.
     NotCoordinates(String),
     /// A block still moves with its coordinates free: its modes are a continuum.
-    Mobile { cuts: Vec<String>, dof: usize },
+    Mobile {
+        /// The block's cut joints.
+        cuts: Vec<String>,
+        /// Its degrees of freedom besides idle spins: how many more coordinates to hold.
+        dof: usize,
+    },
 }
 
 impl std::fmt::Display for ModeError {
@@ -465,10 +474,18 @@ pub enum Reached {
     FromStart,
     /// The solve did not assemble, the changed design has `count` modes, and the nearest to the
     /// start's configuration is returned: another assembly mode.
-    OtherMode { count: f64 },
+    OtherMode {
+        /// How many modes the changed design has.
+        count: f64,
+    },
     /// The solve did not assemble and no mode of the changed design closes every loop: these
     /// cut joints' loops closed from none of `starts` starts.
-    Nowhere { open: Vec<String>, starts: usize },
+    Nowhere {
+        /// The cut joints of the loops that closed from no start.
+        open: Vec<String>,
+        /// Starts made per block.
+        starts: usize,
+    },
     /// The solve did not assemble and the modes could not be searched (why).
     NotSearched(String),
 }

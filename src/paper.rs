@@ -12,6 +12,7 @@ use crate::{kinematics, SolverWorkspace, Workspace};
 
 /// The paper's variables and the parameters of config/spatial_fourbar.yaml they are.
 pub const Q_NAMES: [(&str, &str, usize); 4] = [("q1", "R41", 0), ("q2", "U12", 0), ("q3", "U12", 1), ("q4", "R43", 0)];
+/// The paper's attachment vectors and the parameters they are.
 pub const S_NAMES: [(&str, &str); 5] = [
     ("s'41", "R41.s_parent"),
     ("s'43", "R43.s_parent"),
@@ -19,22 +20,30 @@ pub const S_NAMES: [(&str, &str); 5] = [
     ("s'23", "S23.s_parent"),
     ("s'32", "S23.s_child"),
 ];
+/// The paper's joint frames P1-P3 and the parameters they are.
 pub const P_NAMES: [(&str, &str); 3] = [("P1", "R41.frame_parent"), ("P2", "U12.frame_parent"), ("P3", "R43.frame_parent")];
 
 /// One printed column of Table 2 or 3.
 pub struct Column {
+    /// The column's heading.
     pub title: &'static str,
+    /// The free unknowns of its solve (`q`, `s`, `p` groups).
     pub free: &'static [&'static str],
+    /// q1-q4 in degrees as printed.
     pub q_deg: [f64; 4],
     /// s'41, s'43, s'12, s'23, s'32 where the paper prints them.
     pub s: Option<[[f64; 3]; 5]>,
     /// P1, P2 where the paper prints them (P3 is the change).
     pub p: Option<[[f64; 4]; 2]>,
+    /// The residual norm the paper gives.
     pub residual: f64,
+    /// The paper's iteration count.
     pub iterations: usize,
 }
 
+/// Table 2's estimates of q1-q4 for the initial assembly, degrees.
 pub const INITIAL_ESTIMATES_DEG: [f64; 4] = [0.0, 180.0, 227.6, 208.3];
+/// Table 2, column 3: the initial assembly.
 pub const INITIAL_ASSEMBLY: Column = Column {
     title: "initial assembly",
     free: &["q"],
@@ -47,6 +56,7 @@ pub const INITIAL_ASSEMBLY: Column = Column {
 
 /// Table 2: s'23 from [0, -12.2, 0] to [0, -10, 0].
 pub const TABLE2_CHANGE: (&str, [f64; 3]) = ("S23.s_parent", [0.0, -10.0, 0.0]);
+/// Table 2, columns 4-6: the change of s'23 solved with q, with s', with both free.
 pub const TABLE2: [Column; 3] = [
     Column {
         title: "q",
@@ -93,6 +103,7 @@ pub const TABLE2: [Column; 3] = [
 pub const TABLE3_MATRIX: [f64; 9] = [0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0];
 /// ... and as these Euler parameters, which are another rotation.
 pub const TABLE3_EULER: [f64; 4] = [0.0, 0.7071, 0.7071, 0.0];
+/// Table 3: the change of C43 solved with q, with q and s', with q, s' and P free.
 pub const TABLE3: [Column; 3] = [
     Column {
         title: "q",

@@ -10,6 +10,7 @@ use crate::model::{Design, Mechanism};
 use crate::rotation::{exp, log, rotation_from_values};
 use crate::{Error, Result};
 
+/// Which value of a joint a parameter is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Field {
     /// Joint coordinates (tree joints).
@@ -25,8 +26,10 @@ pub enum Field {
 }
 
 impl Field {
+    /// Every field.
     pub const ALL: [Field; 5] = [Field::Q, Field::SParent, Field::SChild, Field::FrameParent, Field::FrameChild];
 
+    /// The field's name in `JOINT.FIELD`.
     pub fn name(self) -> &'static str {
         match self {
             Field::Q => "q",
@@ -41,7 +44,9 @@ impl Field {
 /// One named design parameter: a field of a joint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Param {
+    /// The joint (index into [`Mechanism::joints`]).
     pub joint: usize,
+    /// Which of its values.
     pub field: Field,
 }
 
@@ -72,11 +77,13 @@ impl Param {
         }
     }
 
+    /// `JOINT.FIELD`, for people.
     pub fn display<'a>(self, model: &'a Mechanism) -> ParamName<'a> {
         ParamName(model, self)
     }
 }
 
+/// A parameter's `JOINT.FIELD` name (its `Display`).
 pub struct ParamName<'a>(&'a Mechanism, Param);
 impl fmt::Display for ParamName<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -87,8 +94,11 @@ impl fmt::Display for ParamName<'_> {
 /// One scalar unknown of a solve.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Unknown {
+    /// The joint (index into [`Mechanism::joints`]).
     pub joint: usize,
+    /// Which of its values.
     pub field: Field,
+    /// Which scalar of it: a coordinate, a vector component, a rotation-vector component.
     pub component: usize,
 }
 
@@ -182,8 +192,11 @@ impl std::ops::DerefMut for Coordinates {
 /// A value for a parameter.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Value {
+    /// Joint coordinates (radians, lengths).
     Q(Coordinates),
+    /// An attachment vector.
     Vector(Vector3<f64>),
+    /// A joint frame (a rotation).
     Frame(Matrix3<f64>),
 }
 
@@ -202,7 +215,9 @@ impl Value {
 /// A design change: set one parameter.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Change {
+    /// The parameter set.
     pub param: Param,
+    /// Its new value.
     pub value: Value,
 }
 
@@ -325,6 +340,7 @@ enum Place {
 }
 
 impl Places {
+    /// The places of `unknowns` in a design of `model`.
     pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Places {
         let (mut q, mut places) = (Vec::new(), Vec::new());
         let mut i = 0;
@@ -431,7 +447,9 @@ pub const MAX_CHANGES: usize = 100_000;
 /// A validated request: the changes and the free parameters they leave.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Request {
+    /// The changes, checked.
     pub changes: Vec<Change>,
+    /// The free unknowns (the changed parameters held unless named).
     pub free: Vec<Param>,
     /// Near-rotations projected and the like.
     pub warnings: Vec<String>,

@@ -17,6 +17,7 @@ use crate::model::{Design, Mechanism};
 /// One design's geometry in global coordinates.
 #[derive(Clone, Debug)]
 pub struct Layer {
+    /// The caption of the layer.
     pub label: String,
     /// Per body, the points of the joints on it (polylines).
     pub links: Vec<Vec<Vector3<f64>>>,
@@ -72,11 +73,13 @@ const TOP: f64 = 40.0;
 /// Where a global point lands in a view: the scale is common to all views and layers (so that
 /// lengths compare), each view centred on the drawing's bounding box.
 pub struct Projection {
+    /// Pixels per unit of length.
     pub scale: f64,
     mid: Vector3<f64>,
 }
 
 impl Projection {
+    /// The projection that fits every layer in its panel.
     pub fn fit<'a>(layers: impl IntoIterator<Item = &'a Layer>) -> Projection {
         let Some((lo, hi)) = layers
             .into_iter()

@@ -34,10 +34,12 @@ pub fn rot_z(q: f64) -> Matrix3<f64> {
     let (s, c) = q.sin_cos();
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
+/// The rotation by `q` about y.
 pub fn rot_y(q: f64) -> Matrix3<f64> {
     let (s, c) = q.sin_cos();
     Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 }
+/// The rotation by `q` about x.
 pub fn rot_x(q: f64) -> Matrix3<f64> {
     let (s, c) = q.sin_cos();
     Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)

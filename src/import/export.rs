@@ -35,7 +35,9 @@ pub enum Placement {
 /// The files an export writes: the description, and for a URDF with loops its loop-closure file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Exported {
+    /// The file, in the format asked for.
     pub text: String,
+    /// A URDF's loop-closure file (YAML), to be written beside it.
     pub loops: Option<String>,
 }
 

@@ -79,6 +79,7 @@ pub enum Format {
 }
 
 impl Format {
+    /// The format's name on the command line (`yaml`, `sdf`, `urdf`).
     pub fn name(self) -> &'static str {
         match self {
             Format::Yaml => "yaml",
@@ -87,6 +88,7 @@ impl Format {
         }
     }
 
+    /// The format of that name.
     pub fn parse(s: &str) -> Option<Format> {
         [Format::Yaml, Format::Sdf, Format::Urdf].into_iter().find(|f| f.name() == s)
     }
@@ -136,19 +138,25 @@ fn strip_xml_prolog(mut text: &str) -> &str {
 /// what [`export`] needs to write a design back in the same format.
 #[derive(Clone, Debug)]
 pub struct Imported {
+    /// The file in the project's schema.
     pub file: MechanismFile,
+    /// What [`export`] needs to write a design back in the file's own format.
     pub source: Source,
 }
 
 /// Where a model came from, for writing it back.
 #[derive(Clone, Debug)]
 pub enum Source {
+    /// The project's YAML schema.
     Yaml,
+    /// An SDFormat file, its text and where each joint's pose is in it.
     Sdf(sdf::SdfSource),
+    /// A URDF and its loop-closure file, with where each joint is in them.
     Urdf(urdf::UrdfSource),
 }
 
 impl Source {
+    /// The file's format.
     pub fn format(&self) -> Format {
         match self {
             Source::Yaml => Format::Yaml,

@@ -26,48 +26,48 @@ const MODEL_FRAME: &str = "__model__";
 /// What export needs of the file it was read from.
 #[derive(Clone, Debug)]
 pub struct SdfSource {
-    pub text: String,
+    pub(crate) text: String,
     /// (major, minor) of `<sdf version>`.
-    pub version: (u32, u32),
+    pub(crate) version: (u32, u32),
     /// The ground body's pose in the model frame (the root link's, or the world's).
-    pub ground_in_model: Pose,
-    pub links: Vec<LinkRecord>,
-    pub joints: Vec<JointRecord>,
+    pub(crate) ground_in_model: Pose,
+    pub(crate) links: Vec<LinkRecord>,
+    pub(crate) joints: Vec<JointRecord>,
 }
 
 /// Where a link's pose stands in the text.
 #[derive(Clone, Debug)]
 pub struct LinkRecord {
-    pub name: String,
+    pub(crate) name: String,
     /// The `<pose>` element, if the link has one.
-    pub pose: Option<Range<usize>>,
+    pub(crate) pose: Option<Range<usize>>,
     /// Just after the link's start tag, where a pose is written when it has none.
-    pub insert_at: usize,
+    pub(crate) insert_at: usize,
 }
 
 /// Where a joint's pose and axes stand in the text, and the rotation from its joint frame to
 /// the model's joint frame (z on the axis).
 #[derive(Clone, Debug)]
 pub struct JointRecord {
-    pub name: String,
-    pub child: String,
-    pub pose: Option<Range<usize>>,
-    pub insert_at: usize,
-    pub axes_frame: Matrix3<f64>,
-    pub axes: Vec<AxisRecord>,
+    pub(crate) name: String,
+    pub(crate) child: String,
+    pub(crate) pose: Option<Range<usize>>,
+    pub(crate) insert_at: usize,
+    pub(crate) axes_frame: Matrix3<f64>,
+    pub(crate) axes: Vec<AxisRecord>,
 }
 
 /// One `<axis>` / `<axis2>` of a joint.
 #[derive(Clone, Debug)]
 pub struct AxisRecord {
     /// The `<xyz>` element, if there is one.
-    pub xyz: Option<Range<usize>>,
+    pub(crate) xyz: Option<Range<usize>>,
     /// Just after the axis's start tag.
-    pub insert_at: usize,
+    pub(crate) insert_at: usize,
     /// The axis in the joint frame (unit).
-    pub in_joint: Vector3<f64>,
+    pub(crate) in_joint: Vector3<f64>,
     /// Whether the file expresses it in the model frame (1.4; `use_parent_model_frame`).
-    pub in_model: bool,
+    pub(crate) in_model: bool,
 }
 
 fn child<'a, 'i>(n: Node<'a, 'i>, tag: &str) -> Option<Node<'a, 'i>> {

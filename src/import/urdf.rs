@@ -22,28 +22,28 @@ use crate::model::{JointFile, MechanismFile};
 /// What export needs of the file it was read from.
 #[derive(Clone, Debug)]
 pub struct UrdfSource {
-    pub text: String,
-    pub joints: Vec<JointRecord>,
+    pub(crate) text: String,
+    pub(crate) joints: Vec<JointRecord>,
     /// The loop-closure joints (cut), by name, in the order of the loop-closure file.
-    pub loops: Vec<String>,
+    pub(crate) loops: Vec<String>,
 }
 
 /// Where a joint's origin stands in the text, and the rotation from its joint frame to the
 /// model's joint frame (z on the axis).
 #[derive(Clone, Debug)]
 pub struct JointRecord {
-    pub name: String,
+    pub(crate) name: String,
     /// The `<origin>` element, if the joint has one.
-    pub origin: Option<Range<usize>>,
-    pub insert_at: usize,
-    pub axes_frame: Matrix3<f64>,
+    pub(crate) origin: Option<Range<usize>>,
+    pub(crate) insert_at: usize,
+    pub(crate) axes_frame: Matrix3<f64>,
 }
 
 /// The loop-closure file.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LoopsFile {
-    pub joints: Vec<JointFile>,
+    pub(crate) joints: Vec<JointFile>,
 }
 
 fn attr_vector(reader: &(&str, &Document), n: Node, key: &str, default: Vector3<f64>) -> Result<Vector3<f64>, String> {

@@ -10,6 +10,7 @@ use crate::rotation::rotation_from_values;
 
 /// Bounds on the size of a mechanism, so that a hostile file cannot exhaust memory.
 pub const MAX_BODIES: usize = 200_000;
+/// Most joints a mechanism file may have.
 pub const MAX_JOINTS: usize = 400_000;
 
 pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {

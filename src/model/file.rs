@@ -7,16 +7,21 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MechanismFile {
+    /// The mechanism's name.
     pub name: String,
     /// The base body; its frame is the global frame.
     pub ground: String,
+    /// The body names.
     pub bodies: Vec<String>,
+    /// The joints, tree and cut.
     pub joints: Vec<JointFile>,
 }
 
+/// A joint as the file gives it.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct JointFile {
+    /// Its name (unique).
     pub name: String,
     /// fixed | revolute | prismatic | cylindrical | universal | spherical
     #[serde(rename = "type")]
@@ -73,10 +78,13 @@ impl JointFile {
     }
 }
 
+/// A joint frame in the file: a rotation matrix or Euler parameters.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum Frame {
+    /// Three rows of three entries.
     Matrix(Vec<Vec<f64>>),
+    /// Four Euler parameters (e0, e1, e2, e3), e0 the cosine of half the angle.
     Euler(Vec<f64>),
 }
 

@@ -6,22 +6,32 @@ use serde::{Deserialize, Serialize};
 
 use crate::rotation::{rot_x, rot_y, rot_z};
 
+/// A joint's type: the relative motions it allows, about or along the joint frame's axes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum JointKind {
+    /// No motion: the two bodies are one.
     Fixed,
+    /// A turn about z.
     Revolute,
+    /// A slide along z.
     Prismatic,
+    /// A turn about z and a slide along it.
     Cylindrical,
+    /// A turn about z, then about the turned y.
     Universal,
+    /// Any rotation (Z-Y-X angles): a ball joint.
     Spherical,
 }
 
 /// A unit axis of a joint frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Axis {
+    /// The joint frame's x axis.
     X = 0,
+    /// The joint frame's y axis.
     Y = 1,
+    /// The joint frame's z axis.
     Z = 2,
 }
 
@@ -39,6 +49,7 @@ pub enum Equation {
 }
 
 impl JointKind {
+    /// Every type.
     pub const ALL: [JointKind; 6] = [
         JointKind::Fixed,
         JointKind::Revolute,
@@ -48,6 +59,7 @@ impl JointKind {
         JointKind::Spherical,
     ];
 
+    /// The type's name in a mechanism file.
     pub fn name(self) -> &'static str {
         match self {
             JointKind::Fixed => "fixed",
@@ -59,6 +71,7 @@ impl JointKind {
         }
     }
 
+    /// The type of that name.
     pub fn parse(s: &str) -> Option<JointKind> {
         JointKind::ALL.into_iter().find(|k| k.name() == s)
     }

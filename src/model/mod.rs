@@ -22,11 +22,16 @@ pub enum Side {
     Child,
 }
 
+/// A joint between two bodies: in the spanning tree, or cut.
 #[derive(Clone, Debug)]
 pub struct Joint {
+    /// Its name (unique in the mechanism).
     pub name: String,
+    /// Its type: which motions it allows.
     pub kind: JointKind,
+    /// The parent body (index into [`Mechanism::bodies`]).
     pub parent: usize,
+    /// The child body (index into [`Mechanism::bodies`]).
     pub child: usize,
     /// Cut (marked in the file or chosen automatically): closes a loop with constraint equations.
     pub cut: bool,
@@ -68,9 +73,11 @@ pub(crate) struct Visit {
 /// A cut joint and its loop (Fig. 3 of the paper).
 #[derive(Clone, Debug)]
 pub struct Cut {
+    /// The cut joint (index into [`Mechanism::joints`]).
     pub joint: usize,
     /// First row of this cut's equations in the residual.
     pub row: usize,
+    /// Its constraint equations, one a row.
     pub equations: &'static [Equation],
     /// Whether the cut joint is spherical: its equations are the three point equations, which
     /// the residual and the Jacobian take in one product.
@@ -83,11 +90,16 @@ pub struct Cut {
     pub child_chain: Vec<usize>,
 }
 
+/// A mechanism: bodies, joints, the spanning tree and its cut joints. Built once from a file and never changed; a [`Design`] holds the values a change moves.
 #[derive(Clone, Debug)]
 pub struct Mechanism {
+    /// Its name.
     pub name: String,
+    /// The body names.
     pub bodies: Vec<String>,
+    /// The ground body (index into `bodies`).
     pub ground: usize,
+    /// Every joint, tree and cut.
     pub joints: Vec<Joint>,
     /// Tree joints in an order in which every joint comes after the joint of its parent body.
     pub tree: Vec<usize>,
@@ -98,6 +110,7 @@ pub struct Mechanism {
     pub(crate) angles: Vec<bool>,
     /// For each body, the tree joint that places it (none for the ground).
     pub body_joint: Vec<Option<usize>>,
+    /// The cut joints, each with its loop.
     pub cuts: Vec<Cut>,
     /// Joint indices by name.
     pub joint_by_name: std::collections::HashMap<String, usize>,
@@ -122,6 +135,7 @@ pub struct Mechanism {
 pub struct Design {
     /// Joint coordinates of the tree joints (radians, lengths), at [`Joint::q_offset`].
     pub q: Vec<f64>,
+    /// Each joint's attachment vectors and frames, in the order of [`Mechanism::joints`].
     pub joints: Vec<JointParams>,
 }
 
@@ -138,6 +152,7 @@ impl Clone for Design {
     }
 }
 
+/// A joint's attachment vectors and frames on both sides.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointParams {
     /// s'_ij in the parent body frame.
@@ -151,15 +166,18 @@ pub struct JointParams {
 }
 
 impl Mechanism {
+    /// A mechanism from the text of a YAML mechanism file.
     pub fn from_yaml(text: &str) -> crate::Result<Mechanism> {
         let file = file::parse(text)?;
         Mechanism::from_file(file)
     }
 
+    /// A mechanism from a file read into the schema (from any format by `reassembly::import`).
     pub fn from_file(file: MechanismFile) -> crate::Result<Mechanism> {
         build::build(file).map_err(crate::Error::Model)
     }
 
+    /// The index of the joint named `name`.
     pub fn joint_index(&self, name: &str) -> Option<usize> {
         self.joint_by_name.get(name).copied()
     }
@@ -169,6 +187,7 @@ impl Mechanism {
         self.cut_of_joint[joint].expect("joint is cut")
     }
 
+    /// The coordinates of joint `joint` in `design` (none for a cut or fixed joint).
     pub fn q_of<'a>(&self, design: &'a Design, joint: usize) -> &'a [f64] {
         let j = &self.joints[joint];
         &design.q[j.q_offset..j.q_offset + j.nq()]

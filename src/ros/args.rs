@@ -5,20 +5,25 @@ use std::path::PathBuf;
 
 use super::core::ParamValue;
 
+/// The command line's `--ros-args`: the node's name, namespace, remappings, parameters and log level.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RosArgs {
     /// Absolute namespace without a trailing slash ("/" for the root).
     pub namespace: String,
+    /// The node's name (`__node`, else the default).
     pub node_name: String,
     /// Name remappings `from:=to` (besides __ns and __node).
     pub remaps: Vec<(String, String)>,
     /// `-p` parameters and those of the params files, in order (later ones win).
     pub params: Vec<(String, ParamValue)>,
+    /// `--params-file` files, read by [`RosArgs::load_params_files`].
     pub params_files: Vec<PathBuf>,
+    /// `--log-level`, if given.
     pub log_level: Option<String>,
 }
 
 impl RosArgs {
+    /// The defaults: the root namespace, no remappings or parameters.
     pub fn new(node_name: &str) -> RosArgs {
         RosArgs {
             namespace: "/".into(),
@@ -81,6 +86,7 @@ impl RosArgs {
         Ok(())
     }
 
+    /// The node's fully qualified name (`/ns/node`).
     pub fn fully_qualified_node(&self) -> String {
         join(&self.namespace, &self.node_name)
     }

@@ -21,10 +21,15 @@ use crate::import::Source;
 /// A parameter value as ROS carries it (the subset the node's parameters use).
 #[derive(Clone, Debug, PartialEq)]
 pub enum ParamValue {
+    /// `bool`.
     Bool(bool),
+    /// `integer`.
     Integer(i64),
+    /// `double`.
     Double(f64),
+    /// `string`.
     String(String),
+    /// `string_array`.
     StringArray(Vec<String>),
     /// Any other type (arrays, bytes, not set): refused by every parameter of the node.
     Other,
@@ -89,6 +94,7 @@ pub const READ_ONLY_REFUSAL: &str = "the node is read-only (parameter read_only)
 
 /// `joint_states_in.qos` values.
 pub const QOS_SENSOR_DATA: &str = "sensor_data";
+/// `joint_states_in.qos` for reliable delivery.
 pub const QOS_RELIABLE: &str = "reliable";
 
 /// A resumed design must close its loops to this residual norm.
@@ -98,6 +104,7 @@ pub const RESUME_TOLERANCE: f64 = 1e-6;
 pub const MAX_PUBLISH_RATE: f64 = 1000.0;
 
 impl Settings {
+    /// The parameters' names, as declared.
     pub const NAMES: [&'static str; 9] = [
         "solver.tolerance",
         "solver.max_iterations",
@@ -233,8 +240,11 @@ impl Settings {
 /// What the node publishes after a request.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Outputs {
+    /// The joint state to publish on `joint_states`.
     pub joint_state: Option<JointState>,
+    /// The design to publish on `design` (latched).
     pub design: Option<MechanismDesign>,
+    /// The frames to publish on `tf`.
     pub tf: Option<TfMessage>,
     /// The held design for RViz: links as lines, joints as spheres, joint names.
     pub markers: Option<MarkerArray>,
@@ -248,9 +258,11 @@ pub struct Outputs {
 pub struct Completions {
     /// Input messages completed, and those that were not (refused or not converged).
     pub completed: u64,
+    /// Inputs that were not completed (refused or not converged).
     pub failed: u64,
     /// `||Phi||` of the last solve, and its cut joint of largest residual with that residual.
     pub last_residual: Option<f64>,
+    /// The cut joint of largest residual at the last solve, with that residual.
     pub worst_cut: Option<(String, f64)>,
     /// Why the last failed input failed.
     pub last_failure: Option<String>,
@@ -267,6 +279,7 @@ pub struct NodeCore {
     design: Design,
     residual_norm: f64,
     accepted_at: Time,
+    /// The node's parameters, as set.
     pub settings: Settings,
     ws: SolverWorkspace,
     /// Where every accepted design is written (atomically) before it is applied.
@@ -277,6 +290,7 @@ pub struct NodeCore {
     /// The configuration joint_states reports: the held design's, then the last one completed
     /// from `joint_states_in` (always with the held design's parameters).
     tracked: Design,
+    /// The counts of `joint_states_in`'s completions.
     pub completions: Completions,
     /// The held design's mobility in its joint coordinates (degrees of freedom, redundant
     /// equations), found at the first diagnostics after the design changes; `None` inside when
@@ -377,10 +391,12 @@ impl NodeCore {
         self.held_mobility = None;
     }
 
+    /// The mechanism it holds.
     pub fn model(&self) -> &Mechanism {
         &self.model
     }
 
+    /// The design it has accepted.
     pub fn design(&self) -> &Design {
         &self.design
     }
@@ -885,6 +901,7 @@ impl NodeCore {
         js
     }
 
+    /// Each joint's design as the `design` topic carries it (attachment vectors, frames as quaternions).
     pub fn joint_designs(&self, design: &Design) -> Vec<JointDesign> {
         let quat = |m: &nalgebra::Matrix3<f64>| {
             let e = euler_from_matrix(m);

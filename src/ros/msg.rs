@@ -2,6 +2,10 @@
 //! `reassembly_interfaces`) and the standard ones it uses. Field for field and in order, as CDR
 //! needs; a test parses msg/*.msg and msg/srv/*.srv and compares them with these types.
 //! No DDS here: the core and its tests use these types without a ROS graph.
+//!
+//! The fields are documented where they are defined, in msg/ and in the standard messages'
+//! definitions: each type here is that definition written in Rust, name for name.
+#![allow(missing_docs)]
 
 use serde::{Deserialize, Serialize};
 

@@ -216,6 +216,7 @@ impl StepInto for Coordinates<'_> {
 }
 
 impl Blocks {
+    /// The independent blocks of `unknowns`' equations.
     pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Blocks {
         let nc = model.cuts.len();
         let mut root: Vec<usize> = (0..nc).collect();
@@ -294,6 +295,7 @@ impl Blocks {
         Blocks { blocks, complete, coordinates }
     }
 
+    /// The number of blocks.
     pub fn len(&self) -> usize {
         self.blocks.len()
     }
@@ -303,6 +305,7 @@ impl Blocks {
         self.blocks.iter().map(|b| (b.cuts.iter().map(|(c, _)| *c).collect(), b.cols.as_slice()))
     }
 
+    /// Whether there are none.
     pub fn is_empty(&self) -> bool {
         self.blocks.is_empty()
     }

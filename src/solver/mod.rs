@@ -28,8 +28,10 @@ use crate::kinematics::{residual, Workspace};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Param};
 
+/// How a solve ended.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Report {
+    /// Whether `||Phi|| <= tolerance` and the last step `<= step_tolerance`.
     pub converged: bool,
     /// Every Newton step taken, continuation stages included.
     pub iterations: usize,
@@ -39,22 +41,27 @@ pub struct Report {
     pub cut_residuals: Vec<f64>,
     /// Continuation stages accepted (1 when the change was reached directly).
     pub stages: usize,
+    /// Whether the time limit ended the solve.
     pub timed_out: bool,
     /// What happened, for people.
     pub message: String,
 }
 
+/// A solve's result: the design reached and its report.
 #[derive(Clone, Debug)]
 pub struct Outcome {
     /// The design reached: assembled if `report.converged`, else the closest configuration found.
     pub design: Design,
+    /// How it ended.
     pub report: Report,
 }
 
 /// Why a solve did not assemble the mechanism.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Failure {
+    /// The time limit ran out.
     TimedOut,
+    /// The iteration limit was reached.
     IterationLimit,
     /// The plain Newton iteration (no continuation) stopped reducing the residual.
     NotContracting,
@@ -65,6 +72,7 @@ pub enum Failure {
 }
 
 impl Failure {
+    /// The failure for people.
     pub fn describe(self) -> &'static str {
         match self {
             Failure::TimedOut => "timed out",
@@ -79,13 +87,18 @@ impl Failure {
 /// What [`solve_in_place`] found: a [`Report`] without the parts that need memory.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Summary {
+    /// Whether it converged.
     pub converged: bool,
+    /// Newton iterations made.
     pub iterations: usize,
     /// Of the iterations, the chord steps: those that used the last Jacobian again (see
     /// [`REUSE_CONTRACTION`]).
     pub chord_steps: usize,
+    /// `||Phi||` at the end.
     pub residual_norm: f64,
+    /// Continuation stages made.
     pub stages: usize,
+    /// Why it stopped, if it did not converge.
     pub failure: Option<Failure>,
 }
 

@@ -44,6 +44,7 @@ pub struct OptionError {
     /// The option as [`SolveOptions`] names it (`tolerance`, `step_tolerance`,
     /// `max_iterations`, `rank_tolerance`, `timeout`).
     pub option: &'static str,
+    /// The value given.
     pub value: f64,
     /// The range it must be in, for people: `(0, 1]`.
     pub range: String,

@@ -53,6 +53,7 @@ pub struct SolverWorkspace {
 }
 
 impl SolverWorkspace {
+    /// The workspace for `model`: every buffer sized once.
     pub fn new(model: &Mechanism) -> SolverWorkspace {
         SolverWorkspace { kinematics: Workspace::new(model), scratch: Scratch::for_joint_coordinates(model) }
     }

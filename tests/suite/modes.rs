@@ -410,6 +410,11 @@ fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
     let left = limited.deadline.unwrap().duration_since(std::time::Instant::now());
     assert!(left <= std::time::Duration::from_secs(60) && left > std::time::Duration::from_secs(50), "{left:?}");
     assert_eq!(ModeOptions::for_solve(&opts).deadline, None);
+    // And their tolerances: the solve's rank tolerance, its tolerance where tighter than 1e-10.
+    let tight = ModeOptions::for_solve(&SolveOptions { tolerance: 1e-12, rank_tolerance: 1e-6, ..opts.clone() });
+    assert_eq!((tight.tolerance, tight.rank_tolerance), (1e-12, 1e-6));
+    let loose = ModeOptions::for_solve(&SolveOptions { tolerance: 1e-8, ..opts.clone() });
+    assert_eq!((loose.tolerance, loose.rank_tolerance), (1e-10, opts.rank_tolerance));
 }
 
 /// Every other mode of the paper's four-bar is reported as another mode by the identity
