@@ -280,6 +280,54 @@ impl<'a> Block<'a> {
         }
         false
     }
+
+    /// Levenberg-Marquardt on the block's `||Phi||^2` from `x`: where Newton stops without
+    /// closing the loops (its step no longer descends near the rank-deficient minimum), this goes
+    /// on to a local minimum, where the gradient `J^T Phi` vanishes. Returns the final `||Phi||`.
+    fn descend(&self, x: &mut Design, ws: &mut Workspace, opts: &ModeOptions) -> f64 {
+        let mut norm = self.evaluate(x, ws);
+        let mut trial = x.clone();
+        let mut lambda = 1e-3;
+        for _ in 0..opts.max_iterations {
+            if !norm.is_finite() || norm <= opts.tolerance {
+                break;
+            }
+            let j = self.jacobian(ws);
+            let r = DVector::from_iterator(self.rows.len(), self.rows.iter().map(|&r| ws.residual[r]));
+            let g = j.tr_mul(&r);
+            if g.norm() <= 1e-14 * (1.0 + norm) {
+                break;
+            }
+            let h = j.tr_mul(&j);
+            loop {
+                let mut a = h.clone();
+                for k in 0..a.nrows() {
+                    a[(k, k)] += lambda * (1.0 + h[(k, k)]);
+                }
+                let Some(step) = a.cholesky().map(|c| -c.solve(&g)) else {
+                    lambda *= 4.0;
+                    continue;
+                };
+                trial.clone_from(x);
+                params::apply_step(self.model, &mut trial, &self.unknowns, step.as_slice());
+                let n = self.evaluate(&trial, ws);
+                if n < norm {
+                    std::mem::swap(x, &mut trial);
+                    norm = n;
+                    lambda = (lambda / 3.0).max(1e-12);
+                    break;
+                }
+                lambda *= 4.0;
+                if lambda > 1e12 {
+                    // No step lowers it: at a minimum to rounding.
+                    self.evaluate(x, ws);
+                    return norm;
+                }
+            }
+        }
+        self.evaluate(x, ws);
+        norm
+    }
 }
 
 /// Every assembly mode of `design` over the joint coordinates `free` (the others held): per
@@ -643,8 +691,9 @@ pub fn solve_in_mode(
 }
 
 /// The closest configurations of a design (local minima of `||Phi||` over the joint coordinates
-/// `free`), one per distinct configuration the multi-start search of [`modes`] stops at when it
-/// cannot close the loops (its line search finds no decrease), smallest residual first.
+/// `free`), one per distinct configuration the multi-start search of [`modes`] ends at, each
+/// start that Newton does not close carried on to a minimum by Levenberg-Marquardt; smallest
+/// residual first.
 pub fn closest_configurations(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], opts: &ModeOptions) -> Vec<(Design, f64)> {
     if free.iter().any(|p| p.field != Field::Q) {
         return Vec::new();
@@ -664,8 +713,7 @@ pub fn closest_configurations(model: &Mechanism, ws: &mut Workspace, design: &De
             }
             block.scatter(&mut x, design, extent, &mut random);
         }
-        block.close(&mut x, ws, opts);
-        let r = block.evaluate(&x, ws);
+        let r = if block.close(&mut x, ws, opts) { block.evaluate(&x, ws) } else { block.descend(&mut x, ws, opts) };
         if !r.is_finite() {
             continue;
         }

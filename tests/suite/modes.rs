@@ -582,3 +582,48 @@ fn independent_loops_multiply_their_modes() {
     let none = modes(&m, &mut Workspace::new(&m), &start, &free, &ModeOptions { max_iterations: 0, ..ModeOptions::default() }).unwrap();
     assert!(none.loops.iter().all(|l| l.modes.len() == 1 && l.converged_starts == 1), "{:?}", none.loops.iter().map(|l| l.converged_starts).collect::<Vec<_>>());
 }
+
+/// The closest configurations of a design with no assembly (link 2 shortened to 6): each is a
+/// local minimum of `||Phi||` over the free coordinates (no coordinate moved by a small step
+/// either way lowers it), smallest first, and the smallest is no larger than a 10-degree grid
+/// over the three coordinates that move the loop finds.
+#[test]
+fn the_closest_configurations_of_an_impossible_design_are_local_minima_and_the_first_is_the_least() {
+    use reassembly::kinematics::residual;
+    use reassembly::modes::closest_configurations;
+    let m = fourbar();
+    let mut ws = Workspace::new(&m);
+    let mut ws2 = reassembly::SolverWorkspace::new(&m);
+    let mut design = reassembly::solver::assemble(&m, &mut ws2, &Default::default()).design;
+    design.joints[m.joint_index("S23").unwrap()].s_parent = Vector3::new(0.0, -6.0, 0.0);
+    let free = free_params(&m, &["q".into()], &[]).unwrap();
+    let found = closest_configurations(&m, &mut ws, &design, &free, &ModeOptions::default());
+    assert!(!found.is_empty());
+    assert!(found.windows(2).all(|w| w[0].1 <= w[1].1), "smallest first");
+    let mut norm = |d: &Design| {
+        residual(&m, d, &mut ws);
+        ws.residual.norm()
+    };
+    for (d, r) in &found {
+        assert!((norm(d) - r).abs() < 1e-12);
+        for q in [0, 1, 3] {
+            for h in [1e-4, -1e-4] {
+                let mut moved = d.clone();
+                moved.q[q] += h;
+                assert!(norm(&moved) >= r - 1e-9, "coordinate {q} step {h} lowers {r}");
+            }
+        }
+    }
+    let mut best = f64::INFINITY;
+    let mut probe = design.clone();
+    let step = 10f64.to_radians();
+    for i in 0..36 {
+        for j in 0..36 {
+            for k in 0..36 {
+                (probe.q[0], probe.q[1], probe.q[3]) = (i as f64 * step, j as f64 * step, k as f64 * step);
+                best = best.min(norm(&probe));
+            }
+        }
+    }
+    assert!(best > 1.0 && found[0].1 <= best + 1e-9, "closest {} vs grid {best}", found[0].1);
+}

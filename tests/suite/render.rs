@@ -31,6 +31,49 @@ fn circles(svg: &str) -> HashMap<(String, String, String, String), (f64, f64)> {
     out
 }
 
+/// Every view of every row is centred in its own panel: the joint circles of a view, taken
+/// relative to the centre of their row's panel for that view (the `#ccc` frames, three a row in
+/// the order of the views), have a bounding box centred on zero, common to all rows, and lie
+/// inside the panel.
+fn assert_centred_in_panels(svg: &str, rows: usize) {
+    let attr = |line: &str, name: &str| -> f64 {
+        let start = line.find(&format!(" {name}=\"")).unwrap() + name.len() + 3;
+        line[start..start + line[start..].find('"').unwrap()].parse().unwrap()
+    };
+    let panels: Vec<(f64, f64, f64, f64)> =
+        svg.lines().filter(|l| l.starts_with("<rect x=") && l.contains("#ccc")).map(|l| (attr(l, "x"), attr(l, "y"), attr(l, "width"), attr(l, "height"))).collect();
+    assert_eq!(panels.len(), 3 * rows);
+    let height = attr(svg.lines().next().unwrap(), "height");
+    // Below the title (its baseline at y = 18), rows one under the other with room for the
+    // views' captions between them (and below the last) and no more.
+    let title = svg.lines().find(|l| l.starts_with("<text") && l.contains("font-size=\"14\"")).expect("a title");
+    assert!(panels[0].1 > attr(title, "y") && panels[0].1 < 60.0, "{:?}", panels[0]);
+    let last = panels.last().unwrap();
+    assert!(height >= last.1 + last.3 + 20.0 && height <= last.1 + last.3 + 40.0, "{height} {last:?}");
+    for (a, b) in panels.iter().zip(panels.iter().skip(3)) {
+        let gap = b.1 - (a.1 + a.3);
+        assert!((20.0..=40.0).contains(&gap), "row below row, a caption between: {gap}");
+    }
+    let (mut row, mut view) = (0usize, 0usize);
+    let mut boxes = [[f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY]; 3];
+    for line in svg.lines() {
+        if line.starts_with("<g ") {
+            row = attr(line, "data-row") as usize;
+            view = ["front", "side", "top"].iter().position(|v| line.contains(&format!("data-view=\"{v}\""))).unwrap();
+        } else if line.starts_with("<circle") {
+            let p = panels[3 * row + view];
+            let (x, y) = (attr(line, "cx"), attr(line, "cy"));
+            assert!(x > p.0 && x < p.0 + p.2 && y > p.1 && y < p.1 + p.3, "circle ({x}, {y}) outside its panel {p:?}");
+            let (dx, dy) = (x - (p.0 + p.2 / 2.0), y - (p.1 + p.3 / 2.0));
+            let b = &mut boxes[view];
+            *b = [b[0].min(dx), b[1].max(dx), b[2].min(dy), b[3].max(dy)];
+        }
+    }
+    for b in boxes {
+        assert!((b[0] + b[1]).abs() < 0.02 && (b[2] + b[3]).abs() < 0.02, "the drawing centred in its panels: {b:?}");
+    }
+}
+
 fn render(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).arg("render").args(args).output().unwrap();
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
@@ -56,6 +99,7 @@ fn render_projects_the_joints_of_both_designs_in_three_views() {
         assert_projected(&c, &m, label, design, &mut scale);
     }
     assert!(scale.is_some());
+    assert_centred_in_panels(&svg, 1);
 }
 
 const NAMES: [&str; 4] = ["R41", "U12", "R43", "S23"];
@@ -111,6 +155,7 @@ fn render_draws_every_assembly_mode_in_a_row_of_its_own() {
         let row = format!(r#"data-row="{k}""#);
         assert_eq!(svg.lines().filter(|l| l.starts_with("<g ") && l.contains(&row)).count(), 3, "three views in row {k}");
     }
+    assert_centred_in_panels(&svg, 4);
     let step = tops[1].1 - tops[0].1;
     assert!(step > 320.0, "rows below each other, not overlapping: {step}");
     for w in tops.windows(2) {
