@@ -48,6 +48,9 @@ fn assert_centred_in_panels(svg: &str, rows: usize) {
     // views' captions between them (and below the last) and no more.
     let title = svg.lines().find(|l| l.starts_with("<text") && l.contains("font-size=\"14\"")).expect("a title");
     assert!(panels[0].1 > attr(title, "y") && panels[0].1 < 60.0, "{:?}", panels[0]);
+    let width = attr(svg.lines().next().unwrap(), "width");
+    let right = panels.iter().map(|p| p.0 + p.2).fold(0.0, f64::max);
+    assert!(width >= right && width <= right + 10.0, "the page as wide as its views: {width} {right}");
     let last = panels.last().unwrap();
     assert!(height >= last.1 + last.3 + 20.0 && height <= last.1 + last.3 + 40.0, "{height} {last:?}");
     for (a, b) in panels.iter().zip(panels.iter().skip(3)) {
@@ -100,6 +103,16 @@ fn render_projects_the_joints_of_both_designs_in_three_views() {
     }
     assert!(scale.is_some());
     assert_centred_in_panels(&svg, 1);
+    // Joint names once a view, beside the "after" design's circles.
+    let names: Vec<&str> = svg.lines().filter(|l| l.starts_with("<text") && l.contains("fill=\"#333\"")).collect();
+    assert_eq!(names.len(), 3 * NAMES.len(), "{names:?}");
+    for view in ["front", "side", "top"] {
+        for joint in NAMES {
+            let (x, y) = c[&(view.to_string(), "after S23.s_parent=0,-10,0".to_string(), joint.to_string(), "parent".to_string())];
+            let label = format!(r##"<text x="{:.2}" y="{:.2}" fill="#333">{joint}</text>"##, x + 6.0, y - 6.0);
+            assert!(names.iter().any(|l| (**l).eq(&label)), "{label} in {names:?}");
+        }
+    }
 }
 
 const NAMES: [&str; 4] = ["R41", "U12", "R43", "S23"];
