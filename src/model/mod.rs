@@ -2,6 +2,18 @@
 //! tree, cut joints and their loops) lives in [`Mechanism`]; the values a design change may move
 //! (joint coordinates, attachment vectors, joint frames) live in a [`Design`], a plain value that
 //! is cloned for every transaction.
+//!
+//! Conventions (body frames `A`, origins `r`, the paper's notation):
+//! - a tree joint i->j: `A_j = A_i C_ij A''(q) C_ji^T`,
+//!   `r_j = r_i + A_i s'_ij + A_i C_ij d''(q) - A_j s'_ji`; revolute `A'' = Rz(q)`; prismatic
+//!   `d'' = (0, 0, q)`; cylindrical both; universal `Rz(q1) Ry(q2)`; spherical
+//!   `Rz(q1) Ry(q2) Rx(q3)` (singular at q2 = +-90 degrees); fixed none.
+//! - cut joints close loops with `P = r + A s'`: spherical `P_i = P_j`; universal adds
+//!   `z_i . y_j = 0`; revolute `x_i . z_j = y_i . z_j = 0`; cylindrical `x_i . d = y_i . d = 0`
+//!   with parallel z axes; prismatic adds `x_i . y_j = 0`; fixed is spherical plus the three
+//!   orientation equations.
+//! - The tree may cross a joint from its child: q is still the child's motion relative to the
+//!   parent.
 
 mod build;
 pub mod file;
