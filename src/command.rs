@@ -374,27 +374,17 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
             }
         }
         if !result.report.converged && initial.report.converged {
-            // What to change so that it assembles: the smallest move of the attachment vectors
-            // (those the request did not set) from the closest configuration.
-            // over the closest configurations of the new design's modes (the solve's and the
-            // multi-start search's).
+            // What to change so that it assembles: the smallest move of the parameters the
+            // request did not set, over the closest configurations of the new design's modes.
             let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
             let found = reassembly::modes::nearest_feasible_over_modes(&model, &mut ws, &result.design, &request.free, &held, &opts, &mode_opts, 8);
-            out["result"]["nearest_feasible"] = match found {
-                Some(s) => {
-                    let changes: serde_json::Map<String, serde_json::Value> =
-                        s.moved.iter().map(|(p, v)| (p.display(&model).to_string(), serde_json::json!(v.numbers()))).collect();
-                    serde_json::json!({"free": s.groups, "converged": true, "residual_norm": s.outcome.report.residual_norm, "size": s.size, "set": changes})
-                }
-                None => serde_json::json!({"free": "s,p", "converged": false, "set": {}}),
-            };
+            out["result"]["nearest_feasible"] = report::suggestion_json(&model, found.as_ref());
         }
         if !sensitivities.is_empty() {
             let mut map = serde_json::Map::new();
             for (name, p) in &sensitivities {
                 let (rows, m) = reassembly::analysis::sensitivity(&model, &mut ws.kinematics, &result.design, &request.free, *p, opts.rank_tolerance);
-                let matrix: Vec<Vec<f64>> = (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();
-                map.insert(name.clone(), serde_json::json!({"unknowns": rows, "matrix": matrix}));
+                map.insert(name.clone(), report::sensitivity_json(&rows, &m));
             }
             out["result"]["sensitivity"] = serde_json::Value::Object(map);
         }

@@ -208,3 +208,22 @@ pub fn modes_table(model: &Mechanism, found: &Modes) -> String {
     );
     s
 }
+
+/// A nearest feasible design: `{"free": "s" | "s,p", "converged": true, "residual_norm", "size",
+/// "set": {"JOINT.FIELD": [values as for --set], ..}}`, or `{"free": "s,p", "converged": false,
+/// "set": {}}` when none was found.
+pub fn suggestion_json(model: &Mechanism, found: Option<&crate::modes::Suggestion>) -> Value {
+    match found {
+        Some(s) => {
+            let set: Map<String, Value> = s.moved.iter().map(|(p, v)| (p.display(model).to_string(), json!(v.numbers()))).collect();
+            json!({"free": s.groups, "converged": true, "residual_norm": s.outcome.report.residual_norm, "size": s.size, "set": set})
+        }
+        None => json!({"free": "s,p", "converged": false, "set": {}}),
+    }
+}
+
+/// A sensitivity dx/db: `{"unknowns": [names of the rows], "matrix": [[row], ..]}`.
+pub fn sensitivity_json(rows: &[String], m: &nalgebra::DMatrix<f64>) -> Value {
+    let matrix: Vec<Vec<f64>> = (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();
+    json!({"unknowns": rows, "matrix": matrix})
+}
