@@ -275,8 +275,23 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     }
     let shown: f64 = row[..ends[0] - 1].rsplit(' ').next().unwrap().parse().unwrap();
     assert!((shown - r41).abs() <= 0.5e-4, "the JSON's nearest mode, to the table's 4 decimals: {shown} {r41}");
-    // The impossible design: exit 1, one line saying which loop has no closure.
-    let (code, _, stderr) = run(&["modes", "--set", "S23.s_parent=0,-6,0"]);
+    // --starts and --limit reach the search: 8 starts, one of the two listed.
+    let (code, stdout, _) = run(&["modes", "--set", "S23.s_parent=0,-10,0", "--starts", "8", "--limit", "1", "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!((v["loops"][0]["starts"].clone(), v["count"].clone(), v["modes"].as_array().unwrap().len()), (8.into(), 2.0.into(), 1));
+    // A block with no free coordinate (the second of two independent four-bars, all of whose
+    // coordinates are held) has its line and no table.
+    let two = std::env::temp_dir().join(format!("reassembly-two-blocks-{}.yaml", std::process::id()));
+    std::fs::write(&two, reassembly::model::file::to_yaml(&reassembly::generate::fourbars(2, reassembly::generate::Kind::Independent)).unwrap()).unwrap();
+    let (code, stdout, stderr) = run(&["modes", "--config", two.to_str().unwrap(), "--free", "R41_1.q,U12_1.q,R43_1.q"]);
+    std::fs::remove_file(&two).unwrap();
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(stdout.lines().filter(|l| l.trim_start().starts_with("mode ")).count(), 1, "one table: {stdout}");
+    assert!(stdout.lines().any(|l| l.starts_with("loop(s) closed by S23_2: 1 mode(s)")), "{stdout}");
+    // The impossible design: exit 1, one line saying which loop has no closure, and no table.
+    let (code, stdout, stderr) = run(&["modes", "--set", "S23.s_parent=0,-6,0"]);
+    assert!(!stdout.contains("distance"), "{stdout}");
     assert_eq!(code, 1);
     assert!(stderr.lines().any(|l| l.starts_with("no assembly: the loop(s) closed by S23")), "{stderr}");
     // Not coordinates, or a loop that still moves: one error line, exit 2.

@@ -131,6 +131,7 @@ fn impossible_design_and_timeout_leave_the_design_unchanged() {
     r.timeout = 1e-9;
     let (resp, _) = c.reassemble(&r, T1);
     assert_eq!(resp.status, status::TIMED_OUT, "{}", resp.message);
+    assert!(resp.nearest_feasible.is_empty(), "out of time is the request's budget, not a design to mend");
     assert_eq!(c.design(), &before);
 
     let mut r = req(&[("R43.frame_parent", &[0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])], &["q"]);
