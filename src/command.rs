@@ -282,6 +282,16 @@ fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
     .map_err(|e| format!("--{}", e.to_string().replace('_', "-")))
 }
 
+/// What a solve found: the first assembly (from the state file or the file's estimates), the
+/// result of the request, and whether the result is in another assembly mode than the start
+/// (with the note that says so).
+struct Solved {
+    initial: solver::Outcome,
+    result: solver::Outcome,
+    branch_changed: Option<bool>,
+    branch_note: Option<String>,
+}
+
 fn solve(args: SolveArgs) -> Result<u8, String> {
     let opts = options(&args)?;
     let model = load(&args.model)?;
@@ -294,28 +304,66 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     for j in model.joints.iter().filter(|j| j.auto_cut) {
         log::info!("joint {} was cut automatically", j.name);
     }
+    // Every argument is read before the solve, so that a bad one leaves the state file as it is.
+    let sensitivities = sensitivity_params(&model, args.sensitivity.as_deref())?;
     let mut ws = SolverWorkspace::new(&model);
     let resumed = match &args.state_file {
         Some(p) => reassembly::state::load(&model, p).map_err(|e| e.to_string())?,
         None => None,
     };
-    let initial = match &resumed {
-        // The stored design, checked (0 iterations when it closes its loops).
-        Some(d) => solver::solve(&model, &mut ws, d, &[], &[], &opts),
-        None => solver::assemble(&model, &mut ws, &opts),
-    };
-    let q_group = reassembly::params::group(&model, "q").unwrap_or_default();
+    let solved = solve_request(&model, &mut ws, resumed.as_ref(), &request, args.mode, &opts)?;
+    if let (Some(p), true) = (&args.state_file, solved.result.report.converged) {
+        reassembly::state::save(&model, &solved.result.design, p).map_err(|e| e.to_string())?;
+    }
+    if let Some(note) = &solved.branch_note {
+        log::warn!("{note}");
+    }
+    if args.json {
+        let out = solve_json(&model, &mut ws, &request, &solved, &sensitivities, &args, &opts)?;
+        println!("{out}");
+    } else {
+        print!("initial assembly: {}", report::table(&model, &solved.initial.design, &solved.initial.report));
+        print!("result: {}", report::table(&model, &solved.result.design, &solved.result.report));
+    }
+    Ok(if solved.result.report.converged { 0 } else { 1 })
+}
+
+/// The parameters of `--sensitivity`, each with its name as given.
+fn sensitivity_params(model: &Mechanism, list: Option<&str>) -> Result<Vec<(String, reassembly::Param)>, String> {
+    let Some(list) = list else { return Ok(Vec::new()) };
+    list.split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|n| reassembly::Param::parse(model, n.trim()).map(|p| (n.trim().to_string(), p)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())
+}
+
+/// Assembles the start (or checks the resumed design: 0 iterations when it closes its loops),
+/// then solves the request in mode K of it, or in its own mode and, failing that, in the
+/// nearest mode that has an assembly.
+fn solve_request(
+    model: &Mechanism,
+    ws: &mut SolverWorkspace,
+    resumed: Option<&reassembly::Design>,
+    request: &Request,
+    mode: Option<usize>,
+    opts: &SolveOptions,
+) -> Result<Solved, String> {
     use reassembly::modes::Reached;
-    let mode_opts = reassembly::modes::ModeOptions::for_solve(&opts);
+    let initial = match resumed {
+        Some(d) => solver::solve(model, ws, d, &[], &[], opts),
+        None => solver::assemble(model, ws, opts),
+    };
+    let mode_opts = reassembly::modes::ModeOptions::for_solve(opts);
     // Where the solve starts: the assembled design, or its mode K.
     let mut start = initial.design.clone();
-    let (mut result, reached) = if let (Some(k), true) = (args.mode, initial.report.converged) {
-        let (o, from) = reassembly::modes::solve_in_mode(&model, &mut ws, &initial.design, k, &request.changes, &request.free, &opts, &mode_opts)
+    let (mut result, reached) = if let (Some(k), true) = (mode, initial.report.converged) {
+        let (o, from) = reassembly::modes::solve_in_mode(model, ws, &initial.design, k, &request.changes, &request.free, opts, &mode_opts)
             .map_err(|e| format!("--mode: {e}"))?;
         start = from;
         (o, Reached::FromStart)
     } else if initial.report.converged {
-        reassembly::modes::solve_in_any_mode(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts, &mode_opts)
+        reassembly::modes::solve_in_any_mode(model, ws, &initial.design, &request.changes, &request.free, opts, &mode_opts)
     } else {
         let mut r = initial.clone();
         r.report.message = format!("initial assembly failed: {}", initial.report.message);
@@ -324,25 +372,13 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     if let Some(note) = reached.note() {
         result.report.message = format!("{}; {note}", result.report.message);
     }
-    if let (Some(p), true) = (&args.state_file, result.report.converged) {
-        reassembly::state::save(&model, &result.design, p).map_err(|e| e.to_string())?;
-    }
-    let sensitivities = match &args.sensitivity {
-        None => Vec::new(),
-        Some(list) => list
-            .split(',')
-            .filter(|s| !s.trim().is_empty())
-            .map(|n| reassembly::Param::parse(&model, n.trim()).map(|p| (n.trim().to_string(), p)))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| e.to_string())?,
-    };
     let (branch_changed, branch_note) = match &reached {
         Reached::OtherMode { count } => (
             Some(true),
             Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
         ),
         Reached::FromStart if result.report.converged && initial.report.converged => {
-            let loops = reassembly::modes::changed_loops(&model, &mut ws, &start, &result.design, &request.changes, &request.free, &opts);
+            let loops = reassembly::modes::changed_loops(model, ws, &start, &result.design, &request.changes, &request.free, opts);
             let why = if opts.continuation {
                 "the continuation found none in the start's (it passed a singular configuration)"
             } else {
@@ -352,61 +388,69 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         }
         _ => (None, None),
     };
-    if let Some(note) = &branch_note {
-        log::warn!("{note}");
+    Ok(Solved { initial, result, branch_changed, branch_note })
+}
+
+/// The JSON `solve --json` prints: the topology, both sections with their mobility, the mode and
+/// branch, the nearest feasible design of a failed change, the sensitivities and the timing.
+fn solve_json(
+    model: &Mechanism,
+    ws: &mut SolverWorkspace,
+    request: &Request,
+    solved: &Solved,
+    sensitivities: &[(String, reassembly::Param)],
+    args: &SolveArgs,
+    opts: &SolveOptions,
+) -> Result<serde_json::Value, String> {
+    let (initial, result) = (&solved.initial, &solved.result);
+    let mut out = report::topology_json(model);
+    out["free"] = request.free.iter().map(|p| p.display(model).to_string()).collect();
+    out["warnings"] = model.warnings.iter().chain(&request.warnings).cloned().collect();
+    out["initial_assembly"] = report::section_json(model, &initial.design, &initial.report);
+    out["result"] = report::section_json(model, &result.design, &result.report);
+    for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
+        out[section]["mobility"] = report::mobility_json(model, &mut ws.kinematics, design, opts.rank_tolerance);
     }
-    if args.json {
-        let mut out = report::topology_json(&model);
-        out["free"] = request.free.iter().map(|p| p.display(&model).to_string()).collect();
-        out["warnings"] = model.warnings.iter().chain(&request.warnings).cloned().collect();
-        out["initial_assembly"] = report::section_json(&model, &initial.design, &initial.report);
-        out["result"] = report::section_json(&model, &result.design, &result.report);
-        for (section, design) in [("initial_assembly", &initial.design), ("result", &result.design)] {
-            out[section]["mobility"] = report::mobility_json(&model, &mut ws.kinematics, design, opts.rank_tolerance);
-        }
-        if let Some(k) = args.mode {
-            out["result"]["mode"] = serde_json::json!(k);
-        }
-        if let Some(changed) = branch_changed {
-            out["result"]["branch_changed"] = serde_json::json!(changed);
-            if let Some(note) = &branch_note {
-                out["result"]["branch_note"] = serde_json::json!(note);
-            }
-        }
-        if !result.report.converged && initial.report.converged {
-            // What to change so that it assembles: the smallest move of the parameters the
-            // request did not set, over the closest configurations of the new design's modes.
-            let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
-            let found = reassembly::modes::nearest_feasible_over_modes(&model, &mut ws, &result.design, &request.free, &held, &opts, &mode_opts, 8);
-            out["result"]["nearest_feasible"] = report::suggestion_json(&model, found.as_ref());
-        }
-        if !sensitivities.is_empty() {
-            let mut map = serde_json::Map::new();
-            for (name, p) in &sensitivities {
-                let (rows, m) = reassembly::analysis::sensitivity(&model, &mut ws.kinematics, &result.design, &request.free, *p, opts.rank_tolerance);
-                map.insert(name.clone(), report::sensitivity_json(&rows, &m));
-            }
-            out["result"]["sensitivity"] = serde_json::Value::Object(map);
-        }
-        if let Some(n) = args.repeat {
-            // The allocation-free solve the benchmarks time, from the same start every time.
-            let (start, changes, free) = if request.changes.is_empty() {
-                (&model.nominal, &[][..], &q_group)
-            } else {
-                (&initial.design, &request.changes[..], &request.free)
-            };
-            let mut d = start.clone();
-            out["timing"] = timing(n, || {
-                d.clone_from(start);
-                let _ = solver::solve_in_place(&model, &mut ws, &mut d, changes, free, &opts);
-            })?;
-        }
-        println!("{out}");
-    } else {
-        print!("initial assembly: {}", report::table(&model, &initial.design, &initial.report));
-        print!("result: {}", report::table(&model, &result.design, &result.report));
+    if let Some(k) = args.mode {
+        out["result"]["mode"] = serde_json::json!(k);
     }
-    Ok(if result.report.converged { 0 } else { 1 })
+    if let Some(changed) = solved.branch_changed {
+        out["result"]["branch_changed"] = serde_json::json!(changed);
+        if let Some(note) = &solved.branch_note {
+            out["result"]["branch_note"] = serde_json::json!(note);
+        }
+    }
+    if !result.report.converged && initial.report.converged {
+        // What to change so that it assembles: the smallest move of the parameters the
+        // request did not set, over the closest configurations of the new design's modes.
+        let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
+        let mode_opts = reassembly::modes::ModeOptions::for_solve(opts);
+        let found = reassembly::modes::nearest_feasible_over_modes(model, ws, &result.design, &request.free, &held, opts, &mode_opts, 8);
+        out["result"]["nearest_feasible"] = report::suggestion_json(model, found.as_ref());
+    }
+    if !sensitivities.is_empty() {
+        let mut map = serde_json::Map::new();
+        for (name, p) in sensitivities {
+            let (rows, m) = reassembly::analysis::sensitivity(model, &mut ws.kinematics, &result.design, &request.free, *p, opts.rank_tolerance);
+            map.insert(name.clone(), report::sensitivity_json(&rows, &m));
+        }
+        out["result"]["sensitivity"] = serde_json::Value::Object(map);
+    }
+    if let Some(n) = args.repeat {
+        // The allocation-free solve the benchmarks time, from the same start every time.
+        let q_group = reassembly::params::group(model, "q").unwrap_or_default();
+        let (start, changes, free) = if request.changes.is_empty() {
+            (&model.nominal, &[][..], &q_group)
+        } else {
+            (&initial.design, &request.changes[..], &request.free)
+        };
+        let mut d = start.clone();
+        out["timing"] = timing(n, || {
+            d.clone_from(start);
+            let _ = solver::solve_in_place(model, ws, &mut d, changes, free, opts);
+        })?;
+    }
+    Ok(out)
 }
 
 #[cfg(feature = "ros")]

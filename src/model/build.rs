@@ -1,11 +1,15 @@
 //! From the file to the validated model: names, values, spanning tree, cuts and loops.
+//!
+//! [`build`] runs the steps in order: [`index_bodies`], [`parse_joint`] for each joint,
+//! [`SpanningTree::grow`], [`cut_closing_joints`], [`number_coordinates`], [`close_loops`] and
+//! [`visits`].
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{Cut, Design, Joint, JointKind, JointParams, Mechanism, MechanismFile, Side, Visit};
+use super::{Cut, Design, Joint, JointFile, JointKind, JointParams, Mechanism, MechanismFile, Side, Visit};
 use crate::rotation::rotation_from_values;
 
 /// Bounds on the size of a mechanism, so that a hostile file cannot exhaust memory.
@@ -25,15 +29,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
             file.joints.len()
         ));
     }
-    let mut body_index = HashMap::new();
-    for (i, b) in file.bodies.iter().enumerate() {
-        if b.trim().is_empty() {
-            return Err("body names must not be empty".into());
-        }
-        if body_index.insert(b.as_str(), i).is_some() {
-            return Err(format!("duplicate body name '{b}'"));
-        }
-    }
+    let body_index = index_bodies(&file.bodies)?;
     let ground = *body_index
         .get(file.ground.as_str())
         .ok_or_else(|| format!("ground '{}' is not one of the bodies", file.ground))?;
@@ -43,153 +39,227 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
     let mut q_estimates = Vec::with_capacity(file.joints.len());
     let mut joint_names = HashMap::new();
     for jf in &file.joints {
-        let n = &jf.name;
-        if n.trim().is_empty() || n.contains('.') || n.contains(',') || n.contains('=') {
-            return Err(format!("joint name '{n}' must be non-empty without '.', ',' or '='"));
+        if joint_names.insert(jf.name.as_str(), joints.len()).is_some() {
+            return Err(format!("duplicate joint name '{}'", jf.name));
         }
-        if joint_names.insert(n.as_str(), joints.len()).is_some() {
-            return Err(format!("duplicate joint name '{n}'"));
-        }
-        let kind = JointKind::parse(&jf.kind).ok_or_else(|| {
-            format!(
-                "joint {n}: unknown type '{}' (fixed, revolute, prismatic, cylindrical, universal or spherical)",
-                jf.kind
-            )
-        })?;
-        let body = |b: &str| {
-            body_index
-                .get(b)
-                .copied()
-                .ok_or_else(|| format!("joint {n}: unknown body '{b}'"))
-        };
-        let (parent, child) = (body(&jf.parent)?, body(&jf.child)?);
-        if parent == child {
-            return Err(format!("joint {n}: parent and child are the same body"));
-        }
-        let vec3 = |v: &Option<Vec<f64>>, what: &str| -> Result<Vector3<f64>, String> {
-            match v {
-                None => Ok(Vector3::zeros()),
-                Some(v) if v.len() != 3 => {
-                    Err(format!("joint {n}: {what} needs 3 values, not {}", v.len()))
-                }
-                Some(v) if v.iter().any(|x| !x.is_finite()) => {
-                    Err(format!("joint {n}: {what} has a non-finite value"))
-                }
-                Some(v) => Ok(Vector3::new(v[0], v[1], v[2])),
-            }
-        };
-        let mut frame = |f: &Option<super::Frame>, what: &str| -> Result<Matrix3<f64>, String> {
-            let Some(f) = f else { return Ok(Matrix3::identity()) };
-            let values = f.values().map_err(|e| format!("joint {n}: {what}: {e}"))?;
-            let (r, warning) =
-                rotation_from_values(&values).map_err(|e| format!("joint {n}: {what}: {e}"))?;
-            if let Some(w) = warning {
-                warnings.push(format!("joint {n}: {what}: {w}"));
-            }
-            Ok(r)
-        };
-        params.push(JointParams {
-            s_parent: vec3(&jf.s_parent, "s_parent")?,
-            s_child: vec3(&jf.s_child, "s_child")?,
-            frame_parent: frame(&jf.frame_parent, "frame_parent")?,
-            frame_child: frame(&jf.frame_child, "frame_child")?,
-        });
-        let q = match (&jf.q, &jf.q_deg) {
-            (Some(_), Some(_)) => return Err(format!("joint {n}: give q or q_deg, not both")),
-            (Some(q), None) => Some(q.clone()),
-            (None, Some(qd)) => Some(
-                qd.iter()
-                    .enumerate()
-                    .map(|(k, v)| if kind.is_angle(k) { v.to_radians() } else { *v })
-                    .collect(),
-            ),
-            (None, None) => None,
-        };
-        if let Some(q) = &q {
-            if q.len() != kind.nq() {
-                return Err(format!(
-                    "joint {n}: a {} joint has {} coordinates, {} given",
-                    kind.name(),
-                    kind.nq(),
-                    q.len()
-                ));
-            }
-            if q.iter().any(|x| !x.is_finite()) {
-                return Err(format!("joint {n}: q has a non-finite value"));
-            }
-        }
-        q_estimates.push(q.unwrap_or_else(|| vec![0.0; kind.nq()]));
-        let coordinate_names = match &jf.coordinate_names {
-            Some(names) if names.len() != kind.nq() => {
-                return Err(format!(
-                    "joint {n}: coordinate_names needs {} names, not {}",
-                    kind.nq(),
-                    names.len()
-                ));
-            }
-            Some(names) => names.clone(),
-            None if kind.nq() == 1 => vec![n.clone()],
-            None => (1..=kind.nq()).map(|k| format!("{n}_{k}")).collect(),
-        };
-        joints.push(Joint {
-            name: n.clone(),
-            kind,
-            parent,
-            child,
-            cut: jf.cut,
-            auto_cut: false,
-            reversed: false,
-            q_offset: 0,
-            coordinate_names,
-        });
+        let parsed = parse_joint(jf, &body_index, &mut warnings)?;
+        joints.push(parsed.joint);
+        params.push(parsed.params);
+        q_estimates.push(parsed.q);
     }
 
-    // Spanning tree from the ground (Prim's order): among the joints leading from a reached body
-    // to a new one, take the one least preferred as a cut first; joints closing a loop are cut.
-    // A joint is traversed from its parent to its child, or, when no such joint is left, from
-    // its child to its parent (a joint written pointing towards the ground): a file whose joints
-    // all point away from the ground gets the tree it would get without the second direction.
-    let nb = file.bodies.len();
-    let mut outgoing: Vec<Vec<(bool, usize)>> = vec![Vec::new(); nb];
-    for (k, j) in joints.iter().enumerate() {
-        if !j.cut {
-            outgoing[j.parent].push((false, k));
-            outgoing[j.child].push((true, k));
-        }
-    }
-    let preference: Vec<u8> = joints.iter().map(|j| j.kind.cut_preference()).collect();
-    let mut reached = vec![false; nb];
-    let mut body_joint = vec![None; nb];
-    let mut tree_parent = vec![ground; nb];
-    let mut in_tree = vec![false; joints.len()];
-    let mut tree = Vec::new();
-    // The bodies in the order the tree places them.
-    let mut placed = Vec::new();
-    let mut heap = BinaryHeap::new();
-    reached[ground] = true;
-    let push = |heap: &mut BinaryHeap<_>, body: usize| {
-        for &(reversed, k) in &outgoing[body] {
-            heap.push(Reverse((reversed, preference[k], k)));
-        }
-    };
-    push(&mut heap, ground);
-    while let Some(Reverse((reversed, _, k))) = heap.pop() {
-        let (from, to) = if reversed { (joints[k].child, joints[k].parent) } else { (joints[k].parent, joints[k].child) };
-        if reached[to] {
-            continue;
-        }
-        reached[to] = true;
-        body_joint[to] = Some(k);
-        tree_parent[to] = from;
-        in_tree[k] = true;
-        joints[k].reversed = reversed;
-        tree.push(k);
-        placed.push(to);
-        push(&mut heap, to);
-    }
-    if let Some(b) = (0..nb).find(|&b| !reached[b]) {
+    let tree = SpanningTree::grow(&mut joints, file.bodies.len(), ground);
+    if let Some(b) = tree.reached.iter().position(|r| !r) {
         return Err(format!("body '{}' is not connected to the ground", file.bodies[b]));
     }
+    cut_closing_joints(&mut joints, &tree.in_tree, &mut warnings);
+    let (nq, q) = number_coordinates(&mut joints, &q_estimates, &mut warnings);
+    let loops = close_loops(&joints, &tree);
+
+    let joint_by_name = joints.iter().enumerate().map(|(k, j)| (j.name.clone(), k)).collect();
+    let mut angles = vec![false; nq];
+    for &k in &tree.order {
+        let j = &joints[k];
+        for c in 0..j.kind.nq() {
+            angles[j.q_offset + c] = j.kind.is_angle(c);
+        }
+    }
+    Ok(Mechanism {
+        visits: visits(&joints, &tree.order, ground),
+        angles,
+        name: file.name.clone(),
+        bodies: file.bodies.clone(),
+        ground,
+        joints,
+        tree: tree.order,
+        body_joint: tree.body_joint,
+        joint_by_name,
+        cuts: loops.cuts,
+        cut_of_joint: loops.cut_of_joint,
+        effects: loops.effects,
+        nq,
+        nrows: loops.rows,
+        nominal: Design { q, joints: params },
+        warnings,
+        source: file,
+    })
+}
+
+/// Each body's index by name; names non-empty and unique.
+fn index_bodies(bodies: &[String]) -> Result<HashMap<&str, usize>, String> {
+    let mut body_index = HashMap::new();
+    for (i, b) in bodies.iter().enumerate() {
+        if b.trim().is_empty() {
+            return Err("body names must not be empty".into());
+        }
+        if body_index.insert(b.as_str(), i).is_some() {
+            return Err(format!("duplicate body name '{b}'"));
+        }
+    }
+    Ok(body_index)
+}
+
+/// One joint as the file gives it, checked: the joint (not yet placed in the tree), its design
+/// parameters and its coordinates' estimates (zeros where the file gives none).
+struct ParsedJoint {
+    joint: Joint,
+    params: JointParams,
+    q: Vec<f64>,
+}
+
+fn parse_joint(jf: &JointFile, body_index: &HashMap<&str, usize>, warnings: &mut Vec<String>) -> Result<ParsedJoint, String> {
+    let n = &jf.name;
+    if n.trim().is_empty() || n.contains('.') || n.contains(',') || n.contains('=') {
+        return Err(format!("joint name '{n}' must be non-empty without '.', ',' or '='"));
+    }
+    let kind = JointKind::parse(&jf.kind).ok_or_else(|| {
+        format!(
+            "joint {n}: unknown type '{}' (fixed, revolute, prismatic, cylindrical, universal or spherical)",
+            jf.kind
+        )
+    })?;
+    let body = |b: &str| body_index.get(b).copied().ok_or_else(|| format!("joint {n}: unknown body '{b}'"));
+    let (parent, child) = (body(&jf.parent)?, body(&jf.child)?);
+    if parent == child {
+        return Err(format!("joint {n}: parent and child are the same body"));
+    }
+    let vec3 = |v: &Option<Vec<f64>>, what: &str| -> Result<Vector3<f64>, String> {
+        match v {
+            None => Ok(Vector3::zeros()),
+            Some(v) if v.len() != 3 => Err(format!("joint {n}: {what} needs 3 values, not {}", v.len())),
+            Some(v) if v.iter().any(|x| !x.is_finite()) => Err(format!("joint {n}: {what} has a non-finite value")),
+            Some(v) => Ok(Vector3::new(v[0], v[1], v[2])),
+        }
+    };
+    let mut frame = |f: &Option<super::Frame>, what: &str| -> Result<Matrix3<f64>, String> {
+        let Some(f) = f else { return Ok(Matrix3::identity()) };
+        let values = f.values().map_err(|e| format!("joint {n}: {what}: {e}"))?;
+        let (r, warning) = rotation_from_values(&values).map_err(|e| format!("joint {n}: {what}: {e}"))?;
+        if let Some(w) = warning {
+            warnings.push(format!("joint {n}: {what}: {w}"));
+        }
+        Ok(r)
+    };
+    let params = JointParams {
+        s_parent: vec3(&jf.s_parent, "s_parent")?,
+        s_child: vec3(&jf.s_child, "s_child")?,
+        frame_parent: frame(&jf.frame_parent, "frame_parent")?,
+        frame_child: frame(&jf.frame_child, "frame_child")?,
+    };
+    let q = estimates(jf, kind)?;
+    let coordinate_names = match &jf.coordinate_names {
+        Some(names) if names.len() != kind.nq() => {
+            return Err(format!("joint {n}: coordinate_names needs {} names, not {}", kind.nq(), names.len()));
+        }
+        Some(names) => names.clone(),
+        None if kind.nq() == 1 => vec![n.clone()],
+        None => (1..=kind.nq()).map(|k| format!("{n}_{k}")).collect(),
+    };
+    let joint = Joint {
+        name: n.clone(),
+        kind,
+        parent,
+        child,
+        cut: jf.cut,
+        auto_cut: false,
+        reversed: false,
+        q_offset: 0,
+        coordinate_names,
+    };
+    Ok(ParsedJoint { joint, params, q })
+}
+
+/// A joint's coordinate estimates, from `q` or `q_deg` (angles converted), zeros if neither.
+fn estimates(jf: &JointFile, kind: JointKind) -> Result<Vec<f64>, String> {
+    let n = &jf.name;
+    let q = match (&jf.q, &jf.q_deg) {
+        (Some(_), Some(_)) => return Err(format!("joint {n}: give q or q_deg, not both")),
+        (Some(q), None) => q.clone(),
+        (None, Some(qd)) => qd
+            .iter()
+            .enumerate()
+            .map(|(k, v)| if kind.is_angle(k) { v.to_radians() } else { *v })
+            .collect(),
+        (None, None) => return Ok(vec![0.0; kind.nq()]),
+    };
+    if q.len() != kind.nq() {
+        return Err(format!("joint {n}: a {} joint has {} coordinates, {} given", kind.name(), kind.nq(), q.len()));
+    }
+    if q.iter().any(|x| !x.is_finite()) {
+        return Err(format!("joint {n}: q has a non-finite value"));
+    }
+    Ok(q)
+}
+
+/// The spanning tree from the ground: which joint places each body, from which body, in which
+/// order.
+struct SpanningTree {
+    /// Whether the tree reaches each body.
+    reached: Vec<bool>,
+    /// The tree joint that places each body (none for the ground).
+    body_joint: Vec<Option<usize>>,
+    /// The body each body is placed from (the ground for the ground).
+    tree_parent: Vec<usize>,
+    /// Whether each joint is in the tree.
+    in_tree: Vec<bool>,
+    /// The tree joints in the order they are traversed.
+    order: Vec<usize>,
+    /// The bodies in the order the tree places them.
+    placed: Vec<usize>,
+}
+
+impl SpanningTree {
+    /// Prim's order from the ground: among the joints leading from a reached body to a new one,
+    /// take the one least preferred as a cut first; joints closing a loop stay out of the tree.
+    /// A joint is traversed from its parent to its child, or, when no such joint is left, from
+    /// its child to its parent (a joint written pointing towards the ground, marked `reversed`):
+    /// a file whose joints all point away from the ground gets the tree it would get without the
+    /// second direction.
+    fn grow(joints: &mut [Joint], nb: usize, ground: usize) -> SpanningTree {
+        let mut outgoing: Vec<Vec<(bool, usize)>> = vec![Vec::new(); nb];
+        for (k, j) in joints.iter().enumerate() {
+            if !j.cut {
+                outgoing[j.parent].push((false, k));
+                outgoing[j.child].push((true, k));
+            }
+        }
+        let preference: Vec<u8> = joints.iter().map(|j| j.kind.cut_preference()).collect();
+        let mut t = SpanningTree {
+            reached: vec![false; nb],
+            body_joint: vec![None; nb],
+            tree_parent: vec![ground; nb],
+            in_tree: vec![false; joints.len()],
+            order: Vec::new(),
+            placed: Vec::new(),
+        };
+        let mut heap = BinaryHeap::new();
+        t.reached[ground] = true;
+        let push = |heap: &mut BinaryHeap<_>, body: usize| {
+            for &(reversed, k) in &outgoing[body] {
+                heap.push(Reverse((reversed, preference[k], k)));
+            }
+        };
+        push(&mut heap, ground);
+        while let Some(Reverse((reversed, _, k))) = heap.pop() {
+            let (from, to) = if reversed { (joints[k].child, joints[k].parent) } else { (joints[k].parent, joints[k].child) };
+            if t.reached[to] {
+                continue;
+            }
+            t.reached[to] = true;
+            t.body_joint[to] = Some(k);
+            t.tree_parent[to] = from;
+            t.in_tree[k] = true;
+            joints[k].reversed = reversed;
+            t.order.push(k);
+            t.placed.push(to);
+            push(&mut heap, to);
+        }
+        t
+    }
+}
+
+/// Cuts every joint the file did not cut that the tree left out (it closes a loop).
+fn cut_closing_joints(joints: &mut [Joint], in_tree: &[bool], warnings: &mut Vec<String>) {
     for (k, j) in joints.iter_mut().enumerate() {
         if !j.cut && !in_tree[k] {
             j.cut = true;
@@ -197,9 +267,14 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
             warnings.push(format!("joint {} cut automatically to close a loop", j.name));
         }
     }
+}
+
+/// Numbers the tree joints' coordinates in file order: each joint's offset, the number of
+/// coordinates and their estimates.
+fn number_coordinates(joints: &mut [Joint], q_estimates: &[Vec<f64>], warnings: &mut Vec<String>) -> (usize, Vec<f64>) {
     let mut nq = 0;
     let mut q = Vec::new();
-    for (j, est) in joints.iter_mut().zip(&q_estimates) {
+    for (j, est) in joints.iter_mut().zip(q_estimates) {
         if j.cut {
             if est.iter().any(|v| *v != 0.0) {
                 warnings.push(format!("joint {}: is cut, its q estimates are ignored", j.name));
@@ -210,16 +285,26 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         nq += j.kind.nq();
         q.extend_from_slice(est);
     }
+    (nq, q)
+}
 
-    // Loops: the chains from the junction body to the two bodies of each cut joint.
-    let mut depth = vec![0usize; nb];
-    for &to in &placed {
-        depth[to] = depth[tree_parent[to]] + 1;
+/// The loops the cut joints close: each cut's chains, which cuts each tree joint moves, and the
+/// rows of the residual.
+struct Loops {
+    cuts: Vec<Cut>,
+    cut_of_joint: Vec<Option<usize>>,
+    effects: Vec<Vec<(usize, Side)>>,
+    rows: usize,
+}
+
+/// For each cut joint, the chains of tree joints from the junction body (the deepest body
+/// common to both paths to the ground) to its two bodies.
+fn close_loops(joints: &[Joint], tree: &SpanningTree) -> Loops {
+    let mut depth = vec![0usize; tree.reached.len()];
+    for &to in &tree.placed {
+        depth[to] = depth[tree.tree_parent[to]] + 1;
     }
-    let mut cuts = Vec::new();
-    let mut effects = vec![Vec::new(); joints.len()];
-    let mut row = 0;
-    let mut cut_of_joint = vec![None; joints.len()];
+    let mut loops = Loops { cuts: Vec::new(), cut_of_joint: vec![None; joints.len()], effects: vec![Vec::new(); joints.len()], rows: 0 };
     for (k, j) in joints.iter().enumerate() {
         if !j.cut {
             continue;
@@ -228,71 +313,47 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
         let (mut chain_a, mut chain_b) = (Vec::new(), Vec::new());
         while a != b {
             if depth[a] >= depth[b] {
-                let t = body_joint[a].expect("non-ground body has a tree joint");
-                chain_a.push(t);
-                a = tree_parent[a];
+                chain_a.push(tree.body_joint[a].expect("non-ground body has a tree joint"));
+                a = tree.tree_parent[a];
             } else {
-                let t = body_joint[b].expect("non-ground body has a tree joint");
-                chain_b.push(t);
-                b = tree_parent[b];
+                chain_b.push(tree.body_joint[b].expect("non-ground body has a tree joint"));
+                b = tree.tree_parent[b];
             }
         }
         chain_a.reverse();
         chain_b.reverse();
-        let c = cuts.len();
-        cut_of_joint[k] = Some(c);
+        let c = loops.cuts.len();
+        loops.cut_of_joint[k] = Some(c);
         for &t in &chain_a {
-            effects[t].push((c, Side::Parent));
+            loops.effects[t].push((c, Side::Parent));
         }
         for &t in &chain_b {
-            effects[t].push((c, Side::Child));
+            loops.effects[t].push((c, Side::Child));
         }
         let equations = j.kind.cut_equations();
-        cuts.push(Cut {
+        loops.cuts.push(Cut {
             joint: k,
-            row,
+            row: loops.rows,
             equations,
             spherical: j.kind == JointKind::Spherical,
             junction: a,
             parent_chain: chain_a,
             child_chain: chain_b,
         });
-        row += equations.len();
+        loops.rows += equations.len();
     }
+    loops
+}
 
-    let joint_by_name = joints.iter().enumerate().map(|(k, j)| (j.name.clone(), k)).collect();
-    let visits = tree
+/// The tree joints as the kinematics visit them: from the body placed earlier to the one it
+/// places (the ground as no body).
+fn visits(joints: &[Joint], order: &[usize], ground: usize) -> Vec<Visit> {
+    order
         .iter()
         .map(|&k| {
             let j = &joints[k];
             let (from, to) = if j.reversed { (j.child, j.parent) } else { (j.parent, j.child) };
             Visit { joint: k, parent: (from != ground).then_some(from), child: to, q: j.q_offset, kind: j.kind, reversed: j.reversed }
         })
-        .collect();
-    let mut angles = vec![false; nq];
-    for &k in &tree {
-        let j = &joints[k];
-        for c in 0..j.kind.nq() {
-            angles[j.q_offset + c] = j.kind.is_angle(c);
-        }
-    }
-    Ok(Mechanism {
-        visits,
-        angles,
-        name: file.name.clone(),
-        bodies: file.bodies.clone(),
-        ground,
-        joints,
-        tree,
-        body_joint,
-        joint_by_name,
-        cuts,
-        cut_of_joint,
-        effects,
-        nq,
-        nrows: row,
-        nominal: Design { q, joints: params },
-        warnings,
-        source: file,
-    })
+        .collect()
 }

@@ -112,6 +112,13 @@ fn cli_reads_and_writes_the_node_format() {
     let m = fourbar();
     let d = state::load(&m, &path).unwrap().expect("written");
     assert_eq!(d.joints[3].s_parent.y, -10.0);
+    // A bad argument refuses the whole command before anything is solved or written: the file
+    // keeps the design above although the change alone would have been saved.
+    let before = std::fs::read(&path).unwrap();
+    let o = run(&["solve", "--set", "S23.s_parent=0,-11,0", "--state-file", p, "--sensitivity", "S23.nothing", "--json"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nothing"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&path).unwrap(), before);
     // Resumed: the stored design needs no iteration.
     let o = run(&["solve", "--state-file", p, "--json"]);
     assert!(o.status.success());
