@@ -16,7 +16,7 @@ use futures::{FutureExt, StreamExt};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    Publisher, QosProfile, RmwRequestId, Server, ServiceMapping, ServiceTypeName,
+    Publisher, QosProfile, RmwRequestId, Server, ServiceMapping, ServiceTypeName, Subscription,
 };
 
 use super::args::RosArgs;
@@ -164,43 +164,50 @@ fn participant(domain: u16) -> Result<ros2_client::dds::rustdds::DomainParticipa
     builder.build().map_err(|e| format!("DDS: {e:?}"))
 }
 
-/// Starts the node and serves until SIGINT or SIGTERM.
-pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<(), String> {
-    ros.load_params_files()?;
-    let mut settings = Settings::default();
-    let mut use_sim_time = false;
-    for (n, v) in &ros.params {
-        if n == USE_SIM_TIME {
-            let ParamValue::Bool(b) = v else { return Err(format!("parameter {USE_SIM_TIME} must be a boolean")) };
-            use_sim_time = *b;
-        } else if n == STATE_FILE {
-            match v {
-                ParamValue::String(p) if p.is_empty() => {}
-                ParamValue::String(p) => state_file = Some(p.into()),
-                _ => return Err(format!("parameter {STATE_FILE} must be a file path")),
+/// What the node starts with: its settings from `-p` and parameter files, the state file (from
+/// `--state-file` or the `state_file` parameter) and whether stamps come from `/clock`.
+struct Startup {
+    settings: Settings,
+    state_file: Option<std::path::PathBuf>,
+    use_sim_time: bool,
+}
+
+impl Startup {
+    fn read(ros: &RosArgs, mut state_file: Option<std::path::PathBuf>) -> Result<Startup, String> {
+        let mut settings = Settings::default();
+        let mut use_sim_time = false;
+        for (n, v) in &ros.params {
+            if n == USE_SIM_TIME {
+                let ParamValue::Bool(b) = v else { return Err(format!("parameter {USE_SIM_TIME} must be a boolean")) };
+                use_sim_time = *b;
+            } else if n == STATE_FILE {
+                match v {
+                    ParamValue::String(p) if p.is_empty() => {}
+                    ParamValue::String(p) => state_file = Some(p.into()),
+                    _ => return Err(format!("parameter {STATE_FILE} must be a file path")),
+                }
+            } else if Settings::NAMES.contains(&n.as_str()) {
+                settings.set(n, v).map_err(|e| format!("parameter {e}"))?;
+            } else {
+                log::warn!("parameter '{n}' is not one of this node's ({}); ignored", Settings::NAMES.join(", "));
             }
-        } else if Settings::NAMES.contains(&n.as_str()) {
-            settings.set(n, v).map_err(|e| format!("parameter {e}"))?;
-        } else {
-            log::warn!("parameter '{n}' is not one of this node's ({}); ignored", Settings::NAMES.join(", "));
         }
+        Ok(Startup { settings, state_file, use_sim_time })
     }
-    let domain = domain_id()?;
-    let context = Context::from_domain_participant(participant(domain)?).map_err(|e| format!("DDS: {e:?}"))?;
+}
 
-    let clock = NodeClock { sim: use_sim_time.then(|| Cell::new(Time::default())) };
-    let mut core = NodeCore::open(model, settings.clone(), clock.now(), state_file.clone())?;
-    let described = !matches!(source, Source::Yaml);
-    core.describe_as(source);
-    let shared = Arc::new(Mutex::new(settings.clone()));
-
+/// The node's options: every parameter declared with its start-up value, a validator and a set
+/// action that check and copy values into `shared` (the main loop reads them from there), and
+/// refuse a change of those fixed at start-up.
+fn node_options(start: &Startup, shared: &Arc<Mutex<Settings>>) -> NodeOptions {
+    let settings = &start.settings;
     let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
     for (n, v) in settings.values() {
         options = options.declare_parameter(n, to_ros(&v));
     }
-    let state_name = state_file.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+    let state_name = start.state_file.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
     options = options.declare_parameter(STATE_FILE, ParameterValue::String(state_name.clone()));
-    options = options.declare_parameter(USE_SIM_TIME, ParameterValue::Boolean(use_sim_time));
+    options = options.declare_parameter(USE_SIM_TIME, ParameterValue::Boolean(start.use_sim_time));
     let (check, apply) = (shared.clone(), shared.clone());
     // The state file is fixed at start-up: only its own value (the declaration) is accepted.
     let state_file_fixed = move |v: &ParameterValue| match v {
@@ -220,7 +227,7 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
             .map(|(name, _)| Err(format!("{name} is fixed at start-up (-p {name}:=...)"))),
     };
     let fixed2 = fixed.clone();
-    options = options
+    options
         .parameter_validator(Box::new(move |n, v| {
             if let Some(r) = fixed(n, v) {
                 return r;
@@ -232,82 +239,179 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
                 return r;
             }
             apply.lock().map_err(|_| "poisoned".to_string())?.set(n, &from_ros(v))
-        }));
+        }))
+}
+
+/// The node's services, topics and subscriptions.
+struct Endpoints {
+    reassemble: Server<ReassembleRequest, ReassembleResponse>,
+    get_design: Server<Empty, GetDesignResponse>,
+    analyze: Server<AnalyzeRequest, AnalyzeResponse>,
+    reset: Server<Empty, TriggerResponse>,
+    joint_states: Publisher<JointState>,
+    design: Publisher<MechanismDesign>,
+    markers: Publisher<MarkerArray>,
+    /// For a model read from SDFormat or URDF.
+    robot_description: Option<Publisher<StringMsg>>,
+    tf: Publisher<TfMessage>,
+    result: Publisher<ReassembleResponse>,
+    diagnostics: Publisher<DiagnosticArray>,
+    changes: Subscription<ReassembleRequest>,
+    drive: Subscription<JointState>,
+    measured: Subscription<JointState>,
+    /// With `use_sim_time`.
+    sim_clock: Option<Subscription<Clock>>,
+    // RustDDS keeps every sample a writer's matched readers have not all acknowledged, and with
+    // no reader matched that is up to 8 192 samples a writer, trimmed every 6 s: publishing to
+    // nobody costs memory (README, Performance). So the volatile topics are written only while
+    // someone subscribes (a volatile subscriber gets nothing older anyway). The latched ones are
+    // always written: a late subscriber must get the latest, not an older one from the history.
+    // Whether each gated topic has had a subscriber yet (see `subscribed`).
+    joint_states_seen: Cell<bool>,
+    tf_seen: Cell<bool>,
+    result_seen: Cell<bool>,
+    diagnostics_seen: Cell<bool>,
+}
+
+impl Endpoints {
+    fn create(node: &mut Node, ros: &RosArgs, described: bool, settings: &Settings, use_sim_time: bool) -> Result<Endpoints, String> {
+        let service_qos = reliable(10, Durability::Volatile);
+        let service = |n: &str, pkg: &str, ty: &str| {
+            let full = ros.resolve(n);
+            log::info!("service {full} ({pkg}/{ty})");
+            Ok::<_, String>((name(&full)?, ServiceTypeName::new(pkg, ty)))
+        };
+        macro_rules! server {
+            ($n:expr, $pkg:expr, $ty:expr) => {{
+                let (n, t) = service($n, $pkg, $ty)?;
+                node.create_server(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
+                    .map_err(|e| format!("service: {e:?}"))?
+            }};
+        }
+        let reassemble = server!("~/reassemble", "reassembly_interfaces", "Reassemble");
+        let get_design = server!("~/get_design", "reassembly_interfaces", "GetDesign");
+        let analyze = server!("~/analyze", "reassembly_interfaces", "Analyze");
+        let reset = server!("~/reset", "std_srvs", "Trigger");
+
+        let topic = |node: &mut Node, n: &str, pkg: &str, ty: &str, qos: &QosProfile| {
+            let full = ros.resolve(n);
+            log::info!("topic {full} ({pkg}/{ty})");
+            node.create_topic(&name(&full)?, MessageTypeName::new(pkg, ty), qos).map_err(|e| format!("topic {full}: {e:?}"))
+        };
+        macro_rules! publisher {
+            ($n:expr, $pkg:expr, $ty:expr, $qos:expr) => {{
+                let t = topic(node, $n, $pkg, $ty, $qos)?;
+                node.create_publisher(&t, Some($qos.clone())).map_err(|e| format!("{e:?}"))?
+            }};
+        }
+        macro_rules! subscription {
+            ($n:expr, $pkg:expr, $ty:expr, $qos:expr) => {{
+                let t = topic(node, $n, $pkg, $ty, $qos)?;
+                node.create_subscription(&t, Some($qos.clone())).map_err(|e| format!("{e:?}"))?
+            }};
+        }
+        let volatile = reliable(10, Durability::Volatile);
+        let latched = reliable(1, Durability::TransientLocal);
+        let joint_states = publisher!("joint_states", "sensor_msgs", "JointState", &volatile);
+        let design = publisher!("~/design", "reassembly_interfaces", "MechanismDesign", &latched);
+        let markers = publisher!("~/markers", "visualization_msgs", "MarkerArray", &latched);
+        // robot_description as robot_state_publisher, RViz and MoveIt read it (relative: in the
+        // node's namespace), for a model read from SDFormat or URDF.
+        let robot_description = if described { Some(publisher!("robot_description", "std_msgs", "String", &latched)) } else { None };
+        let tf = publisher!("/tf", "tf2_msgs", "TFMessage", &reliable(100, Durability::Volatile));
+        let result = publisher!("~/result", "reassembly_interfaces", "ReassembleResult", &volatile);
+        let changes = subscription!("~/design_change", "reassembly_interfaces", "DesignRequest", &volatile);
+        let drive = subscription!("~/drive", "sensor_msgs", "JointState", &volatile);
+        // The measured joints, completed on joint_states. Sensor data (rclcpp's
+        // SensorDataQoS: best effort, depth 5) matches reliable and best-effort publishers alike.
+        let input_qos = if settings.joint_states_in_qos == QOS_RELIABLE {
+            volatile.clone()
+        } else {
+            QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 5 })
+        };
+        let measured = subscription!("joint_states_in", "sensor_msgs", "JointState", &input_qos);
+        let diagnostics = publisher!("/diagnostics", "diagnostic_msgs", "DiagnosticArray", &volatile);
+        // /clock as rclcpp publishes it (best effort, depth 1), read only with use_sim_time.
+        let clock_qos = QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 1 });
+        let sim_clock = if use_sim_time { Some(subscription!("/clock", "rosgraph_msgs", "Clock", &clock_qos)) } else { None };
+        Ok(Endpoints {
+            reassemble,
+            get_design,
+            analyze,
+            reset,
+            joint_states,
+            design,
+            markers,
+            robot_description,
+            tf,
+            result,
+            diagnostics,
+            changes,
+            drive,
+            measured,
+            sim_clock,
+            joint_states_seen: Cell::new(false),
+            tf_seen: Cell::new(false),
+            result_seen: Cell::new(false),
+            diagnostics_seen: Cell::new(false),
+        })
+    }
+
+    /// Publishes what the core's answer carries: the latched topics always, the gated ones to
+    /// their subscribers.
+    fn publish(&self, node: &Node, out: &Outputs) {
+        if let Some(m) = &out.design {
+            if let Err(e) = self.design.publish(m.clone()) {
+                log::warn!("publishing the design: {e:?}");
+            }
+        }
+        if let Some(m) = &out.joint_state {
+            if subscribed(&self.joint_states, node, &self.joint_states_seen) {
+                let _ = self.joint_states.publish(m.clone());
+            }
+        }
+        if let Some(m) = &out.tf {
+            if subscribed(&self.tf, node, &self.tf_seen) {
+                let _ = self.tf.publish(m.clone());
+            }
+        }
+        if let Some(m) = &out.markers {
+            let _ = self.markers.publish(m.clone());
+        }
+        if let (Some(p), Some(m)) = (&self.robot_description, &out.robot_description) {
+            if let Err(e) = p.publish(m.clone()) {
+                log::warn!("publishing robot_description: {e:?}");
+            }
+        }
+    }
+
+    /// The joint state (made only if someone subscribes) and with `publish_tf` the transforms
+    /// at `stamp`, to their subscribers.
+    fn publish_state(&self, node: &Node, core: &mut NodeCore, stamp: Time, state: impl FnOnce(&mut NodeCore) -> JointState) {
+        if subscribed(&self.joint_states, node, &self.joint_states_seen) {
+            let _ = self.joint_states.publish(state(core));
+        }
+        if core.settings.publish_tf && subscribed(&self.tf, node, &self.tf_seen) {
+            let _ = self.tf.publish(core.tf(stamp));
+        }
+    }
+}
+
+/// Starts the node and serves until SIGINT or SIGTERM.
+pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, state_file: Option<std::path::PathBuf>) -> Result<(), String> {
+    ros.load_params_files()?;
+    let start = Startup::read(&ros, state_file)?;
+    let domain = domain_id()?;
+    let context = Context::from_domain_participant(participant(domain)?).map_err(|e| format!("DDS: {e:?}"))?;
+
+    let clock = NodeClock { sim: start.use_sim_time.then(|| Cell::new(Time::default())) };
+    let mut core = NodeCore::open(model, start.settings.clone(), clock.now(), start.state_file.clone())?;
+    let described = !matches!(source, Source::Yaml);
+    core.describe_as(source);
+    let shared = Arc::new(Mutex::new(start.settings.clone()));
     let node_name = NodeName::new(&ros.namespace, &ros.node_name).map_err(|e| format!("node name: {e:?}"))?;
-    let mut node = context.new_node(node_name, options).map_err(|e| format!("node: {e:?}"))?;
-
-    let service_qos = reliable(10, Durability::Volatile);
-    let service = |n: &str, pkg: &str, ty: &str| {
-        let full = ros.resolve(n);
-        log::info!("service {full} ({pkg}/{ty})");
-        Ok::<_, String>((name(&full)?, ServiceTypeName::new(pkg, ty)))
-    };
-    let (n, t) = service("~/reassemble", "reassembly_interfaces", "Reassemble")?;
-    let reassemble = node
-        .create_server::<ReassembleRequest, ReassembleResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
-        .map_err(|e| format!("service: {e:?}"))?;
-    let (n, t) = service("~/get_design", "reassembly_interfaces", "GetDesign")?;
-    let get_design = node
-        .create_server::<Empty, GetDesignResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
-        .map_err(|e| format!("service: {e:?}"))?;
-    let (n, t) = service("~/analyze", "reassembly_interfaces", "Analyze")?;
-    let analyze = node
-        .create_server::<AnalyzeRequest, AnalyzeResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
-        .map_err(|e| format!("service: {e:?}"))?;
-    let (n, t) = service("~/reset", "std_srvs", "Trigger")?;
-    let reset = node
-        .create_server::<Empty, TriggerResponse>(ServiceMapping::Enhanced, &n, &t, service_qos.clone(), service_qos.clone())
-        .map_err(|e| format!("service: {e:?}"))?;
-
-    let topic = |node: &mut Node, n: &str, pkg: &str, ty: &str, qos: &QosProfile| {
-        let full = ros.resolve(n);
-        log::info!("topic {full} ({pkg}/{ty})");
-        node.create_topic(&name(&full)?, MessageTypeName::new(pkg, ty), qos).map_err(|e| format!("topic {full}: {e:?}"))
-    };
-    let volatile = reliable(10, Durability::Volatile);
-    let latched = reliable(1, Durability::TransientLocal);
-    let t = topic(&mut node, "joint_states", "sensor_msgs", "JointState", &volatile)?;
-    let joint_states = node.create_publisher::<JointState>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "~/design", "reassembly_interfaces", "MechanismDesign", &latched)?;
-    let design = node.create_publisher::<MechanismDesign>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "~/markers", "visualization_msgs", "MarkerArray", &latched)?;
-    let markers = node.create_publisher::<MarkerArray>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?;
-    // robot_description as robot_state_publisher, RViz and MoveIt read it (relative: in the
-    // node's namespace), for a model read from SDFormat or URDF.
-    let robot_description = if described {
-        let t = topic(&mut node, "robot_description", "std_msgs", "String", &latched)?;
-        Some(node.create_publisher::<StringMsg>(&t, Some(latched.clone())).map_err(|e| format!("{e:?}"))?)
-    } else {
-        None
-    };
-    let tf_qos = reliable(100, Durability::Volatile);
-    let t = topic(&mut node, "/tf", "tf2_msgs", "TFMessage", &tf_qos)?;
-    let tf = node.create_publisher::<TfMessage>(&t, Some(tf_qos)).map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "~/result", "reassembly_interfaces", "ReassembleResult", &volatile)?;
-    let result = node.create_publisher::<ReassembleResponse>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "~/design_change", "reassembly_interfaces", "DesignRequest", &volatile)?;
-    let changes = node.create_subscription::<ReassembleRequest>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "~/drive", "sensor_msgs", "JointState", &volatile)?;
-    let drive = node.create_subscription::<JointState>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
-    // The measured joints, completed on joint_states. Sensor data (rclcpp's
-    // SensorDataQoS: best effort, depth 5) matches reliable and best-effort publishers alike.
-    let input_qos = if core.settings.joint_states_in_qos == QOS_RELIABLE {
-        volatile.clone()
-    } else {
-        QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 5 })
-    };
-    let t = topic(&mut node, "joint_states_in", "sensor_msgs", "JointState", &input_qos)?;
-    let measured = node.create_subscription::<JointState>(&t, Some(input_qos.clone())).map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "/diagnostics", "diagnostic_msgs", "DiagnosticArray", &volatile)?;
-    let diagnostics = node.create_publisher::<DiagnosticArray>(&t, Some(volatile.clone())).map_err(|e| format!("{e:?}"))?;
-    // /clock as rclcpp publishes it (best effort, depth 1), read only with use_sim_time.
-    let clock_qos = QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 1 });
-    let sim_clock = if use_sim_time {
-        let t = topic(&mut node, "/clock", "rosgraph_msgs", "Clock", &clock_qos)?;
-        Some(node.create_subscription::<Clock>(&t, Some(clock_qos)).map_err(|e| format!("{e:?}"))?)
-    } else {
-        None
-    };
+    let mut node = context.new_node(node_name, node_options(&start, &shared)).map_err(|e| format!("node: {e:?}"))?;
+    let ends = Endpoints::create(&mut node, &ros, described, &core.settings, start.use_sim_time)?;
 
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -316,42 +420,6 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
     let logger = node.logging_handle();
     let spinner = node.spinner().map_err(|e| format!("spinner: {e:?}"))?;
     let spin = smol::spawn(spinner.spin());
-
-    // RustDDS keeps every sample a writer's matched readers have not all acknowledged, and with
-    // no reader matched that is up to 8 192 samples a writer, trimmed every 6 s: publishing to
-    // nobody costs memory (README, Performance). So the volatile topics are written only while
-    // someone subscribes (a volatile subscriber gets nothing older anyway). The latched ones are
-    // always written: a late subscriber must get the latest, not an older one from the history.
-    // Whether each gated topic has had a subscriber yet (see `subscribed`).
-    let joint_states_seen = &Cell::new(false);
-    let tf_seen = &Cell::new(false);
-    let result_seen = &Cell::new(false);
-    let diagnostics_seen = &Cell::new(false);
-    let publish = |out: &Outputs| {
-        if let Some(m) = &out.design {
-            if let Err(e) = design.publish(m.clone()) {
-                log::warn!("publishing the design: {e:?}");
-            }
-        }
-        if let Some(m) = &out.joint_state {
-            if subscribed(&joint_states, &node, joint_states_seen) {
-                let _ = joint_states.publish(m.clone());
-            }
-        }
-        if let Some(m) = &out.tf {
-            if subscribed(&tf, &node, tf_seen) {
-                let _ = tf.publish(m.clone());
-            }
-        }
-        if let Some(m) = &out.markers {
-            let _ = markers.publish(m.clone());
-        }
-        if let (Some(p), Some(m)) = (&robot_description, &out.robot_description) {
-            if let Err(e) = p.publish(m.clone()) {
-                log::warn!("publishing robot_description: {e:?}");
-            }
-        }
-    };
 
     ros2_client::rosout!(
         logger,
@@ -363,158 +431,9 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         ros.fully_qualified_node()
     );
     log::info!("node {} up on domain {domain}", ros.fully_qualified_node());
-    publish(&core.outputs(clock.now()));
+    ends.publish(&node, &core.outputs(clock.now()));
+    smol::block_on(serve(&mut core, &node, &ends, &clock, &shared, &stop));
 
-    smol::block_on(async {
-        let mut reassemble_requests = reassemble.receive_request_stream();
-        let mut get_requests = get_design.receive_request_stream();
-        let mut reset_requests = reset.receive_request_stream();
-        let mut analyze_requests = analyze.receive_request_stream();
-        let mut change_messages = Box::pin(changes.async_stream());
-        let mut drive_messages = Box::pin(drive.async_stream());
-        let mut measured_messages = Box::pin(measured.async_stream());
-        let mut clock_messages = match &sim_clock {
-            Some(s) => Box::pin(s.async_stream()).left_stream(),
-            None => futures::stream::pending().right_stream(),
-        };
-        let mut last_periodic = Instant::now();
-        let mut last_diagnostics = Instant::now();
-        // Whether the last input of joint_states_in failed: a failure is logged when it starts
-        // and when it ends, not for each sample (/diagnostics counts them).
-        let mut failing = false;
-        // Marks each gated topic at its first subscriber (see `subscribed`). It is a select
-        // branch, so that it drains its graph events as they come (ros2-client's event channels
-        // hold 8), and it is also polled before each event is handled, so that a match and a
-        // request arriving together are taken in that order.
-        let first_matches = async {
-            futures::join!(
-                async { joint_states.wait_for_subscription(&node).await; joint_states_seen.set(true) },
-                async { tf.wait_for_subscription(&node).await; tf_seen.set(true) },
-                async { result.wait_for_subscription(&node).await; result_seen.set(true) },
-                async { diagnostics.wait_for_subscription(&node).await; diagnostics_seen.set(true) },
-            )
-        };
-        let mut first_matches = Box::pin(first_matches.fuse());
-        // Replies on their way (see `reply`): one waiting for a new client's match holds up
-        // nothing else.
-        let mut replies = futures::stream::FuturesUnordered::<std::pin::Pin<Box<dyn std::future::Future<Output = ()> + '_>>>::new();
-        loop {
-            let _ = (&mut first_matches).now_or_never();
-            if stop.load(Ordering::Relaxed) {
-                break;
-            }
-            core.settings = shared.lock().map(|s| s.clone()).unwrap_or_else(|_| core.settings.clone());
-            let mut tick = FutureExt::fuse(smol::Timer::after(Duration::from_millis(20)));
-            futures::select! {
-                r = reassemble_requests.select_next_some() => match r {
-                    Ok((id, req)) => {
-                        let (resp, out) = core.reassemble(&req, clock.now());
-                        warn_if_refused(&resp);
-                        publish(&out);
-                        replies.push(Box::pin(reply(&reassemble, id, resp, "reassemble")));
-                    }
-                    Err(e) => log::warn!("reassemble: bad request: {e:?}"),
-                },
-                r = get_requests.select_next_some() => match r {
-                    Ok((id, _)) => {
-                        let resp = core.get_design(clock.now());
-                        replies.push(Box::pin(reply(&get_design, id, resp, "get_design")));
-                    }
-                    Err(e) => log::warn!("get_design: bad request: {e:?}"),
-                },
-                r = analyze_requests.select_next_some() => match r {
-                    Ok((id, req)) => {
-                        let resp = core.analyze(&req);
-                        if !resp.success {
-                            log::warn!("analyze: {}", resp.message);
-                        }
-                        replies.push(Box::pin(reply(&analyze, id, resp, "analyze")));
-                    }
-                    Err(e) => log::warn!("analyze: bad request: {e:?}"),
-                },
-                r = reset_requests.select_next_some() => match r {
-                    Ok((id, _)) => {
-                        let (resp, out) = core.reset(clock.now());
-                        publish(&out);
-                        replies.push(Box::pin(reply(&reset, id, resp, "reset")));
-                    }
-                    Err(e) => log::warn!("reset: bad request: {e:?}"),
-                },
-                m = change_messages.select_next_some() => match m {
-                    Ok((req, _info)) => {
-                        let (resp, out) = core.reassemble(&req, clock.now());
-                        warn_if_refused(&resp);
-                        publish(&out);
-                        if subscribed(&result, &node, result_seen) {
-                            let _ = result.publish(resp);
-                        }
-                    }
-                    Err(e) => log::warn!("design_change: bad message: {e:?}"),
-                },
-                m = drive_messages.select_next_some() => match m {
-                    Ok((input, _info)) => {
-                        let (resp, out) = core.drive(&input, clock.now());
-                        if !resp.success {
-                            log::warn!("drive: {}", resp.message);
-                        }
-                        publish(&out);
-                    }
-                    Err(e) => log::warn!("drive: bad message: {e:?}"),
-                },
-                m = measured_messages.select_next_some() => match m {
-                    Ok((input, _info)) => match core.complete(&input) {
-                        Ok(js) => {
-                            if failing {
-                                failing = false;
-                                log::info!("joint_states_in: completing again");
-                            }
-                            let stamp = js.header.stamp;
-                            if subscribed(&joint_states, &node, joint_states_seen) {
-                                let _ = joint_states.publish(js);
-                            }
-                            if core.settings.publish_tf && subscribed(&tf, &node, tf_seen) {
-                                let _ = tf.publish(core.tf(stamp));
-                            }
-                        }
-                        Err(e) => {
-                            if !failing {
-                                failing = true;
-                                log::warn!("joint_states_in: not completed ({e}); further failures are counted on /diagnostics");
-                            }
-                        }
-                    },
-                    Err(e) => log::warn!("joint_states_in: bad message: {e:?}"),
-                },
-                m = clock_messages.select_next_some() => {
-                    if let (Ok((c, _info)), Some(sim)) = (m, &clock.sim) {
-                        sim.set(c.clock);
-                    }
-                }
-                _ = first_matches => {}
-                _ = replies.select_next_some() => {}
-                _ = tick => {}
-            }
-            let since = last_diagnostics.elapsed().as_secs_f64();
-            if since >= 1.0 {
-                last_diagnostics = Instant::now();
-                let d = core.diagnostics(clock.now(), since);
-                if subscribed(&diagnostics, &node, diagnostics_seen) {
-                    let _ = diagnostics.publish(d);
-                }
-            }
-            let rate = core.settings.publish_rate;
-            if rate > 0.0 && last_periodic.elapsed().as_secs_f64() >= 1.0 / rate {
-                last_periodic = Instant::now();
-                let stamp = clock.now();
-                if subscribed(&joint_states, &node, joint_states_seen) {
-                    let _ = joint_states.publish(core.joint_state(stamp));
-                }
-                if core.settings.publish_tf && subscribed(&tf, &node, tf_seen) {
-                    let _ = tf.publish(core.tf(stamp));
-                }
-            }
-        }
-    });
     log::info!("shutting down");
     // Dropping the node stops its Spinner (and leaves the graph); give it a moment to finish.
     drop(node);
@@ -522,4 +441,147 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, mut state_file: O
         let _ = futures::future::select(spin, smol::Timer::after(Duration::from_secs(1))).await;
     });
     Ok(())
+}
+
+/// The main loop until `stop`: each request, message and tick handed to the core, its answer
+/// replied and published; the diagnostics once a second and the state at `publish_rate`.
+async fn serve(core: &mut NodeCore, node: &Node, ends: &Endpoints, clock: &NodeClock, shared: &Mutex<Settings>, stop: &AtomicBool) {
+    let mut reassemble_requests = ends.reassemble.receive_request_stream();
+    let mut get_requests = ends.get_design.receive_request_stream();
+    let mut reset_requests = ends.reset.receive_request_stream();
+    let mut analyze_requests = ends.analyze.receive_request_stream();
+    let mut change_messages = Box::pin(ends.changes.async_stream());
+    let mut drive_messages = Box::pin(ends.drive.async_stream());
+    let mut measured_messages = Box::pin(ends.measured.async_stream());
+    let mut clock_messages = match &ends.sim_clock {
+        Some(s) => Box::pin(s.async_stream()).left_stream(),
+        None => futures::stream::pending().right_stream(),
+    };
+    let mut last_periodic = Instant::now();
+    let mut last_diagnostics = Instant::now();
+    // Whether the last input of joint_states_in failed: a failure is logged when it starts
+    // and when it ends, not for each sample (/diagnostics counts them).
+    let mut failing = false;
+    // Marks each gated topic at its first subscriber (see `subscribed`). It is a select
+    // branch, so that it drains its graph events as they come (ros2-client's event channels
+    // hold 8), and it is also polled before each event is handled, so that a match and a
+    // request arriving together are taken in that order.
+    let first_matches = async {
+        futures::join!(
+            async { ends.joint_states.wait_for_subscription(node).await; ends.joint_states_seen.set(true) },
+            async { ends.tf.wait_for_subscription(node).await; ends.tf_seen.set(true) },
+            async { ends.result.wait_for_subscription(node).await; ends.result_seen.set(true) },
+            async { ends.diagnostics.wait_for_subscription(node).await; ends.diagnostics_seen.set(true) },
+        )
+    };
+    let mut first_matches = Box::pin(first_matches.fuse());
+    // Replies on their way (see `reply`): one waiting for a new client's match holds up
+    // nothing else.
+    let mut replies = futures::stream::FuturesUnordered::<std::pin::Pin<Box<dyn std::future::Future<Output = ()> + '_>>>::new();
+    loop {
+        let _ = (&mut first_matches).now_or_never();
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        core.settings = shared.lock().map(|s| s.clone()).unwrap_or_else(|_| core.settings.clone());
+        let mut tick = FutureExt::fuse(smol::Timer::after(Duration::from_millis(20)));
+        futures::select! {
+            r = reassemble_requests.select_next_some() => match r {
+                Ok((id, req)) => {
+                    let (resp, out) = core.reassemble(&req, clock.now());
+                    warn_if_refused(&resp);
+                    ends.publish(node, &out);
+                    replies.push(Box::pin(reply(&ends.reassemble, id, resp, "reassemble")));
+                }
+                Err(e) => log::warn!("reassemble: bad request: {e:?}"),
+            },
+            r = get_requests.select_next_some() => match r {
+                Ok((id, _)) => {
+                    let resp = core.get_design(clock.now());
+                    replies.push(Box::pin(reply(&ends.get_design, id, resp, "get_design")));
+                }
+                Err(e) => log::warn!("get_design: bad request: {e:?}"),
+            },
+            r = analyze_requests.select_next_some() => match r {
+                Ok((id, req)) => {
+                    let resp = core.analyze(&req);
+                    if !resp.success {
+                        log::warn!("analyze: {}", resp.message);
+                    }
+                    replies.push(Box::pin(reply(&ends.analyze, id, resp, "analyze")));
+                }
+                Err(e) => log::warn!("analyze: bad request: {e:?}"),
+            },
+            r = reset_requests.select_next_some() => match r {
+                Ok((id, _)) => {
+                    let (resp, out) = core.reset(clock.now());
+                    ends.publish(node, &out);
+                    replies.push(Box::pin(reply(&ends.reset, id, resp, "reset")));
+                }
+                Err(e) => log::warn!("reset: bad request: {e:?}"),
+            },
+            m = change_messages.select_next_some() => match m {
+                Ok((req, _info)) => {
+                    let (resp, out) = core.reassemble(&req, clock.now());
+                    warn_if_refused(&resp);
+                    ends.publish(node, &out);
+                    if subscribed(&ends.result, node, &ends.result_seen) {
+                        let _ = ends.result.publish(resp);
+                    }
+                }
+                Err(e) => log::warn!("design_change: bad message: {e:?}"),
+            },
+            m = drive_messages.select_next_some() => match m {
+                Ok((input, _info)) => {
+                    let (resp, out) = core.drive(&input, clock.now());
+                    if !resp.success {
+                        log::warn!("drive: {}", resp.message);
+                    }
+                    ends.publish(node, &out);
+                }
+                Err(e) => log::warn!("drive: bad message: {e:?}"),
+            },
+            m = measured_messages.select_next_some() => match m {
+                Ok((input, _info)) => match core.complete(&input) {
+                    Ok(js) => {
+                        if failing {
+                            failing = false;
+                            log::info!("joint_states_in: completing again");
+                        }
+                        let stamp = js.header.stamp;
+                        ends.publish_state(node, core, stamp, |_| js);
+                    }
+                    Err(e) => {
+                        if !failing {
+                            failing = true;
+                            log::warn!("joint_states_in: not completed ({e}); further failures are counted on /diagnostics");
+                        }
+                    }
+                },
+                Err(e) => log::warn!("joint_states_in: bad message: {e:?}"),
+            },
+            m = clock_messages.select_next_some() => {
+                if let (Ok((c, _info)), Some(sim)) = (m, &clock.sim) {
+                    sim.set(c.clock);
+                }
+            }
+            _ = first_matches => {}
+            _ = replies.select_next_some() => {}
+            _ = tick => {}
+        }
+        let since = last_diagnostics.elapsed().as_secs_f64();
+        if since >= 1.0 {
+            last_diagnostics = Instant::now();
+            let d = core.diagnostics(clock.now(), since);
+            if subscribed(&ends.diagnostics, node, &ends.diagnostics_seen) {
+                let _ = ends.diagnostics.publish(d);
+            }
+        }
+        let rate = core.settings.publish_rate;
+        if rate > 0.0 && last_periodic.elapsed().as_secs_f64() >= 1.0 / rate {
+            last_periodic = Instant::now();
+            let stamp = clock.now();
+            ends.publish_state(node, core, stamp, |c| c.joint_state(stamp));
+        }
+    }
 }
