@@ -215,6 +215,15 @@ impl StepInto for Coordinates<'_> {
     }
 }
 
+/// A block as [`Blocks::new`] gathers it: its cuts with their first rows in it, its number of
+/// rows, and its unknowns (indices into the free list).
+#[derive(Default)]
+struct Group {
+    cuts: Vec<(usize, usize)>,
+    rows: usize,
+    cols: Vec<usize>,
+}
+
 impl Blocks {
     /// The independent blocks of `unknowns`' equations.
     pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Blocks {
@@ -242,25 +251,25 @@ impl Blocks {
             }
         }
         let mut block_of_root = vec![usize::MAX; nc];
-        let mut groups: Vec<(Vec<(usize, usize)>, usize, Vec<usize>)> = Vec::new();
+        let mut groups: Vec<Group> = Vec::new();
         // For each cut: its block and its first row there.
         let mut place = vec![(0, 0); nc];
         for c in 0..nc {
             let r = find(&mut root, c);
             if block_of_root[r] == usize::MAX {
                 block_of_root[r] = groups.len();
-                groups.push((Vec::new(), 0, Vec::new()));
+                groups.push(Group::default());
             }
             let b = block_of_root[r];
-            let rows = groups[b].1;
-            groups[b].0.push((c, rows));
-            groups[b].1 += model.cuts[c].equations.len();
+            let rows = groups[b].rows;
+            groups[b].cuts.push((c, rows));
+            groups[b].rows += model.cuts[c].equations.len();
             place[c] = (b, rows);
         }
         let mut complete = true;
         for (i, u) in unknowns.iter().enumerate() {
             match cuts_of(u).first() {
-                Some(&c) => groups[place[c].0].2.push(i),
+                Some(&c) => groups[place[c].0].cols.push(i),
                 None => complete = false,
             }
         }
@@ -268,7 +277,7 @@ impl Blocks {
         let blocks = groups
             .into_iter()
             .enumerate()
-            .map(|(b, (cuts, rows, cols))| {
+            .map(|(b, Group { cuts, rows, cols })| {
                 let n = cols.len();
                 let own: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
                 let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
