@@ -28,6 +28,8 @@ fn solve_json_contract_and_values() {
     let q1 = v["result"]["joints"]["R41"]["q"][0].as_f64().unwrap();
     assert!((q1.to_degrees() - 28.9745).abs() < 0.005, "radians in the JSON: {q1}");
     assert_eq!(v["result"]["joints"]["U12"]["type"], "universal");
+    // Only a change that fails gets a nearest feasible design; the request asked for no mode.
+    assert!(v["result"].get("nearest_feasible").is_none() && v["result"].get("mode").is_none(), "{}", v["result"]);
     assert_eq!(v["loops"][0]["cut"], "S23");
 }
 
@@ -38,6 +40,8 @@ fn exit_codes() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["result"]["converged"], false);
     assert!(v["result"]["residual_norm"].as_f64().unwrap() > 1.0);
+    // Nothing closes, so there is no assembly mode to compare with the start's.
+    assert!(v["result"].get("branch_changed").is_none() && v["result"].get("branch_note").is_none(), "{}", v["result"]);
 
     for bad in [
         &["solve", "--set", "S99.s_parent=0,0,0"][..],
@@ -147,4 +151,68 @@ fn enforced_security_stops_the_node() {
     assert_eq!(errors.len(), 1, "{stderr}");
     assert!(errors[0].contains("ROS_SECURITY_STRATEGY=Enforce: this node has no DDS Security, so it does not start"), "{stderr}");
     assert!(out.stdout.is_empty());
+}
+
+#[test]
+fn a_file_that_does_not_assemble_exits_1_before_any_change() {
+    // The paper's four-bar with link 2 too short in the file itself (no assembly exists, as for
+    // the change to -6 above): the initial assembly fails and no change is tried on it.
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/spatial_fourbar.yaml")).unwrap();
+    let short = text.replace("s_parent: [0, -12.2, 0], s_child: [0, -7.4, 0], cut: true", "s_parent: [0, -6, 0], s_child: [0, -7.4, 0], cut: true");
+    assert_ne!(short, text);
+    let path = std::env::temp_dir().join(format!("reassembly-short-{}.yaml", std::process::id()));
+    std::fs::write(&path, short).unwrap();
+    let (code, out, _) = run(&["solve", "--config", path.to_str().unwrap(), "--set", "R41.q=0.5", "--json"]);
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(code, 1);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["initial_assembly"]["converged"], false);
+    assert_eq!(v["result"]["converged"], false);
+    let message = v["result"]["message"].as_str().unwrap();
+    assert!(message.starts_with("initial assembly failed: "), "{message}");
+    // The result is the failed assembly itself, with no design suggested and no mode compared.
+    assert_eq!(v["result"]["residual_norm"], v["initial_assembly"]["residual_norm"]);
+    for absent in ["nearest_feasible", "branch_changed", "branch_note"] {
+        assert!(v["result"].get(absent).is_none(), "{absent}: {}", v["result"]);
+    }
+}
+
+#[test]
+fn sensitivity_in_the_json_is_the_derivative_of_the_solved_coordinates() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let (code, out, err) = run(args);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let s = [0.0, -10.0, 0.0];
+    let v = json(&["solve", "--set", "S23.s_parent=0,-10,0", "--sensitivity", "S23.s_parent", "--json"]);
+    let sens = &v["result"]["sensitivity"]["S23.s_parent"];
+    let unknowns: Vec<&str> = sens["unknowns"].as_array().unwrap().iter().map(|u| u.as_str().unwrap()).collect();
+    assert_eq!(unknowns, ["R41.q", "U12.q[0]", "U12.q[1]", "R43.q"]);
+    // The same coordinates, read from the joints of a solve of the design moved by h.
+    let coordinates = |v: &serde_json::Value| -> Vec<f64> {
+        let joint = |j: &str, k: usize| v["result"]["joints"][j]["q"][k].as_f64().unwrap();
+        vec![joint("R41", 0), joint("U12", 0), joint("U12", 1), joint("R43", 0)]
+    };
+    let h = 1e-5;
+    for axis in 0..3 {
+        let at = |d: f64| {
+            let mut p = s;
+            p[axis] += d;
+            let set = format!("S23.s_parent={},{},{}", p[0], p[1], p[2]);
+            coordinates(&json(&["solve", "--set", &set, "--json"]))
+        };
+        let (plus, minus) = (at(h), at(-h));
+        for (r, (a, b)) in plus.iter().zip(&minus).enumerate() {
+            let x = sens["matrix"][r][axis].as_f64().unwrap();
+            if unknowns[r] == "U12.q[1]" {
+                // The idle spin (s'23 on U12's second axis): no design fixes it, so the solves
+                // leave it where their paths did, and the minimum-norm sensitivity is zero.
+                assert!(x.abs() < 1e-12, "{x}");
+                continue;
+            }
+            let fd = (a - b) / (2.0 * h);
+            assert!((x - fd).abs() < 1e-6, "d {}/d s_parent[{axis}]: {x} against {fd} by differences", unknowns[r]);
+        }
+    }
 }

@@ -88,6 +88,18 @@ fn validation_errors() {
         let e = model_error(f);
         assert!(e.contains(want), "'{e}' should mention '{want}'");
     }
+    // A joint's name is what `--set JOINT.FIELD=V,..` and `--free` lists are split at.
+    for name in ["", "  ", "R.1", "R,1", "R=1"] {
+        let e = model_error(file(vec![joint(name, "revolute", "ground", "a")], &["ground", "a"]));
+        assert_eq!(e, format!("joint name '{name}' must be non-empty without '.', ',' or '='"));
+    }
+    assert!(Mechanism::from_file(file(vec![joint("R-1_b", "revolute", "ground", "a")], &["ground", "a"])).is_ok());
+    let mut bad = vec![joint("U1", "universal", "ground", "a")];
+    bad[0].coordinate_names = Some(vec!["only_one".into()]);
+    assert_eq!(model_error(file(bad.clone(), &["ground", "a"])), "joint U1: coordinate_names needs 2 names, not 1");
+    bad[0].coordinate_names = Some(vec!["yaw".into(), "pitch".into()]);
+    let m = Mechanism::from_file(file(bad, &["ground", "a"])).unwrap();
+    assert_eq!(m.joints[0].coordinate_names, ["yaw", "pitch"]);
     let mut bad = ok();
     bad[0].s_parent = Some(vec![1.0, 2.0]);
     assert!(model_error(file(bad, &["ground", "a"])).contains("3 values"));
