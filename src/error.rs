@@ -15,7 +15,7 @@ pub enum Error {
     /// The mechanism file is not valid YAML or does not follow the schema.
     Parse(String),
     /// The mechanism described is not valid (names, topology, values).
-    Model(String),
+    Model(crate::model::ModelError),
     /// A parameter name that is not `JOINT.FIELD`.
     NotAParameter(String),
     /// No joint named `joint` (in the parameter `text`).
@@ -142,6 +142,12 @@ impl std::error::Error for Error {}
 impl From<OptionError> for Error {
     fn from(e: OptionError) -> Error {
         Error::Option(e)
+    }
+}
+
+impl From<crate::model::ModelError> for Error {
+    fn from(e: crate::model::ModelError) -> Error {
+        Error::Model(e)
     }
 }
 

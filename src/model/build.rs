@@ -10,29 +10,178 @@ use std::collections::{BinaryHeap, HashMap};
 use nalgebra::{Matrix3, Vector3};
 
 use super::{Cut, Design, Joint, JointFile, JointKind, JointParams, Mechanism, MechanismFile, Side, Visit};
-use crate::rotation::rotation_from_values;
+use crate::rotation::{rotation_from_values, RotationError};
 
 /// Bounds on the size of a mechanism, so that a hostile file cannot exhaust memory.
 pub const MAX_BODIES: usize = 200_000;
 /// Most joints a mechanism file may have.
 pub const MAX_JOINTS: usize = 400_000;
 
-pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
+/// Why a mechanism file is not a mechanism. Each variant names the joint or body, the field and
+/// the counts where they matter; the text is one line.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// The mechanism's name is empty.
+    NoName,
+    /// More bodies than [`MAX_BODIES`] or joints than [`MAX_JOINTS`].
+    TooLarge {
+        /// Bodies in the file.
+        bodies: usize,
+        /// Joints in the file.
+        joints: usize,
+    },
+    /// A body's name is empty.
+    EmptyBodyName,
+    /// Two bodies have this name.
+    DuplicateBody {
+        /// The name.
+        body: String,
+    },
+    /// The ground is not one of the bodies.
+    UnknownGround {
+        /// The ground's name as given.
+        ground: String,
+    },
+    /// A joint's name is empty or has '.', ',' or '=' (the separators of a request).
+    JointName {
+        /// The name.
+        joint: String,
+    },
+    /// Two joints have this name.
+    DuplicateJoint {
+        /// The name.
+        joint: String,
+    },
+    /// A joint's type is none of the six.
+    UnknownType {
+        /// The joint.
+        joint: String,
+        /// The type as given.
+        kind: String,
+    },
+    /// A joint names a body that is not in the file.
+    UnknownBody {
+        /// The joint.
+        joint: String,
+        /// The body as given.
+        body: String,
+    },
+    /// A joint's parent and child are one body.
+    SameBody {
+        /// The joint.
+        joint: String,
+    },
+    /// An attachment vector without 3 values.
+    Values {
+        /// The joint.
+        joint: String,
+        /// `s_parent` or `s_child`.
+        field: &'static str,
+        /// How many were given.
+        given: usize,
+    },
+    /// A value that is NaN or infinite.
+    NotFinite {
+        /// The joint.
+        joint: String,
+        /// `s_parent`, `s_child` or `q`.
+        field: &'static str,
+    },
+    /// A frame matrix that is not 3 rows of 3 entries.
+    FrameShape {
+        /// The joint.
+        joint: String,
+        /// `frame_parent` or `frame_child`.
+        field: &'static str,
+    },
+    /// A frame that is no rotation.
+    Rotation {
+        /// The joint.
+        joint: String,
+        /// `frame_parent` or `frame_child`.
+        field: &'static str,
+        /// Why not.
+        error: RotationError,
+    },
+    /// Both `q` and `q_deg` are given.
+    QAndQDeg {
+        /// The joint.
+        joint: String,
+    },
+    /// Estimates whose count is not the joint's number of coordinates.
+    Coordinates {
+        /// The joint.
+        joint: String,
+        /// Its type.
+        kind: JointKind,
+        /// How many were given.
+        given: usize,
+    },
+    /// `coordinate_names` whose count is not the joint's number of coordinates.
+    CoordinateNames {
+        /// The joint.
+        joint: String,
+        /// The joint's number of coordinates.
+        expected: usize,
+        /// How many were given.
+        given: usize,
+    },
+    /// No chain of joints leads from the ground to this body.
+    NotConnected {
+        /// The body.
+        body: String,
+    },
+}
+
+impl std::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use ModelError::*;
+        match self {
+            NoName => write!(f, "name must not be empty"),
+            TooLarge { bodies, joints } => {
+                write!(f, "{bodies} bodies and {joints} joints exceed the limits ({MAX_BODIES} bodies, {MAX_JOINTS} joints)")
+            }
+            EmptyBodyName => write!(f, "body names must not be empty"),
+            DuplicateBody { body } => write!(f, "duplicate body name '{body}'"),
+            UnknownGround { ground } => write!(f, "ground '{ground}' is not one of the bodies"),
+            JointName { joint } => write!(f, "joint name '{joint}' must be non-empty without '.', ',' or '='"),
+            DuplicateJoint { joint } => write!(f, "duplicate joint name '{joint}'"),
+            UnknownType { joint, kind } => {
+                write!(f, "joint {joint}: unknown type '{kind}' (fixed, revolute, prismatic, cylindrical, universal or spherical)")
+            }
+            UnknownBody { joint, body } => write!(f, "joint {joint}: unknown body '{body}'"),
+            SameBody { joint } => write!(f, "joint {joint}: parent and child are the same body"),
+            Values { joint, field, given } => write!(f, "joint {joint}: {field} needs 3 values, not {given}"),
+            NotFinite { joint, field } => write!(f, "joint {joint}: {field} has a non-finite value"),
+            FrameShape { joint, field } => write!(f, "joint {joint}: {field}: a frame matrix must have 3 rows of 3 entries"),
+            Rotation { joint, field, error } => write!(f, "joint {joint}: {field}: {error}"),
+            QAndQDeg { joint } => write!(f, "joint {joint}: give q or q_deg, not both"),
+            Coordinates { joint, kind, given } => {
+                write!(f, "joint {joint}: a {} joint has {} coordinates, {given} given", kind.name(), kind.nq())
+            }
+            CoordinateNames { joint, expected, given } => {
+                write!(f, "joint {joint}: coordinate_names needs {expected} names, not {given}")
+            }
+            NotConnected { body } => write!(f, "body '{body}' is not connected to the ground"),
+        }
+    }
+}
+
+impl std::error::Error for ModelError {}
+
+pub(super) fn build(file: MechanismFile) -> Result<Mechanism, ModelError> {
     let mut warnings = Vec::new();
     if file.name.trim().is_empty() {
-        return Err("name must not be empty".into());
+        return Err(ModelError::NoName);
     }
     if file.bodies.len() > MAX_BODIES || file.joints.len() > MAX_JOINTS {
-        return Err(format!(
-            "{} bodies and {} joints exceed the limits ({MAX_BODIES} bodies, {MAX_JOINTS} joints)",
-            file.bodies.len(),
-            file.joints.len()
-        ));
+        return Err(ModelError::TooLarge { bodies: file.bodies.len(), joints: file.joints.len() });
     }
     let body_index = index_bodies(&file.bodies)?;
     let ground = *body_index
         .get(file.ground.as_str())
-        .ok_or_else(|| format!("ground '{}' is not one of the bodies", file.ground))?;
+        .ok_or_else(|| ModelError::UnknownGround { ground: file.ground.clone() })?;
 
     let mut joints = Vec::with_capacity(file.joints.len());
     let mut params = Vec::with_capacity(file.joints.len());
@@ -40,7 +189,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
     let mut joint_names = HashMap::new();
     for jf in &file.joints {
         if joint_names.insert(jf.name.as_str(), joints.len()).is_some() {
-            return Err(format!("duplicate joint name '{}'", jf.name));
+            return Err(ModelError::DuplicateJoint { joint: jf.name.clone() });
         }
         let parsed = parse_joint(jf, &body_index, &mut warnings)?;
         joints.push(parsed.joint);
@@ -50,7 +199,7 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
 
     let tree = SpanningTree::grow(&mut joints, file.bodies.len(), ground);
     if let Some(b) = tree.reached.iter().position(|r| !r) {
-        return Err(format!("body '{}' is not connected to the ground", file.bodies[b]));
+        return Err(ModelError::NotConnected { body: file.bodies[b].clone() });
     }
     cut_closing_joints(&mut joints, &tree.in_tree, &mut warnings);
     let (nq, q) = number_coordinates(&mut joints, &q_estimates, &mut warnings);
@@ -86,14 +235,14 @@ pub(super) fn build(file: MechanismFile) -> Result<Mechanism, String> {
 }
 
 /// Each body's index by name; names non-empty and unique.
-fn index_bodies(bodies: &[String]) -> Result<HashMap<&str, usize>, String> {
+fn index_bodies(bodies: &[String]) -> Result<HashMap<&str, usize>, ModelError> {
     let mut body_index = HashMap::new();
     for (i, b) in bodies.iter().enumerate() {
         if b.trim().is_empty() {
-            return Err("body names must not be empty".into());
+            return Err(ModelError::EmptyBodyName);
         }
         if body_index.insert(b.as_str(), i).is_some() {
-            return Err(format!("duplicate body name '{b}'"));
+            return Err(ModelError::DuplicateBody { body: b.clone() });
         }
     }
     Ok(body_index)
@@ -107,36 +256,31 @@ struct ParsedJoint {
     q: Vec<f64>,
 }
 
-fn parse_joint(jf: &JointFile, body_index: &HashMap<&str, usize>, warnings: &mut Vec<String>) -> Result<ParsedJoint, String> {
+fn parse_joint(jf: &JointFile, body_index: &HashMap<&str, usize>, warnings: &mut Vec<String>) -> Result<ParsedJoint, ModelError> {
     let n = &jf.name;
     if n.trim().is_empty() || n.contains('.') || n.contains(',') || n.contains('=') {
-        return Err(format!("joint name '{n}' must be non-empty without '.', ',' or '='"));
+        return Err(ModelError::JointName { joint: n.clone() });
     }
-    let kind = JointKind::parse(&jf.kind).ok_or_else(|| {
-        format!(
-            "joint {n}: unknown type '{}' (fixed, revolute, prismatic, cylindrical, universal or spherical)",
-            jf.kind
-        )
-    })?;
-    let body = |b: &str| body_index.get(b).copied().ok_or_else(|| format!("joint {n}: unknown body '{b}'"));
+    let kind = JointKind::parse(&jf.kind).ok_or_else(|| ModelError::UnknownType { joint: n.clone(), kind: jf.kind.clone() })?;
+    let body = |b: &str| body_index.get(b).copied().ok_or_else(|| ModelError::UnknownBody { joint: n.clone(), body: b.to_string() });
     let (parent, child) = (body(&jf.parent)?, body(&jf.child)?);
     if parent == child {
-        return Err(format!("joint {n}: parent and child are the same body"));
+        return Err(ModelError::SameBody { joint: n.clone() });
     }
-    let vec3 = |v: &Option<Vec<f64>>, what: &str| -> Result<Vector3<f64>, String> {
+    let vec3 = |v: &Option<Vec<f64>>, field: &'static str| -> Result<Vector3<f64>, ModelError> {
         match v {
             None => Ok(Vector3::zeros()),
-            Some(v) if v.len() != 3 => Err(format!("joint {n}: {what} needs 3 values, not {}", v.len())),
-            Some(v) if v.iter().any(|x| !x.is_finite()) => Err(format!("joint {n}: {what} has a non-finite value")),
+            Some(v) if v.len() != 3 => Err(ModelError::Values { joint: n.clone(), field, given: v.len() }),
+            Some(v) if v.iter().any(|x| !x.is_finite()) => Err(ModelError::NotFinite { joint: n.clone(), field }),
             Some(v) => Ok(Vector3::new(v[0], v[1], v[2])),
         }
     };
-    let mut frame = |f: &Option<super::Frame>, what: &str| -> Result<Matrix3<f64>, String> {
+    let mut frame = |f: &Option<super::Frame>, field: &'static str| -> Result<Matrix3<f64>, ModelError> {
         let Some(f) = f else { return Ok(Matrix3::identity()) };
-        let values = f.values().map_err(|e| format!("joint {n}: {what}: {e}"))?;
-        let (r, warning) = rotation_from_values(&values).map_err(|e| format!("joint {n}: {what}: {e}"))?;
+        let values = f.values().map_err(|_| ModelError::FrameShape { joint: n.clone(), field })?;
+        let (r, warning) = rotation_from_values(&values).map_err(|error| ModelError::Rotation { joint: n.clone(), field, error })?;
         if let Some(w) = warning {
-            warnings.push(format!("joint {n}: {what}: {w}"));
+            warnings.push(format!("joint {n}: {field}: {w}"));
         }
         Ok(r)
     };
@@ -149,7 +293,7 @@ fn parse_joint(jf: &JointFile, body_index: &HashMap<&str, usize>, warnings: &mut
     let q = estimates(jf, kind)?;
     let coordinate_names = match &jf.coordinate_names {
         Some(names) if names.len() != kind.nq() => {
-            return Err(format!("joint {n}: coordinate_names needs {} names, not {}", kind.nq(), names.len()));
+            return Err(ModelError::CoordinateNames { joint: n.clone(), expected: kind.nq(), given: names.len() });
         }
         Some(names) => names.clone(),
         None if kind.nq() == 1 => vec![n.clone()],
@@ -170,10 +314,10 @@ fn parse_joint(jf: &JointFile, body_index: &HashMap<&str, usize>, warnings: &mut
 }
 
 /// A joint's coordinate estimates, from `q` or `q_deg` (angles converted), zeros if neither.
-fn estimates(jf: &JointFile, kind: JointKind) -> Result<Vec<f64>, String> {
+fn estimates(jf: &JointFile, kind: JointKind) -> Result<Vec<f64>, ModelError> {
     let n = &jf.name;
     let q = match (&jf.q, &jf.q_deg) {
-        (Some(_), Some(_)) => return Err(format!("joint {n}: give q or q_deg, not both")),
+        (Some(_), Some(_)) => return Err(ModelError::QAndQDeg { joint: n.clone() }),
         (Some(q), None) => q.clone(),
         (None, Some(qd)) => qd
             .iter()
@@ -183,10 +327,10 @@ fn estimates(jf: &JointFile, kind: JointKind) -> Result<Vec<f64>, String> {
         (None, None) => return Ok(vec![0.0; kind.nq()]),
     };
     if q.len() != kind.nq() {
-        return Err(format!("joint {n}: a {} joint has {} coordinates, {} given", kind.name(), kind.nq(), q.len()));
+        return Err(ModelError::Coordinates { joint: n.clone(), kind, given: q.len() });
     }
     if q.iter().any(|x| !x.is_finite()) {
-        return Err(format!("joint {n}: q has a non-finite value"));
+        return Err(ModelError::NotFinite { joint: n.clone(), field: "q" });
     }
     Ok(q)
 }

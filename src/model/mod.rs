@@ -19,7 +19,7 @@ mod build;
 pub mod file;
 pub mod joint;
 
-pub use build::{MAX_BODIES, MAX_JOINTS};
+pub use build::{ModelError, MAX_BODIES, MAX_JOINTS};
 pub use file::{Frame, JointFile, MechanismFile};
 pub use joint::{Axis, Equation, JointKind};
 

@@ -16,7 +16,7 @@ fn file(joints: Vec<reassembly::model::JointFile>, bodies: &[&str]) -> Mechanism
 
 fn model_error(f: MechanismFile) -> String {
     match Mechanism::from_file(f) {
-        Err(Error::Model(m)) => m,
+        Err(Error::Model(m)) => m.to_string(),
         other => panic!("expected a model error, got {other:?}"),
     }
 }
@@ -102,7 +102,21 @@ fn validation_errors() {
     assert_eq!(m.joints[0].coordinate_names, ["yaw", "pitch"]);
     let mut bad = ok();
     bad[0].s_parent = Some(vec![1.0, 2.0]);
-    assert!(model_error(file(bad, &["ground", "a"])).contains("3 values"));
+    assert!(model_error(file(bad.clone(), &["ground", "a"])).contains("3 values"));
+    // What a caller acts on is in the variant: the joint, the field, the counts.
+    use reassembly::model::ModelError;
+    let values = ModelError::Values { joint: "R1".into(), field: "s_parent", given: 2 };
+    assert_eq!(Mechanism::from_file(file(bad, &["ground", "a"])).unwrap_err(), Error::Model(values));
+    let mut bad = vec![joint("U1", "universal", "ground", "a")];
+    bad[0].q = Some(vec![0.0]);
+    let coordinates = ModelError::Coordinates { joint: "U1".into(), kind: reassembly::model::JointKind::Universal, given: 1 };
+    assert_eq!(Mechanism::from_file(file(bad, &["ground", "a"])).unwrap_err(), Error::Model(coordinates));
+    let mut bad = ok();
+    bad[0].frame_child = Some(reassembly::model::Frame::Matrix(vec![vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0], vec![0.0, 0.0, -1.0]]));
+    match Mechanism::from_file(file(bad, &["ground", "a"])).unwrap_err() {
+        Error::Model(ModelError::Rotation { joint, field: "frame_child", error }) => assert_eq!((joint.as_str(), error.to_string().contains("determinant")), ("R1", true)),
+        other => panic!("{other:?}"),
+    }
     let mut bad = ok();
     bad[0].s_parent = Some(vec![1.0, f64::NAN, 0.0]);
     assert!(model_error(file(bad, &["ground", "a"])).contains("non-finite"));
