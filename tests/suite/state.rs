@@ -49,6 +49,26 @@ fn damaged_or_foreign_files_are_refused() {
     assert!(io(state::from_text(&other, &text)).contains("another mechanism"));
     let renamed = reassembly::Mechanism::from_yaml(&reassembly::SPATIAL_FOURBAR_YAML.replace("name: U12", "name: U99")).unwrap();
     assert!(io(state::from_text(&renamed, &text)).contains("another mechanism"));
+    // Written with a frame that is no rotation (the checksum matches): refused, however close.
+    for scale in [1.01, 1.0 + 1e-6] {
+        let mut d = m.nominal.clone();
+        d.joints[0].frame_parent *= scale;
+        let e = io(state::from_text(&m, &state::to_text(&m, &d)));
+        assert_eq!(e, "state file: joint R41: a frame is not a rotation");
+    }
+}
+
+#[test]
+fn a_missing_file_is_no_state_and_an_unreadable_one_an_error() {
+    let dir = temp_dir("read");
+    let m = fourbar();
+    assert_eq!(state::load(&m, &dir.join("none.json")).unwrap(), None);
+    // A folder where the file should be: the error says which and why.
+    match state::load(&m, &dir) {
+        Err(Error::Io(e)) => assert!(e.starts_with(&format!("state file {}: ", dir.display())), "{e}"),
+        other => panic!("expected an error, got {other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
