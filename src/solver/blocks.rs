@@ -215,8 +215,8 @@ impl StepInto for Coordinates<'_> {
     }
 }
 
-/// A block as [`Blocks::new`] gathers it: its cuts with their first rows in it, its number of
-/// rows, and its unknowns (indices into the free list).
+/// A block as [`gather`] finds it: its cuts with their first rows in it, its number of rows,
+/// and its unknowns (indices into the free list).
 #[derive(Default)]
 struct Group {
     cuts: Vec<(usize, usize)>,
@@ -224,55 +224,66 @@ struct Group {
     cols: Vec<usize>,
 }
 
+/// The cuts whose equations an unknown moves: a cut joint's own, or those of the loops a tree
+/// joint is in.
+fn cuts_of(model: &Mechanism, u: &Unknown) -> Vec<usize> {
+    if model.joints[u.joint].cut {
+        vec![model.cut_index(u.joint)]
+    } else {
+        model.effects[u.joint].iter().map(|(c, _)| *c).collect()
+    }
+}
+
+/// The cuts joined by shared unknowns (union-find), as groups; for each cut, its group and its
+/// first row there; and whether every unknown moves some cut (else the blocks are not the whole
+/// free list).
+fn gather(model: &Mechanism, unknowns: &[Unknown]) -> (Vec<Group>, Vec<(usize, usize)>, bool) {
+    let nc = model.cuts.len();
+    let mut root: Vec<usize> = (0..nc).collect();
+    fn find(root: &mut [usize], mut c: usize) -> usize {
+        while root[c] != c {
+            root[c] = root[root[c]];
+            c = root[c];
+        }
+        c
+    }
+    for u in unknowns {
+        let cs = cuts_of(model, u);
+        for w in cs.windows(2) {
+            let (a, b) = (find(&mut root, w[0]), find(&mut root, w[1]));
+            root[a.max(b)] = a.min(b);
+        }
+    }
+    let mut block_of_root = vec![usize::MAX; nc];
+    let mut groups: Vec<Group> = Vec::new();
+    // For each cut: its block and its first row there.
+    let mut place = vec![(0, 0); nc];
+    for c in 0..nc {
+        let r = find(&mut root, c);
+        if block_of_root[r] == usize::MAX {
+            block_of_root[r] = groups.len();
+            groups.push(Group::default());
+        }
+        let b = block_of_root[r];
+        let rows = groups[b].rows;
+        groups[b].cuts.push((c, rows));
+        groups[b].rows += model.cuts[c].equations.len();
+        place[c] = (b, rows);
+    }
+    let mut complete = true;
+    for (i, u) in unknowns.iter().enumerate() {
+        match cuts_of(model, u).first() {
+            Some(&c) => groups[place[c].0].cols.push(i),
+            None => complete = false,
+        }
+    }
+    (groups, place, complete)
+}
+
 impl Blocks {
     /// The independent blocks of `unknowns`' equations.
     pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Blocks {
-        let nc = model.cuts.len();
-        let mut root: Vec<usize> = (0..nc).collect();
-        fn find(root: &mut [usize], mut c: usize) -> usize {
-            while root[c] != c {
-                root[c] = root[root[c]];
-                c = root[c];
-            }
-            c
-        }
-        let cuts_of = |u: &Unknown| -> Vec<usize> {
-            if model.joints[u.joint].cut {
-                vec![model.cut_index(u.joint)]
-            } else {
-                model.effects[u.joint].iter().map(|(c, _)| *c).collect()
-            }
-        };
-        for u in unknowns {
-            let cs = cuts_of(u);
-            for w in cs.windows(2) {
-                let (a, b) = (find(&mut root, w[0]), find(&mut root, w[1]));
-                root[a.max(b)] = a.min(b);
-            }
-        }
-        let mut block_of_root = vec![usize::MAX; nc];
-        let mut groups: Vec<Group> = Vec::new();
-        // For each cut: its block and its first row there.
-        let mut place = vec![(0, 0); nc];
-        for c in 0..nc {
-            let r = find(&mut root, c);
-            if block_of_root[r] == usize::MAX {
-                block_of_root[r] = groups.len();
-                groups.push(Group::default());
-            }
-            let b = block_of_root[r];
-            let rows = groups[b].rows;
-            groups[b].cuts.push((c, rows));
-            groups[b].rows += model.cuts[c].equations.len();
-            place[c] = (b, rows);
-        }
-        let mut complete = true;
-        for (i, u) in unknowns.iter().enumerate() {
-            match cuts_of(u).first() {
-                Some(&c) => groups[place[c].0].cols.push(i),
-                None => complete = false,
-            }
-        }
+        let (groups, place, complete) = gather(model, unknowns);
         let coordinates = unknowns.iter().all(|u| u.field == Field::Q);
         let blocks = groups
             .into_iter()

@@ -76,15 +76,33 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// The continuation loop; it may use three fifths of the iterations, the rest are kept for
-    /// the least-squares iteration when no assembly is found. Returns (converged, stages
-    /// accepted, reason of a failure).
+    /// The continuation loop, then, if it found no assembly on the way, the least-squares
+    /// iteration at the new design. Returns (converged, stages accepted, reason of a failure).
     pub(super) fn run(&mut self, x: &mut Design) -> (bool, usize, Option<Failure>) {
         if self.model.nrows == 0 {
             // No loop: nothing to close, the changes are the design.
             self.move_design(x, 1.0);
             return (true, 0, None);
         }
+        let (t, stages, result) = self.stages(x);
+        if let Some(why) = result {
+            // Where the failed stage got to, with the changed parameters at their new values
+            // (what the caller asked for), as the closest configuration.
+            self.move_design(x, 1.0);
+            return (false, stages, Some(why));
+        }
+        if t >= 1.0 {
+            return (true, stages, None);
+        }
+        self.off_the_path(x, stages)
+    }
+
+    /// The continuation's stages from t = 0 towards 1, halved when one fails and doubled after
+    /// one closes; it may use three fifths of the iterations, the rest are kept for the
+    /// least-squares iteration when no assembly is found. Returns (the t reached, stages
+    /// accepted, the failure that ended it if the iterations or the time ran out or the plain
+    /// iteration stopped contracting).
+    fn stages(&mut self, x: &mut Design) -> (f64, usize, Option<Failure>) {
         let (mut t, mut dt, mut stages) = (0.0_f64, 1.0_f64, 0);
         // A stage runs on `x` itself; where it started is kept in `start`: the unknowns alone
         // (`Places::copy`), as the changed parameters it holds are put back by `move_design`.
@@ -128,21 +146,16 @@ impl<'a> Solver<'a> {
             }
         }
         self.sc.trial = start;
-        if let Some(why) = result {
-            // Where the failed stage got to, with the changed parameters at their new values
-            // (what the caller asked for), as the closest configuration.
-            self.move_design(x, 1.0);
-            return (false, stages, Some(why));
-        }
-        if t >= 1.0 {
-            return (true, stages, None);
-        }
-        // No assembly on the way: finish at the new design with the least-squares iteration
-        // and return the closest configuration it finds.
+        (t, stages, result)
+    }
+
+    /// No assembly on the way: finishes at the new design with the least-squares iteration,
+    /// which returns the closest configuration it finds, and from there with Newton if that
+    /// closes the loops (the path had no assembly but the new design may have one).
+    fn off_the_path(&mut self, x: &mut Design, stages: usize) -> (bool, usize, Option<Failure>) {
         self.move_design(x, 1.0);
         self.least_squares(x);
-        // The path had no assembly but the new design may have one, and the least-squares
-        // iteration may have found it: finish with Newton there (to the step tolerance too).
+        // Newton to the step tolerance too, on a copy: kept only if it converges.
         if !self.timed_out && self.ws.residual.norm() <= self.opts.tolerance.max(1e-6) {
             let mut trial = std::mem::take(&mut self.sc.trial);
             trial.clone_from(x);

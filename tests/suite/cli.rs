@@ -35,8 +35,17 @@ fn solve_json_contract_and_values() {
 
 #[test]
 fn exit_codes() {
-    let (code, out, _) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
+    let (code, out, err) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
     assert_eq!(code, 1, "no assembly exists");
+    // Nor is a mode compared (or a comparison attempted and warned about) for a failed change,
+    // in any mode or in the mode asked for, or when the iterations ran out.
+    assert!(!err.contains("assembly mode"), "{err}");
+    for args in [&["--mode", "1", "--set", "S23.s_parent=0,-6,0"][..], &["--max-iterations", "3", "--set", "S23.s_parent=0,-10,0"]] {
+        let (code, out, err) = run(&[&["solve", "--json"][..], args].concat());
+        assert_eq!(code, 1, "{args:?}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert!(v["result"].get("branch_changed").is_none() && !err.contains("assembly mode"), "{args:?}: {err} {}", v["result"]);
+    }
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["result"]["converged"], false);
     assert!(v["result"]["residual_norm"].as_f64().unwrap() > 1.0);
