@@ -283,11 +283,12 @@ fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
 }
 
 /// What a solve found: the first assembly (from the state file or the file's estimates), the
-/// result of the request, and whether the result is in another assembly mode than the start
-/// (with the note that says so).
+/// result of the request, whether the result is in another assembly mode than the start (with
+/// the note that says so), and the mode search's options (its deadline is the solve's).
 struct Solved {
     initial: solver::Outcome,
     result: solver::Outcome,
+    mode_opts: reassembly::modes::ModeOptions,
     branch_changed: Option<bool>,
     branch_note: Option<String>,
 }
@@ -388,7 +389,7 @@ fn solve_request(
         }
         _ => (None, None),
     };
-    Ok(Solved { initial, result, branch_changed, branch_note })
+    Ok(Solved { initial, result, mode_opts, branch_changed, branch_note })
 }
 
 /// The JSON `solve --json` prints: the topology, both sections with their mobility, the mode and
@@ -424,8 +425,7 @@ fn solve_json(
         // What to change so that it assembles: the smallest move of the parameters the
         // request did not set, over the closest configurations of the new design's modes.
         let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
-        let mode_opts = reassembly::modes::ModeOptions::for_solve(opts);
-        let found = reassembly::modes::nearest_feasible_over_modes(model, ws, &result.design, &request.free, &held, opts, &mode_opts, 8);
+        let found = reassembly::modes::nearest_feasible_over_modes(model, ws, &result.design, &request.free, &held, opts, &solved.mode_opts, 8);
         out["result"]["nearest_feasible"] = report::suggestion_json(model, found.as_ref());
     }
     if !sensitivities.is_empty() {
