@@ -635,7 +635,7 @@ fn search_modes(model: &Mechanism, request: &Request, opts: &reassembly::modes::
 
 /// The one line for a design none of whose modes closes.
 fn no_mode(model: &Mechanism, found: &reassembly::modes::Modes, starts: usize) -> String {
-    let none: Vec<String> = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| report::cut_names(model, &l.cuts)).collect();
+    let none: Vec<String> = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| model.cut_names(&l.cuts)).collect();
     format!("no assembly: the loop(s) closed by {} closed from none of {starts} starts", none.join(", "))
 }
 

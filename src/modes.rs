@@ -409,8 +409,7 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
         let zero: Vec<usize> = (0..n).filter(|&c| j.column(c).norm() <= opts.rank_tolerance * smax.max(1e-300)).collect();
         let dof = n - rank;
         if dof > zero.len() {
-            let names = cuts.iter().map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect();
-            return Err(ModeError::Mobile { cuts: names, dof: dof - zero.len() });
+            return Err(ModeError::Mobile { cuts: model.cut_names(&cuts), dof: dof - zero.len() });
         }
         idle.extend(zero.iter().map(|&c| block.coordinates[c]));
         let values: Vec<f64> = block.coordinates.iter().map(|&q| if model.angles[q] { wrap(x.q[q]) } else { x.q[q] }).collect();
@@ -579,7 +578,7 @@ pub fn solve_in_any_mode(
         if let Some(l) = found.loops.iter().find(|l| l.timed_out) {
             return (first, Reached::NotSearched(format!("out of time after {} of {} starts", l.starts, mode_opts.starts.max(1))));
         }
-        let open = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| &l.cuts).map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect();
+        let open = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| model.cut_names(&l.cuts)).collect();
         return (first, Reached::Nowhere { open, starts: mode_opts.starts });
     };
     // Newton from the mode to the solver's own tolerances (it is closed already: a step or none).
@@ -629,7 +628,7 @@ pub fn changed_loops(
         residual(model, &home.design, &mut ws.kinematics);
         let b = block.identity(&ws.kinematics, extent);
         if a.iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-6) {
-            changed.push(cuts.iter().map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect());
+            changed.push(model.cut_names(&cuts));
         }
     }
     Ok(changed)

@@ -126,11 +126,6 @@ pub fn mobility_json(model: &Mechanism, ws: &mut crate::Workspace, design: &Desi
     })
 }
 
-/// The names of cut joints (indices into `Mechanism::cuts`).
-pub fn cut_names(model: &Mechanism, cuts: &[usize]) -> Vec<String> {
-    cuts.iter().map(|&c| model.joints[model.cuts[c].joint].name.clone()).collect()
-}
-
 fn coordinate_names(model: &Mechanism, qs: &[usize]) -> Vec<String> {
     qs.iter().map(|&q| model.coordinate_name(q).to_string()).collect()
 }
@@ -145,7 +140,7 @@ pub fn modes_json(model: &Mechanism, found: &Modes) -> Value {
         .iter()
         .map(|l| {
             json!({
-                "cuts": cut_names(model, &l.cuts),
+                "cuts": model.cut_names(&l.cuts),
                 "coordinates": coordinate_names(model, &l.coordinates),
                 "idle": coordinate_names(model, &l.idle),
                 "count": l.modes.len(),
@@ -174,7 +169,7 @@ pub fn modes_table(model: &Mechanism, found: &Modes) -> String {
         let _ = writeln!(
             s,
             "loop(s) closed by {}: {} mode(s) ({} starts, {} converged, the last new one at start {}){}",
-            cut_names(model, &l.cuts).join(", "),
+            model.cut_names(&l.cuts).join(", "),
             l.modes.len(),
             l.starts,
             l.converged_starts,

@@ -199,6 +199,11 @@ impl Mechanism {
         self.cut_of_joint[joint].expect("joint is cut")
     }
 
+    /// The names of the cut joints `cuts` (indices into [`Mechanism::cuts`]).
+    pub fn cut_names(&self, cuts: &[usize]) -> Vec<String> {
+        cuts.iter().map(|&c| self.joints[self.cuts[c].joint].name.clone()).collect()
+    }
+
     /// The coordinates of joint `joint` in `design` (none for a cut or fixed joint).
     pub fn q_of<'a>(&self, design: &'a Design, joint: usize) -> &'a [f64] {
         let j = &self.joints[joint];
