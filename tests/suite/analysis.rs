@@ -5,7 +5,7 @@ use reassembly::params::{group, Request};
 use reassembly::solver::{assemble, solve, SolveOptions};
 use reassembly::{Mechanism, Param, SolverWorkspace};
 
-use super::common::{bennett, fourbar, independent_violation, two_loop};
+use super::common::{bennett, fourbar, independent_violation, two_loop, Scratch};
 
 #[test]
 fn fourbar_mobility_is_one_idle_coordinate_so_it_is_a_structure() {
@@ -85,10 +85,8 @@ fn sensitivity_matches_finite_differences_of_re_solves() {
 #[test]
 fn driving_the_bennett_linkage_solves_the_passive_joints() {
     let m = Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap();
-    let dir = std::env::temp_dir().join(format!("reassembly-sweep-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("bennett.yaml");
-    std::fs::write(&path, reassembly::model::file::to_yaml(&m.source).unwrap()).unwrap();
+    let dir = Scratch::new();
+    let path = dir.file("bennett.yaml", &reassembly::model::file::to_yaml(&m.source).unwrap());
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_reassembly"))
         .args(["sweep", "--config", path.to_str().unwrap(), "--drive", "R1", "--from", "0.2", "--to", "1.2", "--steps", "10"])
         .output()
@@ -113,7 +111,6 @@ fn driving_the_bennett_linkage_solves_the_passive_joints() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
-    let _ = std::fs::remove_dir_all(&dir);
     let _ = Request::parse(&m, &[], &[]);
 }
 

@@ -2,6 +2,8 @@
 
 use std::process::Command;
 
+use super::common::Scratch;
+
 fn run(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
@@ -73,15 +75,12 @@ fn exit_codes() {
 
 #[test]
 fn broken_yaml_file_is_one_error_line() {
-    let dir = std::env::temp_dir().join(format!("reassembly-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join("broken.yaml");
-    std::fs::write(&p, "name: x\nbodies: [a, b\n").unwrap();
+    let dir = Scratch::new();
+    let p = dir.file("broken.yaml", "name: x\nbodies: [a, b\n");
     let (code, out, err) = run(&["solve", "--config", p.to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(out.is_empty());
     assert_eq!(err.lines().filter(|l| l.starts_with("error:")).count(), 1, "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -169,10 +168,9 @@ fn a_file_that_does_not_assemble_exits_1_before_any_change() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/spatial_fourbar.yaml")).unwrap();
     let short = text.replace("s_parent: [0, -12.2, 0], s_child: [0, -7.4, 0], cut: true", "s_parent: [0, -6, 0], s_child: [0, -7.4, 0], cut: true");
     assert_ne!(short, text);
-    let path = std::env::temp_dir().join(format!("reassembly-short-{}.yaml", std::process::id()));
-    std::fs::write(&path, short).unwrap();
+    let dir = Scratch::new();
+    let path = dir.file("short.yaml", &short);
     let (code, out, _) = run(&["solve", "--config", path.to_str().unwrap(), "--set", "R41.q=0.5", "--json"]);
-    let _ = std::fs::remove_file(&path);
     assert_eq!(code, 1);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["initial_assembly"]["converged"], false);

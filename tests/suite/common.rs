@@ -8,6 +8,35 @@ use nalgebra::{Matrix3, Matrix4, Rotation3, Unit, Vector3};
 use reassembly::model::{Frame, JointFile, MechanismFile};
 use reassembly::{kinematics, Design, Mechanism, Workspace};
 
+/// A folder of one test's own for the files it writes, removed with them when dropped: at the
+/// test's end, or as its panic unwinds. Tests run in parallel, so no two share a folder. (The
+/// tests that write files run the binary: they are the `cli` feature's.)
+#[cfg(feature = "cli")]
+pub struct Scratch(tempfile::TempDir);
+
+#[cfg(feature = "cli")]
+impl Scratch {
+    pub fn new() -> Scratch {
+        Scratch(tempfile::Builder::new().prefix("reassembly-test-").tempdir().expect("a temporary folder"))
+    }
+
+    pub fn path(&self) -> &std::path::Path {
+        self.0.path()
+    }
+
+    /// The path of `name` in the folder (not written).
+    pub fn join(&self, name: impl AsRef<std::path::Path>) -> std::path::PathBuf {
+        self.0.path().join(name)
+    }
+
+    /// `name` in the folder, written with `text`.
+    pub fn file(&self, name: &str, text: &str) -> std::path::PathBuf {
+        let p = self.join(name);
+        std::fs::write(&p, text).expect("a file written in the test's folder");
+        p
+    }
+}
+
 pub fn fourbar() -> Mechanism {
     Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).expect("default mechanism loads")
 }

@@ -6,18 +6,13 @@ use std::process::Command;
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
+use super::common::Scratch;
+
 fn run(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
-fn tmp(name: &str, text: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("reassembly-import-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 fn json(args: &[&str]) -> serde_json::Value {
     let (code, out, err) = run(args);
@@ -96,9 +91,10 @@ const FOURBAR_LOOPS: &str = "joints:\n  - {name: pin, type: spherical, parent: c
 
 #[test]
 fn urdf_fourbar_with_a_loop_closure_file_follows_its_crank() {
+    let dir = Scratch::new();
     let t0 = 0.9;
-    let urdf = tmp("fourbar.urdf", &fourbar_urdf(t0));
-    let loops = tmp("fourbar.loops.yaml", FOURBAR_LOOPS);
+    let urdf = dir.file("fourbar.urdf", &fourbar_urdf(t0));
+    let loops = dir.file("fourbar.loops.yaml", FOURBAR_LOOPS);
     let (u, l) = (urdf.to_str().unwrap(), loops.to_str().unwrap());
     let v = json(&["solve", "--config", u, "--loops", l, "--json"]);
     let init = &v["initial_assembly"];
@@ -124,9 +120,10 @@ fn urdf_fourbar_with_a_loop_closure_file_follows_its_crank() {
 
 #[test]
 fn urdf_export_writes_the_design_into_the_file_and_its_loops_beside_it() {
-    let urdf = tmp("fourbar_export.urdf", &fourbar_urdf(0.9));
-    let loops = tmp("fourbar_export.loops.yaml", FOURBAR_LOOPS);
-    let out = std::env::temp_dir().join(format!("reassembly-import-{}/exported.urdf", std::process::id()));
+    let dir = Scratch::new();
+    let urdf = dir.file("fourbar_export.urdf", &fourbar_urdf(0.9));
+    let loops = dir.file("fourbar_export.loops.yaml", FOURBAR_LOOPS);
+    let out = dir.join("exported.urdf");
     let (u, l, o) = (urdf.to_str().unwrap(), loops.to_str().unwrap(), out.to_str().unwrap());
     // The coupler's pivot on the crank moved, and the pin on the rocker: a design change.
     let sets = ["--set", "coupler_joint.s_parent=1.1,0,0", "--set", "pin.s_child=2.9,0,0"];
@@ -154,19 +151,20 @@ fn urdf_export_writes_the_design_into_the_file_and_its_loops_beside_it() {
 
 #[test]
 fn urdf_refusals_name_the_link_and_the_joint() {
+    let dir = Scratch::new();
     let two_parents = r#"<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
 <joint name="j1" type="revolute"><parent link="a"/><child link="c"/></joint>
 <joint name="j2" type="revolute"><parent link="b"/><child link="c"/></joint></robot>"#;
-    let (code, out, err) = run(&["solve", "--config", tmp("two.urdf", two_parents).to_str().unwrap()]);
+    let (code, out, err) = run(&["solve", "--config", dir.file("two.urdf", two_parents).to_str().unwrap()]);
     assert_eq!((code, out.as_str()), (2, ""));
     assert_eq!(err.lines().count(), 1);
     assert!(err.contains("two.urdf:3:") && err.contains("'c'") && err.contains("'j1'") && err.contains("'j2'"), "{err}");
     let floating = r#"<robot name="r"><link name="a"/><link name="b"/>
 <joint name="free" type="floating"><parent link="a"/><child link="b"/></joint></robot>"#;
-    let (code, _, err) = run(&["solve", "--config", tmp("floating.urdf", floating).to_str().unwrap()]);
+    let (code, _, err) = run(&["solve", "--config", dir.file("floating.urdf", floating).to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("floating.urdf:2:") && err.contains("'free'") && err.contains("floating"), "{err}");
-    let (code, _, err) = run(&["solve", "--config", tmp("broken.urdf", "<robot name='r'><link name='a'></robot>").to_str().unwrap()]);
+    let (code, _, err) = run(&["solve", "--config", dir.file("broken.urdf", "<robot name='r'><link name='a'></robot>").to_str().unwrap()]);
     assert_eq!(code, 2);
     assert_eq!(err.lines().count(), 1, "{err}");
 }
@@ -186,6 +184,7 @@ fn arm_sdf(version: &str, axis_element: &str) -> String {
 
 #[test]
 fn sdf_axes_are_read_in_the_frame_each_version_says() {
+    let dir = Scratch::new();
     // The arm's frame is turned +90 degrees about y: its x axis is global -z, its z axis global x.
     let arm = rpy(0.0, std::f64::consts::FRAC_PI_2, 0.0);
     let cases = [
@@ -200,7 +199,7 @@ fn sdf_axes_are_read_in_the_frame_each_version_says() {
         ("1.9", "<axis><xyz expressed_in=\"base\">0 1 0</xyz></axis>", Vector3::y()),
     ];
     for (version, axis, global) in cases {
-        let v = json(&["solve", "--config", tmp("arm.sdf", &arm_sdf(version, axis)).to_str().unwrap(), "--json"]);
+        let v = json(&["solve", "--config", dir.file("arm.sdf", &arm_sdf(version, axis)).to_str().unwrap(), "--json"]);
         let j = &v["initial_assembly"]["joints"]["shoulder"];
         // The base is the ground at the model frame; the joint frame's z is the axis.
         let z = frame(&j["frame_parent"]) * Vector3::z();
@@ -213,6 +212,7 @@ fn sdf_axes_are_read_in_the_frame_each_version_says() {
 
 #[test]
 fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
+    let dir = Scratch::new();
     // The same arm with its poses chained through a frame and relative_to.
     let v17 = r#"<sdf version="1.8"><model name="arm">
   <frame name="shoulder_mount" attached_to="base"><pose relative_to="base">0 0 0.5 0 0 0</pose></frame>
@@ -221,8 +221,8 @@ fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
   <joint name="shoulder" type="revolute"><parent>base</parent><child>arm</child>
     <pose relative_to="arm">0.5 0 0 0 0 0</pose><axis><xyz>1 0 0</xyz></axis></joint>
 </model></sdf>"#;
-    let a = json(&["solve", "--config", tmp("arm17.sdf", v17).to_str().unwrap(), "--json"]);
-    let b = json(&["solve", "--config", tmp("arm16.sdf", &arm_sdf("1.6", "<axis><xyz>1 0 0</xyz></axis>")).to_str().unwrap(), "--json"]);
+    let a = json(&["solve", "--config", dir.file("arm17.sdf", v17).to_str().unwrap(), "--json"]);
+    let b = json(&["solve", "--config", dir.file("arm16.sdf", &arm_sdf("1.6", "<axis><xyz>1 0 0</xyz></axis>")).to_str().unwrap(), "--json"]);
     let (ja, jb) = (&a["initial_assembly"]["joints"]["shoulder"], &b["initial_assembly"]["joints"]["shoulder"]);
     for f in ["s_parent", "s_child"] {
         assert!((v3(&ja[f]) - v3(&jb[f])).norm() < 1e-12, "{f}");
@@ -235,7 +235,7 @@ fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
   <frame name="f2" attached_to="a"><pose relative_to="f1"/></frame>
   <link name="a"/><link name="b"><pose relative_to="f1"/></link>
   <joint name="j" type="fixed"><parent>a</parent><child>b</child></joint></model></sdf>"#;
-    let (code, _, err) = run(&["solve", "--config", tmp("cycle.sdf", cycle).to_str().unwrap()]);
+    let (code, _, err) = run(&["solve", "--config", dir.file("cycle.sdf", cycle).to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("cycle"), "{err}");
     // relative_to is SDFormat 1.7's: read from 1.7 on, refused before.
@@ -245,10 +245,10 @@ fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
   <joint name="j" type="fixed"><parent>a</parent><child>b</child></joint></model></sdf>"#
         )
     };
-    let v = json(&["solve", "--config", tmp("rel17.sdf", &relative("1.7")).to_str().unwrap(), "--json"]);
+    let v = json(&["solve", "--config", dir.file("rel17.sdf", &relative("1.7")).to_str().unwrap(), "--json"]);
     assert!((v3(&v["initial_assembly"]["joints"]["j"]["s_parent"]) - Vector3::x()).norm() < 1e-12);
     for version in ["1.6", "1.4"] {
-        let (code, _, err) = run(&["solve", "--config", tmp("rel16.sdf", &relative(version)).to_str().unwrap()]);
+        let (code, _, err) = run(&["solve", "--config", dir.file("rel16.sdf", &relative(version)).to_str().unwrap()]);
         assert_eq!(code, 2, "{version}");
         assert!(err.contains("relative_to needs SDFormat 1.7"), "{version}: {err}");
     }
@@ -256,6 +256,7 @@ fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
 
 #[test]
 fn sdf_world_joint_is_the_ground_and_unsupported_types_are_named() {
+    let dir = Scratch::new();
     // A world file: the static model is left out; the joint from world pins the link.
     let world = r#"<?xml version="1.0"?><sdf version="1.6"><world name="w">
   <model name="floor"><static>true</static><link name="plane"/></model>
@@ -263,18 +264,18 @@ fn sdf_world_joint_is_the_ground_and_unsupported_types_are_named() {
     <link name="carriage"><pose>1 0 0 0 0 0</pose></link>
     <joint name="rail" type="prismatic"><parent>world</parent><child>carriage</child><axis><xyz>0 1 0</xyz></axis></joint>
   </model></world></sdf>"#;
-    let v = json(&["solve", "--config", tmp("world.sdf", world).to_str().unwrap(), "--json"]);
+    let v = json(&["solve", "--config", dir.file("world.sdf", world).to_str().unwrap(), "--json"]);
     let j = &v["initial_assembly"]["joints"]["rail"];
     // The world's frame is the global one: the carriage is 1 along x of the model, 2 up.
     assert!((v3(&j["s_parent"]) - Vector3::new(1.0, 0.0, 2.0)).norm() < 1e-12);
     assert!((frame(&j["frame_parent"]) * Vector3::z() - Vector3::y()).norm() < 1e-12);
     let screw = r#"<sdf version="1.6"><model name="m"><link name="a"/><link name="b"/>
 <joint name="lead" type="screw"><parent>a</parent><child>b</child></joint></model></sdf>"#;
-    let (code, _, err) = run(&["solve", "--config", tmp("screw.sdf", screw).to_str().unwrap()]);
+    let (code, _, err) = run(&["solve", "--config", dir.file("screw.sdf", screw).to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("screw.sdf:2:") && err.contains("'lead'") && err.contains("screw"), "{err}");
     // No extension: the root element tells.
-    let v = json(&["solve", "--config", tmp("world_no_extension", world).to_str().unwrap(), "--json"]);
+    let v = json(&["solve", "--config", dir.file("world_no_extension", world).to_str().unwrap(), "--json"]);
     assert_eq!(v["mechanism"], "slider");
 }
 
@@ -409,8 +410,9 @@ fn delta() -> Delta {
 
 #[test]
 fn urdf_delta_robot_keeps_its_platform_level_and_on_its_three_spheres() {
+    let dir = Scratch::new();
     let d = delta();
-    let (u, l) = (tmp("delta.urdf", &d.urdf), tmp("delta.loops.yaml", &d.loops));
+    let (u, l) = (dir.file("delta.urdf", &d.urdf), dir.file("delta.loops.yaml", &d.loops));
     let (u, l) = (u.to_str().unwrap(), l.to_str().unwrap());
     let v = json(&["solve", "--config", u, "--loops", l, "--set", "shoulder0.q=0.2", "--set", "shoulder1.q=-0.1", "--json"]);
     assert_eq!(v["initial_assembly"]["iterations"], 0, "the file's pose is closed");
@@ -499,7 +501,8 @@ fn degrees_apart(a: f64, b: f64) -> f64 {
 
 #[test]
 fn the_papers_fourbar_as_urdf_gives_table2() {
-    let (u, l) = (tmp("paper.urdf", &paper_urdf()), tmp("paper.loops.yaml", PAPER_LOOPS));
+    let dir = Scratch::new();
+    let (u, l) = (dir.file("paper.urdf", &paper_urdf()), dir.file("paper.loops.yaml", PAPER_LOOPS));
     let v = json(&["solve", "--config", u.to_str().unwrap(), "--loops", l.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
     let r = &v["result"];
     assert_eq!(r["converged"], true);
@@ -548,7 +551,8 @@ fn paper_sdf() -> String {
 
 #[test]
 fn the_papers_fourbar_as_sdf_gives_table2() {
-    let path = tmp("paper.sdf", &paper_sdf());
+    let dir = Scratch::new();
+    let path = dir.file("paper.sdf", &paper_sdf());
     let v = json(&["solve", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
     assert_eq!(v["initial_assembly"]["iterations"], 0, "the file's pose is the paper's assembly");
     let s23 = v3(&v["initial_assembly"]["joints"]["S23"]["s_parent"]);
@@ -577,7 +581,8 @@ fn a_robot_file_over_the_size_limit_is_refused_before_it_is_parsed() {
 }
 
 fn shoulder_of(sdf: &str) -> Result<serde_json::Value, String> {
-    let (code, out, err) = run(&["solve", "--config", tmp("pose.sdf", sdf).to_str().unwrap(), "--json"]);
+    let dir = Scratch::new();
+    let (code, out, err) = run(&["solve", "--config", dir.file("pose.sdf", sdf).to_str().unwrap(), "--json"]);
     if code != 0 {
         return Err(err);
     }
@@ -629,6 +634,7 @@ fn sdf_pose_formats_and_their_refusals() {
 /// parent's frame does not depend on q).
 #[test]
 fn sdf_export_turns_model_frame_axes_with_their_joints() {
+    let dir = Scratch::new();
     let sdf = r#"<sdf version="1.4"><model name="chain">
   <link name="base"/>
   <link name="l1"><pose>0 0 1 0.3 0 0</pose></link>
@@ -636,8 +642,8 @@ fn sdf_export_turns_model_frame_axes_with_their_joints() {
   <joint name="j1" type="revolute"><parent>base</parent><child>l1</child><pose>0 0.1 0 0 0 0.7</pose><axis><xyz>0 1 0</xyz></axis></joint>
   <joint name="j2" type="revolute"><parent>l1</parent><child>l2</child><pose>0.1 0 0 0.2 0 0</pose><axis></axis></joint>
 </model></sdf>"#;
-    let path = tmp("chain14.sdf", sdf);
-    let out = std::env::temp_dir().join(format!("reassembly-import-{}/chain14-out.sdf", std::process::id()));
+    let path = dir.file("chain14.sdf", sdf);
+    let out = dir.join("chain14-out.sdf");
     let (p, o) = (path.to_str().unwrap(), out.to_str().unwrap());
     let (code, _, err) = run(&["export", "--config", p, "--set", "j1.q=0.5", "-o", o]);
     assert_eq!(code, 0, "{err}");
@@ -659,6 +665,7 @@ fn sdf_export_turns_model_frame_axes_with_their_joints() {
 /// loop. Against the closed form x = a cos t + sqrt(b^2 - (a sin t)^2).
 #[test]
 fn urdf_slider_crank_with_prismatic_and_fixed_joints_follows_its_closed_form() {
+    let dir = Scratch::new();
     let (a, b, t0) = (1.0_f64, 3.0_f64, 0.6_f64);
     let x = |t: f64| a * t.cos() + (b * b - (a * t.sin()).powi(2)).sqrt();
     let phi = -(a * t0.sin() / b).asin() - t0;
@@ -675,7 +682,7 @@ fn urdf_slider_crank_with_prismatic_and_fixed_joints_follows_its_closed_form() {
     // The slider's frame is the ground's turned and back, at x(t0) along the ground's x (the
     // rail's -y): the file's pose is closed.
     let loops = format!("joints:\n  - {{name: pin, type: revolute, parent: rod, child: slider, s_parent: [{b}, 0, 0], s_child: [0, 0, 0]}}\n");
-    let (u, l) = (tmp("slider.urdf", &urdf), tmp("slider.loops.yaml", &loops));
+    let (u, l) = (dir.file("slider.urdf", &urdf), dir.file("slider.loops.yaml", &loops));
     let (u, l) = (u.to_str().unwrap(), l.to_str().unwrap());
     let v = json(&["solve", "--config", u, "--loops", l, "--set", "crank_joint.q=0.4", "--json"]);
     assert_eq!(v["initial_assembly"]["iterations"], 0, "the file's pose is closed");
@@ -697,6 +704,7 @@ fn urdf_slider_crank_with_prismatic_and_fixed_joints_follows_its_closed_form() {
 /// element after any prolog, else YAML; `export --format` names one of the three.
 #[test]
 fn formats_are_chosen_by_extension_then_root_element_and_named_for_export() {
+    let dir = Scratch::new();
     use reassembly::import::Format;
     use std::path::Path;
     let prolog = "<?xml version=\"1.0\"?>\n<!-- a comment -->\n<!DOCTYPE x>\n  ";
@@ -720,8 +728,8 @@ fn formats_are_chosen_by_extension_then_root_element_and_named_for_export() {
     assert_eq!(Format::parse("xml"), None);
     // Through the CLI: the paper's four-bar from SDFormat written out as YAML loads and gives
     // the same design; an unknown format is refused.
-    let sdf = tmp("formats.sdf", &paper_sdf());
-    let yaml = std::env::temp_dir().join(format!("reassembly-import-{}/formats.yaml", std::process::id()));
+    let sdf = dir.file("formats.sdf", &paper_sdf());
+    let yaml = dir.join("formats.yaml");
     let (s, y) = (sdf.to_str().unwrap(), yaml.to_str().unwrap());
     let (code, _, err) = run(&["export", "--config", s, "--format", "yaml", "-o", y]);
     assert_eq!(code, 0, "{err}");
@@ -743,6 +751,7 @@ fn formats_are_chosen_by_extension_then_root_element_and_named_for_export() {
 /// SDFormat; an axis of no direction is refused.
 #[test]
 fn joint_axes_of_any_length_and_direction_are_the_frames_z_axis() {
+    let dir = Scratch::new();
     let s = std::f64::consts::FRAC_1_SQRT_2;
     for (xyz, want) in [
         ("0 0.6 0.8", Vector3::new(0.0, 0.6, 0.8)),
@@ -763,7 +772,7 @@ fn joint_axes_of_any_length_and_direction_are_the_frames_z_axis() {
   <joint name="j" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>{xyz}</xyz></axis></joint></model></sdf>"#
         );
         for (name, text) in [("axis.urdf", &urdf), ("axis.sdf", &sdf)] {
-            let p = tmp(name, text);
+            let p = dir.file(name, text);
             let out = json(&["solve", "--config", p.to_str().unwrap(), "--json"]);
             let j = &out["initial_assembly"]["joints"]["j"];
             let (fp, fc) = (frame(&j["frame_parent"]), frame(&j["frame_child"]));
@@ -775,7 +784,7 @@ fn joint_axes_of_any_length_and_direction_are_the_frames_z_axis() {
         ("zero.urdf", r#"<robot name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#),
         ("zero.sdf", r#"<sdf version="1.7"><model name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>0 0 0</xyz></axis></joint></model></sdf>"#),
     ] {
-        let (code, _, err) = run(&["solve", "--config", tmp(name, text).to_str().unwrap()]);
+        let (code, _, err) = run(&["solve", "--config", dir.file(name, text).to_str().unwrap()]);
         assert_eq!(code, 2, "{name}");
         assert!(err.contains("joint 'j'") && err.contains("no direction"), "{name}: {err}");
     }
@@ -786,13 +795,14 @@ fn joint_axes_of_any_length_and_direction_are_the_frames_z_axis() {
 /// file read back has the design.
 #[test]
 fn export_inserts_a_missing_pose_or_origin_inside_the_joint() {
+    let dir = Scratch::new();
     let sdf = r#"<sdf version="1.7"><model name="r"><link name="base"/><link name="arm"/>
   <joint name="j" type="revolute" note="a > b"><parent>base</parent><child>arm</child><axis><xyz>0 0 1</xyz></axis></joint></model></sdf>"#;
     let urdf = r#"<robot name="r"><link name="base"/><link name="arm"/>
   <joint name="j" type="revolute" note='a > b'><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
     for (name, text, field) in [("insert.sdf", sdf, "s_child"), ("insert.urdf", urdf, "s_parent")] {
-        let p = tmp(name, text);
-        let out = std::env::temp_dir().join(format!("reassembly-import-{}/inserted-{name}", std::process::id()));
+        let p = dir.file(name, text);
+        let out = dir.join(format!("inserted-{name}"));
         let (p, o) = (p.to_str().unwrap(), out.to_str().unwrap());
         let (code, _, err) = run(&["export", "--config", p, "--set", &format!("j.{field}=0.1,0.2,0.3"), "-o", o]);
         assert_eq!(code, 0, "{name}: {err}");
@@ -810,8 +820,9 @@ fn export_inserts_a_missing_pose_or_origin_inside_the_joint() {
 /// the link no joint makes a child.
 #[test]
 fn sdf_ground_is_the_canonical_or_root_link() {
+    let dir = Scratch::new();
     let ground_of = |name: &str, text: &str| {
-        let (code, out, err) = run(&["export", "--config", tmp(name, text).to_str().unwrap(), "--format", "yaml"]);
+        let (code, out, err) = run(&["export", "--config", dir.file(name, text).to_str().unwrap(), "--format", "yaml"]);
         assert_eq!(code, 0, "{name}: {err}");
         out.lines().find_map(|l| l.strip_prefix("ground: ").map(str::to_string)).unwrap()
     };
@@ -837,6 +848,7 @@ fn sdf_ground_is_the_canonical_or_root_link() {
 /// the frame it is attached to.
 #[test]
 fn sdf_frames_are_attached_where_the_file_says() {
+    let dir = Scratch::new();
     let attached = |version: &str, attached_to: &str| {
         format!(
             r#"<sdf version="{version}"><model name="m">
@@ -848,7 +860,7 @@ fn sdf_frames_are_attached_where_the_file_says() {
         )
     };
     let s_parent = |text: &str| {
-        let v = json(&["solve", "--config", tmp("frames.sdf", text).to_str().unwrap(), "--json"]);
+        let v = json(&["solve", "--config", dir.file("frames.sdf", text).to_str().unwrap(), "--json"]);
         v3(&v["initial_assembly"]["joints"]["bc"]["s_parent"])
     };
     // c is 2 along y of f, f 1 up from b: (0, 2, 1) in b's frame.
@@ -857,7 +869,7 @@ fn sdf_frames_are_attached_where_the_file_says() {
     assert!((s_parent(&attached("1.9", " attached_to=\"\"")) - Vector3::new(-1.0, 2.0, 1.0)).norm() < 1e-12);
     assert!((s_parent(&attached("1.7", "")) - Vector3::new(-1.0, 2.0, 1.0)).norm() < 1e-12);
     let v16 = attached("1.6", " attached_to=\"b\"").replace(" relative_to=\"f\"", "");
-    let (code, _, err) = run(&["solve", "--config", tmp("frames16.sdf", &v16).to_str().unwrap()]);
+    let (code, _, err) = run(&["solve", "--config", dir.file("frames16.sdf", &v16).to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("frame 'f'") && err.contains("from SDFormat 1.7 on"), "{err}");
 }
@@ -865,8 +877,9 @@ fn sdf_frames_are_attached_where_the_file_says() {
 /// What an SDFormat file may not be, each with its reason.
 #[test]
 fn sdf_refusals_give_their_reasons() {
+    let dir = Scratch::new();
     let refused = |name: &str, text: &str| {
-        let (code, _, err) = run(&["solve", "--config", tmp(name, text).to_str().unwrap()]);
+        let (code, _, err) = run(&["solve", "--config", dir.file(name, text).to_str().unwrap()]);
         assert_eq!(code, 2, "{name}: {err}");
         err
     };
@@ -887,12 +900,12 @@ fn sdf_refusals_give_their_reasons() {
     };
     let e = refused("skew.sdf", &universal("1 1 0"));
     assert!(e.contains("'u'") && e.contains("perpendicular"), "{e}");
-    let v = json(&["solve", "--config", tmp("straight.sdf", &universal("0 1 0")).to_str().unwrap(), "--json"]);
+    let v = json(&["solve", "--config", dir.file("straight.sdf", &universal("0 1 0")).to_str().unwrap(), "--json"]);
     let f = frame(&v["initial_assembly"]["joints"]["u"]["frame_parent"]);
     assert!((f.column(2) - Vector3::x()).norm() < 1e-12 && (f.column(1) - Vector3::y()).norm() < 1e-12, "{f}");
     // Within the tolerance of perpendicular: the second axis is made exactly perpendicular to
     // the first (its component along it taken out), so the joint frame is a rotation.
-    let v = json(&["solve", "--config", tmp("nearly.sdf", &universal("1e-10 1 0")).to_str().unwrap(), "--json"]);
+    let v = json(&["solve", "--config", dir.file("nearly.sdf", &universal("1e-10 1 0")).to_str().unwrap(), "--json"]);
     let f = frame(&v["initial_assembly"]["joints"]["u"]["frame_parent"]);
     assert!(f.column(1).dot(&f.column(2)).abs() < 1e-15, "{f}");
     assert!((f.column(1) - Vector3::y()).norm() < 1e-15, "{f}");

@@ -259,10 +259,9 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     // name (R41 renamed here), angles in degrees.
     let long = reassembly::SPATIAL_FOURBAR_YAML.replace("    type: revolute\n    parent: ground\n", "    type: revolute\n    coordinate_names: [left_crank_angle_of_the_linkage]\n    parent: ground\n");
     assert_ne!(long, reassembly::SPATIAL_FOURBAR_YAML);
-    let path = std::env::temp_dir().join(format!("reassembly-long-names-{}.yaml", std::process::id()));
-    std::fs::write(&path, long).unwrap();
+    let dir = super::common::Scratch::new();
+    let path = dir.file("long-names.yaml", &long);
     let (code, stdout, _) = run(&["modes", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0"]);
-    std::fs::remove_file(&path).unwrap();
     assert_eq!(code, 0);
     let lines: Vec<&str> = stdout.lines().collect();
     let header = lines.iter().position(|l| l.trim_start().starts_with("mode")).expect("a header");
@@ -282,10 +281,8 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     assert_eq!((v["loops"][0]["starts"].clone(), v["count"].clone(), v["modes"].as_array().unwrap().len()), (8.into(), 2.0.into(), 1));
     // A block with no free coordinate (the second of two independent four-bars, all of whose
     // coordinates are held) has its line and no table.
-    let two = std::env::temp_dir().join(format!("reassembly-two-blocks-{}.yaml", std::process::id()));
-    std::fs::write(&two, reassembly::model::file::to_yaml(&reassembly::generate::fourbars(2, reassembly::generate::Kind::Independent)).unwrap()).unwrap();
+    let two = dir.file("two-blocks.yaml", &reassembly::model::file::to_yaml(&reassembly::generate::fourbars(2, reassembly::generate::Kind::Independent)).unwrap());
     let (code, stdout, stderr) = run(&["modes", "--config", two.to_str().unwrap(), "--free", "R41_1.q,U12_1.q,R43_1.q"]);
-    std::fs::remove_file(&two).unwrap();
     assert_eq!(code, 0, "{stderr}");
     assert_eq!(stdout.lines().filter(|l| l.trim_start().starts_with("mode ")).count(), 1, "one table: {stdout}");
     assert!(stdout.lines().any(|l| l.starts_with("loop(s) closed by S23_2: 1 mode(s)")), "{stdout}");
@@ -304,10 +301,8 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     // solve from another assembly's estimates: the change is reached in another mode, and says so.
     let other = reassembly::SPATIAL_FOURBAR_YAML.replace("q_deg: [0]", "q_deg: [-128.73]").replace("q_deg: [180, 227.6]", "q_deg: [-62.37, 227.6]").replace("q_deg: [208.3]", "q_deg: [139.17]");
     assert_ne!(other, reassembly::SPATIAL_FOURBAR_YAML);
-    let path = std::env::temp_dir().join(format!("reassembly-other-mode-{}.yaml", std::process::id()));
-    std::fs::write(&path, other).unwrap();
+    let path = dir.file("other-mode.yaml", &other);
     let (code, stdout, _) = run(&["solve", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
-    std::fs::remove_file(&path).unwrap();
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["result"]["converged"], true);

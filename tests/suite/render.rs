@@ -8,7 +8,7 @@ use std::process::Command;
 use reassembly::solver::{assemble, solve, SolveOptions};
 use reassembly::SolverWorkspace;
 
-use super::common::{fourbar, independent_joint_points};
+use super::common::{fourbar, independent_joint_points, Scratch};
 
 /// (view, layer, joint, side) -> (cx, cy), read back from the SVG.
 fn circles(svg: &str) -> HashMap<(String, String, String, String), (f64, f64)> {
@@ -178,8 +178,7 @@ fn render_draws_every_assembly_mode_in_a_row_of_its_own() {
 
 #[test]
 fn render_shows_an_open_cut_joint_and_refuses_bad_input() {
-    let dir = std::env::temp_dir().join(format!("reassembly-render-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new();
     let file = dir.join("impossible.svg");
     let (code, _, err) = render(&["--set", "S23.s_parent=0,-6,0", "-o", file.to_str().unwrap()]);
     assert_eq!(code, 1, "not assembled: exit 1, picture written");
@@ -201,5 +200,4 @@ fn render_shows_an_open_cut_joint_and_refuses_bad_input() {
     assert!(out.is_empty() && !bad.exists());
     let errors: Vec<&str> = err.lines().filter(|l| !l.starts_with("[WARN")).collect();
     assert!(errors.len() == 1 && errors[0].starts_with("error: no assembly") && errors[0].contains("S23"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

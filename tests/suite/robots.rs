@@ -318,8 +318,7 @@ fn cassie_knee_driven_closes_its_loops() {
 #[test]
 fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     let path = cassie("cassie_simple.sdf");
-    let dir = std::env::temp_dir().join(format!("reassembly-robots-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = super::common::Scratch::new();
     let (same, changed_file) = (dir.join("same.sdf"), dir.join("changed.sdf"));
     let original = std::fs::read_to_string(&path).unwrap();
     // Without a change: the same design read back.

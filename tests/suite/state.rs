@@ -1,20 +1,11 @@
 //! The state file: exact round trip, refusal of damaged or foreign files, the node core writing
 //! it before applying a change, and the CLI reading and writing the same file.
 
-use std::path::PathBuf;
-
 use reassembly::ros::msg::{status, DesignChange, ReassembleRequest, Time};
 use reassembly::ros::{NodeCore, Settings};
 use reassembly::{state, Error};
 
-use super::common::fourbar;
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("reassembly-state-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use super::common::{fourbar, Scratch};
 
 fn change(y: f64) -> ReassembleRequest {
     ReassembleRequest {
@@ -60,20 +51,19 @@ fn damaged_or_foreign_files_are_refused() {
 
 #[test]
 fn a_missing_file_is_no_state_and_an_unreadable_one_an_error() {
-    let dir = temp_dir("read");
+    let dir = Scratch::new();
     let m = fourbar();
     assert_eq!(state::load(&m, &dir.join("none.json")).unwrap(), None);
     // A folder where the file should be: the error says which and why.
-    match state::load(&m, &dir) {
-        Err(Error::Io(e)) => assert!(e.starts_with(&format!("state file {}: ", dir.display())), "{e}"),
+    match state::load(&m, dir.path()) {
+        Err(Error::Io(e)) => assert!(e.starts_with(&format!("state file {}: ", dir.path().display())), "{e}"),
         other => panic!("expected an error, got {other:?}"),
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn the_core_writes_before_it_applies_and_resumes() {
-    let dir = temp_dir("core");
+    let dir = Scratch::new();
     let path = dir.join("design.json");
     let m = fourbar();
     let mut c = NodeCore::open(m.clone(), Settings::default(), Time::default(), Some(path.clone())).unwrap();
@@ -100,12 +90,11 @@ fn the_core_writes_before_it_applies_and_resumes() {
     let e = NodeCore::open(m, Settings::default(), Time::default(), Some(path.clone())).err().unwrap();
     assert!(e.contains("corrupt"), "{e}");
     assert_eq!(std::fs::read_to_string(&path).unwrap(), "{\"format\": ");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_failed_write_refuses_the_change() {
-    let dir = temp_dir("fail");
+    let dir = Scratch::new();
     let path = dir.join("sub").join("design.json");
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     let m = fourbar();
@@ -117,12 +106,11 @@ fn a_failed_write_refuses_the_change() {
     assert_eq!(r.status, status::STORAGE_ERROR, "{}", r.message);
     assert_eq!(c.design(), &before);
     assert_eq!(out, Default::default());
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn cli_reads_and_writes_the_node_format() {
-    let dir = temp_dir("cli");
+    let dir = Scratch::new();
     let path = dir.join("d.json");
     let p = path.to_str().unwrap();
     let bin = env!("CARGO_BIN_EXE_reassembly");
@@ -152,12 +140,11 @@ fn cli_reads_and_writes_the_node_format() {
     let o = run(&["solve", "--state-file", p]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("corrupt"));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_save_leaves_only_the_state_file_and_stale_temporaries_are_removed() {
-    let dir = temp_dir("tmp");
+    let dir = Scratch::new();
     let path = dir.join("design.json");
     let m = fourbar();
     state::save(&m, &m.nominal, &path).unwrap();
@@ -166,11 +153,11 @@ fn a_save_leaves_only_the_state_file_and_stale_temporaries_are_removed() {
         v.sort();
         v
     };
-    assert_eq!(names(&dir), ["design.json"], "the temporary file was renamed over the state file");
+    assert_eq!(names(dir.path()), ["design.json"], "the temporary file was renamed over the state file");
     // What an interrupted save leaves (any process id), beside an unrelated file.
     std::fs::write(dir.join(".design.json.tmp4242"), "partial").unwrap();
     std::fs::write(dir.join("other.json"), "kept").unwrap();
     state::remove_stale_temporaries(&path);
-    assert_eq!(names(&dir), ["design.json", "other.json"]);
+    assert_eq!(names(dir.path()), ["design.json", "other.json"]);
     assert_eq!(state::load(&m, &path).unwrap().as_ref(), Some(&m.nominal));
 }
