@@ -53,6 +53,53 @@ fn two_loops_with_prismatic_and_cylindrical_joints_universal_and_revolute_cuts()
     }
 }
 
+/// A small change of each design parameter of each joint of the two-loop mechanism, one at a
+/// time: attachment vectors moved by (0.01, -0.01, 0.005), frames turned by 0.01 rad about a
+/// skew axis. Most tree joints' child-side vectors start at zero and their frames at the
+/// identity, products forward kinematics leaves out while they do not vary. Each change closes
+/// every cut under the independent evaluation and is held, with the joint coordinates free and
+/// with every other parameter free too.
+#[test]
+fn a_change_of_any_parameter_of_any_joint_closes_the_loops() {
+    let m = Mechanism::from_file(two_loop()).unwrap();
+    let turn = reassembly::rotation::exp(&nalgebra::Vector3::new(0.003, -0.005, 0.008));
+    let mut checked = 0;
+    for (k, j) in m.joints.iter().enumerate() {
+        let p = &m.nominal.joints[k];
+        let vector = |v: &nalgebra::Vector3<f64>| (v + nalgebra::Vector3::new(0.01, -0.01, 0.005)).iter().copied().collect::<Vec<f64>>();
+        let frame = |c: &nalgebra::Matrix3<f64>| {
+            let t = turn * c;
+            (0..9).map(|i| t[(i / 3, i % 3)]).collect::<Vec<f64>>()
+        };
+        let changes = [("s_parent", vector(&p.s_parent)), ("s_child", vector(&p.s_child)), ("frame_parent", frame(&p.frame_parent)), ("frame_child", frame(&p.frame_child))];
+        // Every other joint's child-side vector and frame free too (groups `s` and `p` have
+        // the cut joints' only).
+        let others: Vec<String> = m.joints.iter().filter(|o| o.name != j.name).flat_map(|o| [format!("{}.s_child", o.name), format!("{}.frame_child", o.name)]).collect();
+        let wide: Vec<&str> = ["q", "s", "p"].into_iter().chain(others.iter().map(String::as_str)).collect();
+        for (field, value) in &changes {
+            let name = format!("{}.{field}", j.name);
+            for free in [&["q"][..], &wide] {
+                let o = change(&m, &m.nominal, &[(name.as_str(), value.clone())], free);
+                assert!(o.report.converged, "{name}, free {free:?}: {}", o.report.message);
+                // Newton's convergence from this close (quadratic once the loops' Jacobian is
+                // right): a few iterations, not a continuation's many.
+                assert!(o.report.iterations <= 5, "{name}, free {free:?}: {} iterations", o.report.iterations);
+                assert!(independent_violation(&m, &o.design) < 1e-9, "{name}, free {free:?}");
+                let q = &o.design.joints[k];
+                let held: Vec<f64> = match *field {
+                    "s_parent" => q.s_parent.iter().copied().collect(),
+                    "s_child" => q.s_child.iter().copied().collect(),
+                    "frame_parent" => (0..9).map(|i| q.frame_parent[(i / 3, i % 3)]).collect(),
+                    _ => (0..9).map(|i| q.frame_child[(i / 3, i % 3)]).collect(),
+                };
+                assert!(held.iter().zip(value).all(|(a, b)| (a - b).abs() < 1e-12), "{name} held: {held:?} {value:?}");
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 7 * 4 * 2);
+}
+
 #[test]
 fn every_cut_kind_closes_after_a_design_change() {
     let mut j = vec![
