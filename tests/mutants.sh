@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Mutation testing of a change: cargo-mutants on the lines of src/ changed since BASE (default
 # origin/main, else the previous commit), run against the whole Rust suite. Not part of the test
-# command (a run takes about 30 s a mutant on two cores); run it before calling a change done.
+# command (after a first build of some minutes, about 15 s a mutant, 8 s with -j 2 on two cores);
+# run it before calling a change done.
 # A mutant that survives ("missed") is a behaviour no test states: add the test, or list it with
 # its reason in tests/MUTANTS.md if it is equivalent.
 #   usage: tests/mutants.sh [BASE] [extra cargo-mutants options, e.g. -f src/solver/mod.rs -j 2]
@@ -17,6 +18,9 @@ fi
 command -v cargo-mutants >/dev/null || { echo "error: cargo-mutants is not installed (cargo install --locked cargo-mutants)" >&2; exit 2; }
 REASSEMBLY_ROBOTS=${REASSEMBLY_ROBOTS:-$(bash tests/robots/setup.sh)}
 export REASSEMBLY_ROBOTS
+# The mutants' builds (in cargo-mutants' copies of the tree, with targets of their own) without
+# debug information: a mutant's build takes about a third of the time, mostly linking.
+export CARGO_PROFILE_DEV_DEBUG=${CARGO_PROFILE_DEV_DEBUG:-0}
 mkdir -p target/mutants
 diff=target/mutants/change.diff
 git diff "$base" -- src > "$diff"
