@@ -664,3 +664,24 @@ fn tree_effect(model: &Mechanism, c: &Cut, ws: &Workspace, side: Side, lin: &Vec
     cut_variation(model, c, ws, &v, |e, value| rows[e] = value);
     c.equations.len()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `turned`'s polynomials are the Taylor series of `sin` and `1 - cos`: each coefficient
+    /// `(-1)^(k+1) / (2k+3)!` and `(-1)^k / (2k+2)!`, with the factorials multiplied out (exact in
+    /// f64 to 22!), to the bit.
+    #[test]
+    fn the_turn_polynomials_are_the_taylor_series() {
+        let factorial = |n: u32| (1..=n).map(f64::from).product::<f64>();
+        for (k, &c) in SIN_TERMS.iter().enumerate() {
+            let sign = if k % 2 == 0 { -1.0 } else { 1.0 };
+            assert_eq!(c, sign / factorial(2 * k as u32 + 3), "sin term {k}");
+        }
+        for (k, &c) in VERSINE_TERMS.iter().enumerate() {
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            assert_eq!(c, sign / factorial(2 * k as u32 + 2), "versine term {k}");
+        }
+    }
+}
