@@ -473,8 +473,6 @@ pub struct Columns {
     /// The columns with other entries, each with those entries only.
     columns: Vec<Column>,
     effects: Vec<Effect>,
-    /// How many cuts each column moves, column by column.
-    cuts: Vec<usize>,
 }
 
 /// One column with entries that are not [`PointEntry`]s: its index, its unknown, how the
@@ -534,17 +532,14 @@ impl Columns {
         for (index, u) in unknowns.iter().enumerate() {
             let start = all.effects.len();
             let source = Source::of(model, u);
-            let mut cuts = 0;
             if model.joints[u.joint].cut {
                 let cut = model.cut_index(u.joint);
                 if let Some(row) = first_row(cut) {
                     all.effects.push(Effect { cut, side: None, row, spherical: None });
-                    cuts += 1;
                 }
             } else {
                 for &(cut, side) in &model.effects[u.joint] {
                     let Some(row) = first_row(cut) else { continue };
-                    cuts += 1;
                     let c = &model.cuts[cut];
                     let spherical = c.spherical.then(|| SphericalEffect {
                         joint: c.joint,
@@ -564,23 +559,18 @@ impl Columns {
                     }
                 }
             }
-            all.cuts.push(cuts);
             if all.effects.len() > start {
                 all.columns.push(Column { index, unknown: *u, source, start, end: all.effects.len() });
             }
         }
         all
     }
-
-    /// How many cuts each column moves (each of them distinct), column by column.
-    pub fn cuts_per_column(&self) -> impl Iterator<Item = usize> + '_ {
-        self.cuts.iter().copied()
-    }
 }
 
 /// The non-zero entries of the Jacobian columns `columns`, a cut's rows of a column at a time,
 /// given to `put(first row, column, values)` (`values[i]` is the entry of row `first row + i`;
-/// the caller zeroes its matrix), at the design [`residual`] (or [`residual`]) last ran on.
+/// the entries it does not give are zero, and the same for the same `columns`: a caller's matrix
+/// holds zeros there), at the design the last evaluation ran on.
 pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut put: impl FnMut(usize, usize, &[f64])) {
     for e in &columns.points {
         let a = ws.axes[e.axis];

@@ -32,12 +32,11 @@ pub(super) struct Block {
     /// `J` of the block (equations x unknowns, column-major: a column's rows are contiguous, as
     /// the Jacobian writes them and the factorisation and `J^T y` read them), `J J^T` (or its
     /// factor `L D L^T`, `L` below the diagonal and `D^-1` on it: [`ldl`]), the residual, two
-    /// row vectors and the step.
+    /// row vectors and the step. The Jacobian writes the same entries of `j` at every
+    /// evaluation (those of the block's columns, fixed when it is made): the others stay the zeros
+    /// `j` was made with, and nothing zeroes it before a write.
     j: DMatrix<f64>,
     jjt: DMatrix<f64>,
-    /// Whether every column moves every cut of the block, so that the Jacobian writes every
-    /// entry of `j` (no zeroing before it).
-    dense: bool,
     /// Whether `jjt` holds the factor of the `J J^T` of `j` (the last step of this block went
     /// through the normal equations), which a chord step can use again.
     factored: bool,
@@ -293,10 +292,8 @@ impl Blocks {
                 let own: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
                 let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
                 let columns = Columns::new(model, &own, first_row);
-                let dense = columns.cuts_per_column().all(|n| n == cuts.len());
                 let q_at = if coordinates { own.iter().map(|u| params::coordinate_index(model, u)).collect() } else { Vec::new() };
                 Block {
-                    dense,
                     cuts,
                     rows,
                     columns,
@@ -339,9 +336,6 @@ impl Blocks {
         for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {
                 continue;
-            }
-            if !blk.dense {
-                blk.j.as_mut_slice().fill(0.0);
             }
             let m = blk.rows;
             let j = blk.j.as_mut_slice();
@@ -390,7 +384,6 @@ mod tests {
             columns: Columns::default(),
             j: j.clone(),
             jjt: DMatrix::zeros(m, m),
-            dense: false,
             factored: false,
             r: r.clone(),
             y: DVector::zeros(m),
