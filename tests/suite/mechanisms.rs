@@ -100,6 +100,38 @@ fn a_change_of_any_parameter_of_any_joint_closes_the_loops() {
     assert_eq!(checked, 7 * 4 * 2);
 }
 
+/// A solve that fails reports the residual of the design it returns (not of a trial point or
+/// of a stage of the continuation it stopped in), cut by cut: out of iterations after 1 to 12
+/// with and without continuation, and for the impossible design (link 2 too short).
+#[test]
+fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
+    let m = super::common::fourbar();
+    let mut ws = SolverWorkspace::new(&m);
+    let start = assemble(&m, &mut ws, &SolveOptions::default()).design;
+    let mut failures = 0;
+    for (y, limits) in [(-10.0, 1..13), (-6.0, 100..101)] {
+        let r = Request::parse(&m, &[("S23.s_parent".to_string(), vec![0.0, y, 0.0])], &["q".to_string()]).unwrap();
+        for max_iterations in limits {
+            for continuation in [true, false] {
+                let opts = SolveOptions { max_iterations, continuation, ..SolveOptions::default() };
+                let o = solve(&m, &mut ws, &start, &r.changes, &r.free, &opts);
+                if o.report.converged {
+                    continue;
+                }
+                failures += 1;
+                let mut fresh = reassembly::Workspace::new(&m);
+                kinematics::residual(&m, &o.design, &mut fresh);
+                let what = format!("S23.s_parent y = {y}, {max_iterations} iterations, continuation {continuation}");
+                assert_eq!(o.report.residual_norm, fresh.residual.norm(), "{what}");
+                assert_eq!(o.report.cut_residuals, [fresh.residual.norm()], "{what}");
+                let said = format!("smallest ||Phi|| reached {:.3e}", o.report.residual_norm);
+                assert!(o.report.message.starts_with("not assembled: ") && o.report.message.contains(&said), "{what}: {}", o.report.message);
+            }
+        }
+    }
+    assert!(failures >= 10, "{failures} failed solves checked");
+}
+
 #[test]
 fn every_cut_kind_closes_after_a_design_change() {
     let mut j = vec![
