@@ -160,9 +160,6 @@ impl Block {
 #[derive(Clone, Debug, Default)]
 pub struct Blocks {
     blocks: Vec<Block>,
-    /// Whether every unknown belongs to a block (moves a cut), so that the blocks' steps write
-    /// every entry of the step (no zeroing before them).
-    complete: bool,
     /// Whether the unknowns are all joint coordinates (the common free list), whose steps the
     /// blocks add to the design themselves ([`Coordinates`]).
     pub(super) coordinates: bool,
@@ -171,14 +168,14 @@ pub struct Blocks {
 /// Where [`Blocks::solve`] puts the blocks' steps (each a type of its own, so that the solve
 /// is compiled for each: the common one, [`Coordinates`], without a test per block).
 pub(super) trait StepInto {
-    /// Before the blocks put theirs.
-    fn start(&mut self, complete: bool);
     /// The step of `blk`; returns the largest change it makes (0 when [`Places::apply`] finds
     /// it).
     fn put(&mut self, blk: &Block) -> f64;
 }
 
-/// Into the solve's step, an entry per unknown, for [`Places::apply`].
+/// Into the solve's step, an entry per unknown, for [`Places::apply`]. The blocks write the
+/// entries of their unknowns; an unknown that moves no cut is in no block and its entry keeps
+/// the zero the step was made with (`Scratch::prepare`), as its Jacobian column is zero.
 pub(super) struct Step<'a>(pub(super) &'a mut [f64]);
 
 /// Added to these joint coordinates (`Design::q`) at once, when they are all the unknowns
@@ -186,13 +183,6 @@ pub(super) struct Step<'a>(pub(super) &'a mut [f64]);
 pub(super) struct Coordinates<'a>(pub(super) &'a mut [f64]);
 
 impl StepInto for Step<'_> {
-    fn start(&mut self, complete: bool) {
-        // Not every unknown's block writes its entry.
-        if !complete {
-            self.0.fill(0.0);
-        }
-    }
-
     fn put(&mut self, blk: &Block) -> f64 {
         for (k, &i) in blk.cols.iter().enumerate() {
             self.0[i] = blk.step[k];
@@ -202,8 +192,6 @@ impl StepInto for Step<'_> {
 }
 
 impl StepInto for Coordinates<'_> {
-    fn start(&mut self, _complete: bool) {}
-
     fn put(&mut self, blk: &Block) -> f64 {
         let mut largest = 0.0;
         for (&at, &v) in blk.q_at.iter().zip(blk.step.as_slice()) {
@@ -233,10 +221,9 @@ fn cuts_of(model: &Mechanism, u: &Unknown) -> Vec<usize> {
     }
 }
 
-/// The cuts joined by shared unknowns (union-find), as groups; for each cut, its group and its
-/// first row there; and whether every unknown moves some cut (else the blocks are not the whole
-/// free list).
-fn gather(model: &Mechanism, unknowns: &[Unknown]) -> (Vec<Group>, Vec<(usize, usize)>, bool) {
+/// The cuts joined by shared unknowns (union-find), as groups, and for each cut its group and
+/// its first row there. An unknown that moves no cut is in no group.
+fn gather(model: &Mechanism, unknowns: &[Unknown]) -> (Vec<Group>, Vec<(usize, usize)>) {
     let nc = model.cuts.len();
     let mut root: Vec<usize> = (0..nc).collect();
     fn find(root: &mut [usize], mut c: usize) -> usize {
@@ -269,20 +256,18 @@ fn gather(model: &Mechanism, unknowns: &[Unknown]) -> (Vec<Group>, Vec<(usize, u
         groups[b].rows += model.cuts[c].equations.len();
         place[c] = (b, rows);
     }
-    let mut complete = true;
     for (i, u) in unknowns.iter().enumerate() {
-        match cuts_of(model, u).first() {
-            Some(&c) => groups[place[c].0].cols.push(i),
-            None => complete = false,
+        if let Some(&c) = cuts_of(model, u).first() {
+            groups[place[c].0].cols.push(i);
         }
     }
-    (groups, place, complete)
+    (groups, place)
 }
 
 impl Blocks {
     /// The independent blocks of `unknowns`' equations.
     pub fn new(model: &Mechanism, unknowns: &[Unknown]) -> Blocks {
-        let (groups, place, complete) = gather(model, unknowns);
+        let (groups, place) = gather(model, unknowns);
         let coordinates = unknowns.iter().all(|u| u.field == Field::Q);
         let blocks = groups
             .into_iter()
@@ -309,7 +294,7 @@ impl Blocks {
                 }
             })
             .collect();
-        Blocks { blocks, complete, coordinates }
+        Blocks { blocks, coordinates }
     }
 
     /// The number of blocks.
@@ -331,7 +316,6 @@ impl Blocks {
     /// Returns the largest change of a coordinate for [`Coordinates`] (0 otherwise:
     /// [`Places::apply`] finds it).
     pub(super) fn solve(&mut self, model: &Mechanism, ws: &Workspace, method: Method, mut into: impl StepInto) -> f64 {
-        into.start(self.complete);
         let mut largest = 0.0;
         for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {
@@ -354,7 +338,6 @@ impl Blocks {
         if !self.blocks.iter().all(Block::has_chord) {
             return None;
         }
-        into.start(self.complete);
         let mut largest = 0.0;
         for blk in self.blocks.iter_mut() {
             if blk.cols.is_empty() {

@@ -132,6 +132,27 @@ fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
     assert!(failures >= 10, "{failures} failed solves checked");
 }
 
+/// Parameters that move no cut joint (those of a body hanging off a loop) are free but have
+/// nothing to close: a solve leaves them as they were, to the bit, however many steps it takes.
+#[test]
+fn free_parameters_that_move_no_cut_keep_their_values() {
+    let mut f = two_loop();
+    f.bodies.push("tip".into());
+    let mut tip = joint("tip_joint", "revolute", "link4", "tip");
+    tip.s_parent = Some(vec![0.3, -0.2, 0.1]);
+    tip.q = Some(vec![0.7]);
+    f.joints.push(tip);
+    let m = Mechanism::from_file(f).unwrap();
+    let k = m.joint_index("tip_joint").unwrap();
+    for free in [&["q"][..], &["q", "s"], &["q", "s", "p", "tip_joint.s_child", "tip_joint.frame_child"]] {
+        let o = change(&m, &m.nominal, &[("Sc.s_parent", vec![0.85, 0.05, 0.4])], free);
+        assert!(o.report.converged && o.report.iterations >= 2, "free {free:?}: {}", o.report.message);
+        assert!(independent_violation(&m, &o.design) < 1e-9, "free {free:?}");
+        assert_eq!(o.design.joints[k], m.nominal.joints[k], "free {free:?}");
+        assert_eq!(m.q_of(&o.design, k), [0.7], "free {free:?}");
+    }
+}
+
 #[test]
 fn every_cut_kind_closes_after_a_design_change() {
     let mut j = vec![
