@@ -247,7 +247,22 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
         assert!(m.warnings.is_empty(), "{:?}", m.warnings);
         let q = reassembly::params::unknowns(&m, &reassembly::params::group(&m, "q").unwrap());
         // Point equations in the junction frame: no loop's rows depend on another loop's joints.
-        assert_eq!(reassembly::solver::Blocks::new(&m, &q).len(), n, "{kind:?}");
+        let blocks = reassembly::solver::Blocks::new(&m, &q);
+        assert_eq!((blocks.len(), blocks.is_empty()), (n, false), "{kind:?}");
+        // Each loop a block of its own four coordinates (R41, U12, R43), none of another's.
+        let mut seen: Vec<usize> = blocks.iter().flat_map(|(cuts, cols)| {
+            assert_eq!((cuts.len(), cols.len()), (1, 4), "{kind:?}");
+            cols.to_vec()
+        }).collect();
+        seen.sort();
+        assert_eq!(seen, (0..q.len()).collect::<Vec<_>>(), "{kind:?}");
+        // No cut joint, no block.
+        let open = Mechanism::from_file(fourbars(1, kind)).unwrap();
+        let mut tree = open.source.clone();
+        tree.joints.retain(|j| !j.cut);
+        let tree = Mechanism::from_file(tree).unwrap();
+        let none = reassembly::solver::Blocks::new(&tree, &reassembly::params::unknowns(&tree, &reassembly::params::group(&tree, "q").unwrap()));
+        assert_eq!((none.len(), none.is_empty()), (0, true), "{kind:?}");
         let mut ws = SolverWorkspace::new(&m);
         let a = assemble(&m, &mut ws, &SolveOptions::default());
         assert!(a.report.converged, "{kind:?}: {}", a.report.message);
