@@ -101,16 +101,20 @@ fn a_change_of_any_parameter_of_any_joint_closes_the_loops() {
 }
 
 /// A solve that fails reports the residual of the design it returns (not of a trial point or
-/// of a stage of the continuation it stopped in), cut by cut: out of iterations after 1 to 12
-/// with and without continuation, and for the impossible design (link 2 too short).
+/// of a stage of the continuation it stopped in), cut by cut: out of iterations with and
+/// without continuation, and for the impossible design (link 2 too short).
 #[test]
 fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
     let m = super::common::fourbar();
     let mut ws = SolverWorkspace::new(&m);
     let start = assemble(&m, &mut ws, &SolveOptions::default()).design;
     let mut failures = 0;
-    for (y, limits) in [(-10.0, 1..13), (-6.0, 100..101)] {
-        let r = Request::parse(&m, &[("S23.s_parent".to_string(), vec![0.0, y, 0.0])], &["q".to_string()]).unwrap();
+    // Table 2's change, link 2 too short, Table 3's (a frame turned a quarter turn, which the
+    // continuation takes in stages).
+    let table3 = ("R43.frame_parent".to_string(), reassembly::paper::TABLE3_MATRIX.to_vec());
+    for (change, limits) in [(("S23.s_parent".to_string(), vec![0.0, -10.0, 0.0]), 1..13), (("S23.s_parent".to_string(), vec![0.0, -6.0, 0.0]), 100..101), (table3, 1..30)] {
+        let y = format!("{change:?}");
+        let r = Request::parse(&m, &[change], &["q".to_string()]).unwrap();
         for max_iterations in limits {
             for continuation in [true, false] {
                 let opts = SolveOptions { max_iterations, continuation, ..SolveOptions::default() };
@@ -121,9 +125,12 @@ fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
                 failures += 1;
                 let mut fresh = reassembly::Workspace::new(&m);
                 kinematics::residual(&m, &o.design, &mut fresh);
-                let what = format!("S23.s_parent y = {y}, {max_iterations} iterations, continuation {continuation}");
-                assert_eq!(o.report.residual_norm, fresh.residual.norm(), "{what}");
-                assert_eq!(o.report.cut_residuals, [fresh.residual.norm()], "{what}");
+                let what = format!("{y}, {max_iterations} iterations, continuation {continuation}");
+                // To rounding (poses of size 10, to a few 1e-15): the solver's evaluations turn
+                // the sines and cosines they had (`kinematics::turned`), a fresh one takes them.
+                let norm = fresh.residual.norm();
+                assert!((o.report.residual_norm - norm).abs() <= 1e-12, "{what}: {} {norm}", o.report.residual_norm);
+                assert!((o.report.cut_residuals[0] - norm).abs() <= 1e-12 && o.report.cut_residuals.len() == 1, "{what}: {:?} {norm}", o.report.cut_residuals);
                 let said = format!("smallest ||Phi|| reached {:.3e}", o.report.residual_norm);
                 assert!(o.report.message.starts_with("not assembled: ") && o.report.message.contains(&said), "{what}: {}", o.report.message);
             }

@@ -171,13 +171,15 @@ fn table2_column6_q_and_s_assembles_near_the_papers_values() {
 fn table3_converges_within_the_papers_iterations_for_both_readings_of_p3() {
     let opts = SolveOptions::default();
     let (m, mut ws, d) = assembled(&opts);
-    for values in [&TABLE3_MATRIX[..], &TABLE3_EULER[..]] {
-        for c in &TABLE3 {
+    // The iterations README gives for each (the continuation's stages included), within the
+    // paper's.
+    for (values, readme) in [(&TABLE3_MATRIX[..], [24, 6, 6]), (&TABLE3_EULER[..], [11, 7, 6])] {
+        for (c, readme) in TABLE3.iter().zip(readme) {
             let o = paper::run(&m, &mut ws, &d, ("R43.frame_parent", values), c, &opts);
             assert!(o.report.converged, "{values:?} free {}: {}", c.title, o.report.message);
             assert!(
-                o.report.iterations <= c.iterations,
-                "{values:?} free {}: {} iterations, paper {}",
+                o.report.iterations <= readme && readme <= c.iterations,
+                "{values:?} free {}: {} iterations, README {readme}, paper {}",
                 c.title,
                 o.report.iterations,
                 c.iterations
@@ -197,7 +199,7 @@ fn table3_plain_newton_reaches_the_q_only_case_through_a_rise() {
     let opts = SolveOptions { continuation: false, ..Default::default() };
     let (m, mut ws, d) = assembled(&opts);
     let o = paper::run(&m, &mut ws, &d, ("R43.frame_parent", &TABLE3_MATRIX), &TABLE3[0], &opts);
-    assert!(o.report.converged && o.report.iterations <= TABLE3[0].iterations, "{}", o.report.message);
+    assert!(o.report.converged && o.report.iterations <= 19 && 19 <= TABLE3[0].iterations, "{} iterations (README 19): {}", o.report.iterations, o.report.message);
     assert!(independent_violation(&m, &o.design) < 1e-9);
 }
 
