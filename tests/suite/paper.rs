@@ -191,6 +191,28 @@ fn table3_converges_within_the_papers_iterations_for_both_readings_of_p3() {
     }
 }
 
+/// The paper's four-bar assembled from estimates far from any assembly. Newton from there does
+/// not contract, so the continuation takes stages of the Newton homotopy
+/// `H(x, t) = Phi(x) - (1 - t) Phi(x0)`, whose start closes at t = 0: from all-zero estimates
+/// in README's 28 iterations (stages over the design alone, which does not change here, would be
+/// the same failing problem each time), from (120, -40, 10, 300) deg in five stages.
+#[test]
+fn assembly_from_far_estimates_goes_by_the_newton_homotopy() {
+    let opts = SolveOptions::default();
+    for (q_deg, most, stages) in [([0.0, 0.0, 0.0, 0.0], 28, 1), ([120.0, -40.0, 10.0, 300.0], 33, 5)] {
+        let m = fourbar();
+        let mut start = m.nominal.clone();
+        for (q, d) in start.q.iter_mut().zip(q_deg) {
+            *q = f64::to_radians(d);
+        }
+        let mut ws = SolverWorkspace::new(&m);
+        let o = reassembly::solver::solve(&m, &mut ws, &start, &[], &reassembly::params::group(&m, "q").unwrap(), &opts);
+        assert!(o.report.converged, "{q_deg:?}: {}", o.report.message);
+        assert!(independent_violation(&m, &o.design) < 1e-9, "{q_deg:?}");
+        assert!(o.report.iterations <= most && o.report.stages >= stages, "{q_deg:?}: {} iterations, {} stages", o.report.iterations, o.report.stages);
+    }
+}
+
 /// Table 3's q-only case by the plain Newton iteration: it rises before it converges, and is
 /// followed through the rise (it beats its smallest residual within 8 steps), reaching an
 /// assembly within the paper's 34 iterations.
