@@ -160,6 +160,37 @@ fn free_parameters_that_move_no_cut_keep_their_values() {
     }
 }
 
+/// Two independent four-bars, the second with nothing free (its loop a block without
+/// unknowns): Table 2's change of the first takes the same chord steps and iterations as the
+/// four-bar alone, and the second stays as it was.
+#[test]
+fn a_loop_with_nothing_free_leaves_the_others_their_chord_steps() {
+    use reassembly::generate::{fourbars, Kind};
+    use reassembly::params::{free_params, Change};
+    let opts = SolveOptions::default();
+    let solved = |m: &Mechanism, change: &str, free: &[String]| {
+        let mut ws = SolverWorkspace::new(m);
+        let mut design = assemble(m, &mut ws, &opts).design;
+        let before = design.clone();
+        let (c, _) = Change::parse(m, change, &[0.0, -10.0, 0.0]).unwrap();
+        let free = free_params(m, free, &[]).unwrap();
+        let s = reassembly::solver::solve_in_place(m, &mut ws, &mut design, &[c], &free, &opts);
+        (s, before, design)
+    };
+    let one = super::common::fourbar();
+    let (alone, _, _) = solved(&one, "S23.s_parent", &["q".to_string()]);
+    let two = Mechanism::from_file(fourbars(2, Kind::Independent)).unwrap();
+    let first: Vec<String> = ["R41_1.q", "U12_1.q", "R43_1.q"].map(String::from).to_vec();
+    let (s, before, after) = solved(&two, "S23_1.s_parent", &first);
+    assert!(s.converged && alone.converged && alone.chord_steps >= 1, "{s:?} {alone:?}");
+    assert_eq!((s.iterations, s.chord_steps), (alone.iterations, alone.chord_steps), "{s:?} {alone:?}");
+    for j in ["R41_2", "U12_2", "R43_2"] {
+        let k = two.joint_index(j).unwrap();
+        assert_eq!(two.q_of(&after, k), two.q_of(&before, k), "{j}");
+    }
+    assert!(independent_violation(&two, &after) < 1e-9);
+}
+
 #[test]
 fn every_cut_kind_closes_after_a_design_change() {
     let mut j = vec![
