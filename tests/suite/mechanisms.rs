@@ -191,6 +191,25 @@ fn a_loop_with_nothing_free_leaves_the_others_their_chord_steps() {
     assert!(independent_violation(&two, &after) < 1e-9);
 }
 
+/// The iteration budget bounds every part of a solve, the least-squares finish included: the
+/// impossible design (link 2 too short) with 20, 40 or 60 iterations allowed stops at exactly
+/// that many, out of iterations (the continuation may take three fifths, the least squares the
+/// rest).
+#[test]
+fn the_iteration_budget_bounds_the_least_squares_too() {
+    let m = super::common::fourbar();
+    let mut ws = SolverWorkspace::new(&m);
+    let start = assemble(&m, &mut ws, &SolveOptions::default()).design;
+    let r = Request::parse(&m, &[("S23.s_parent".to_string(), vec![0.0, -6.0, 0.0])], &["q".to_string()]).unwrap();
+    for n in [20, 40, 60] {
+        let opts = SolveOptions { max_iterations: n, ..SolveOptions::default() };
+        let o = solve(&m, &mut ws, &start, &r.changes, &r.free, &opts);
+        assert!(!o.report.converged);
+        assert_eq!(o.report.iterations, n, "{}", o.report.message);
+        assert!(o.report.message.starts_with(&format!("not assembled: iteration limit reached after {n} iterations")), "{}", o.report.message);
+    }
+}
+
 #[test]
 fn every_cut_kind_closes_after_a_design_change() {
     let mut j = vec![
