@@ -208,6 +208,12 @@ fn the_iteration_budget_bounds_the_least_squares_too() {
         assert_eq!(o.report.iterations, n, "{}", o.report.message);
         assert!(o.report.message.starts_with(&format!("not assembled: iteration limit reached after {n} iterations")), "{}", o.report.message);
     }
+    // The plain iteration (no continuation) stops when it has not beaten its smallest residual
+    // for 8 steps, well within the budget.
+    let opts = SolveOptions { continuation: false, ..SolveOptions::default() };
+    let o = solve(&m, &mut ws, &start, &r.changes, &r.free, &opts);
+    assert!(o.report.iterations > 8 && o.report.iterations < 20, "{}", o.report.message);
+    assert!(o.report.message.starts_with(&format!("not assembled: the Newton iteration stopped contracting after {} iterations", o.report.iterations)), "{}", o.report.message);
 }
 
 #[test]
