@@ -41,6 +41,16 @@ pub fn fourbar() -> Mechanism {
     Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).expect("default mechanism loads")
 }
 
+/// The paper's four-bar, a workspace for it and its first assembly (from the file's estimates)
+/// under `opts`.
+pub fn assembled(opts: &reassembly::solver::SolveOptions) -> (Mechanism, reassembly::SolverWorkspace, Design) {
+    let m = fourbar();
+    let mut ws = reassembly::SolverWorkspace::new(&m);
+    let a = reassembly::solver::assemble(&m, &mut ws, opts);
+    assert!(a.report.converged, "{}", a.report.message);
+    (m, ws, a.design)
+}
+
 fn pose(rot: Matrix3<f64>, pos: Vector3<f64>) -> Matrix4<f64> {
     let mut m = Matrix4::identity();
     m.fixed_view_mut::<3, 3>(0, 0).copy_from(&rot);

@@ -6,7 +6,7 @@ use reassembly::params::Request;
 use reassembly::solver::{assemble, solve, SolveOptions};
 use reassembly::{kinematics, Mechanism, SolverWorkspace};
 
-use super::common::{bennett, close_at, independent_violation, joint, two_loop};
+use super::common::{assembled, bennett, close_at, independent_violation, joint, two_loop};
 
 fn perturbed(mut f: MechanismFile, by: f64) -> MechanismFile {
     for j in &mut f.joints {
@@ -85,14 +85,8 @@ fn a_change_of_any_parameter_of_any_joint_closes_the_loops() {
                 // right): a few iterations, not a continuation's many.
                 assert!(o.report.iterations <= 5, "{name}, free {free:?}: {} iterations", o.report.iterations);
                 assert!(independent_violation(&m, &o.design) < 1e-9, "{name}, free {free:?}");
-                let q = &o.design.joints[k];
-                let held: Vec<f64> = match *field {
-                    "s_parent" => q.s_parent.iter().copied().collect(),
-                    "s_child" => q.s_child.iter().copied().collect(),
-                    "frame_parent" => (0..9).map(|i| q.frame_parent[(i / 3, i % 3)]).collect(),
-                    _ => (0..9).map(|i| q.frame_child[(i / 3, i % 3)]).collect(),
-                };
-                assert!(held.iter().zip(value).all(|(a, b)| (a - b).abs() < 1e-12), "{name} held: {held:?} {value:?}");
+                let (set, _) = reassembly::Change::parse(&m, &name, value).unwrap();
+                assert_eq!(reassembly::params::get(&m, &o.design, set.param), set.value, "{name} held");
                 checked += 1;
             }
         }
@@ -105,15 +99,13 @@ fn a_change_of_any_parameter_of_any_joint_closes_the_loops() {
 /// without continuation, and for the impossible design (link 2 too short).
 #[test]
 fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
-    let m = super::common::fourbar();
-    let mut ws = SolverWorkspace::new(&m);
-    let start = assemble(&m, &mut ws, &SolveOptions::default()).design;
+    let (m, mut ws, start) = assembled(&SolveOptions::default());
     let mut failures = 0;
     // Table 2's change, link 2 too short, Table 3's (a frame turned a quarter turn, which the
     // continuation takes in stages).
     let table3 = ("R43.frame_parent".to_string(), reassembly::paper::TABLE3_MATRIX.to_vec());
     for (change, limits) in [(("S23.s_parent".to_string(), vec![0.0, -10.0, 0.0]), 1..13), (("S23.s_parent".to_string(), vec![0.0, -6.0, 0.0]), 100..101), (table3, 1..30)] {
-        let y = format!("{change:?}");
+        let label = format!("{change:?}");
         let r = Request::parse(&m, &[change], &["q".to_string()]).unwrap();
         for max_iterations in limits {
             for continuation in [true, false] {
@@ -125,7 +117,7 @@ fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
                 failures += 1;
                 let mut fresh = reassembly::Workspace::new(&m);
                 kinematics::residual(&m, &o.design, &mut fresh);
-                let what = format!("{y}, {max_iterations} iterations, continuation {continuation}");
+                let what = format!("{label}, {max_iterations} iterations, continuation {continuation}");
                 // To rounding (poses of size 10, to a few 1e-15): the solver's evaluations turn
                 // the sines and cosines they had (`kinematics::turned`), a fresh one takes them.
                 let norm = fresh.residual.norm();
@@ -197,9 +189,7 @@ fn a_loop_with_nothing_free_leaves_the_others_their_chord_steps() {
 /// rest).
 #[test]
 fn the_iteration_budget_bounds_the_least_squares_too() {
-    let m = super::common::fourbar();
-    let mut ws = SolverWorkspace::new(&m);
-    let start = assemble(&m, &mut ws, &SolveOptions::default()).design;
+    let (m, mut ws, start) = assembled(&SolveOptions::default());
     let r = Request::parse(&m, &[("S23.s_parent".to_string(), vec![0.0, -6.0, 0.0])], &["q".to_string()]).unwrap();
     for n in [20, 40, 60] {
         let opts = SolveOptions { max_iterations: n, ..SolveOptions::default() };

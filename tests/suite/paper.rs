@@ -3,23 +3,16 @@
 use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE3_MATRIX};
 use reassembly::kinematics::residual;
 use reassembly::params::{self as params, Change};
-use reassembly::solver::{assemble, newton_step, solve_in_place, SolveOptions};
-use reassembly::{Design, SolverWorkspace, Workspace};
+use reassembly::solver::{newton_step, solve_in_place, SolveOptions};
+use reassembly::{SolverWorkspace, Workspace};
 
-use super::common::{fourbar, independent_violation};
+use super::common::{assembled, fourbar, independent_violation};
 
 /// The paper stops at residuals of 1e-5 to 1e-4 (Table 2, 3): its tolerances.
 fn paper_tolerance() -> SolveOptions {
     SolveOptions { tolerance: 1e-4, step_tolerance: 1e-4, ..Default::default() }
 }
 
-fn assembled(opts: &SolveOptions) -> (reassembly::Mechanism, SolverWorkspace, Design) {
-    let m = fourbar();
-    let mut ws = SolverWorkspace::new(&m);
-    let a = assemble(&m, &mut ws, opts);
-    assert!(a.report.converged, "{}", a.report.message);
-    (m, ws, a.design)
-}
 
 #[test]
 fn initial_assembly_matches_table2_column3() {
@@ -191,11 +184,11 @@ fn table3_converges_within_the_papers_iterations_for_both_readings_of_p3() {
     }
 }
 
-/// The paper's four-bar assembled from estimates far from any assembly. Newton from there does
-/// not contract, so the continuation takes stages of the Newton homotopy
-/// `H(x, t) = Phi(x) - (1 - t) Phi(x0)`, whose start closes at t = 0: from all-zero estimates
-/// in README's 28 iterations (stages over the design alone, which does not change here, would be
-/// the same failing problem each time), from (120, -40, 10, 300) deg in five stages.
+/// The paper's four-bar assembled from estimates far from any assembly: the continuation takes
+/// stages of the Newton homotopy `H(x, t) = Phi(x) - (1 - t) Phi(x0)`, whose start closes at
+/// t = 0 (stages over the design alone, which does not change here, would be the same problem
+/// each time). From all-zero estimates in at most 28 iterations (74 without the offset), from
+/// (120, -40, 10, 300) deg in at most 33 and five stages or more.
 #[test]
 fn assembly_from_far_estimates_goes_by_the_newton_homotopy() {
     let opts = SolveOptions::default();
