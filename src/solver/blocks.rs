@@ -424,4 +424,41 @@ mod tests {
             }
         }
     }
+
+    /// The condition bound: a block whose `trace(J J^T) trace((J J^T)^-1)` exceeds
+    /// [`FACTOR_CONDITION`] is refused by both factors (and its step is then the SVD's, to the
+    /// bit), one just inside it is taken. `J` is diagonal, so the bound is written down:
+    /// `(a + (m - 1) b) (1 / a + (m - 1) / b)` for the squares `a`, `b` of its entries.
+    #[test]
+    fn the_factors_take_blocks_conditioned_within_the_bound() {
+        for m in 2..=9 {
+            for (a, b, within) in [(1e6, 1e-5, false), (1.0, (m - 1) as f64 * 1e-9 / 0.9, true)] {
+                let bound = (a + (m - 1) as f64 * b) * (1.0 / a + (m - 1) as f64 / b);
+                assert_eq!(bound < FACTOR_CONDITION, within, "m {m}: bound {bound:e}");
+                // The large entry last: the first column of `J J^T` is not its diagonal.
+                let j = DMatrix::from_fn(m, m, |r, c| match (r == c, r + 1 == m) {
+                    (false, _) => 0.0,
+                    (true, true) => a.sqrt(),
+                    (true, false) => b.sqrt(),
+                });
+                let r = DVector::from_fn(m, |i, _| 1.0 + i as f64);
+                assert_eq!(block(&j, &r).factor(), within, "general, m {m}, bound {bound:e}");
+                let mut fixed = block(&j, &r);
+                let done = match m {
+                    2 => small_factor::<2>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                    3 => small_factor::<3>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                    4 => small_factor::<4>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                    5 => small_factor::<5>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                    6 => small_factor::<6>(fixed.j.as_slice(), fixed.jjt.as_mut_slice()),
+                    _ => within,
+                };
+                assert_eq!(done, within, "fixed size, m {m}, bound {bound:e}");
+                if !within {
+                    fixed.step(Method::MinimumNorm(1e-12));
+                    assert_eq!(fixed.step, min_norm_step(&j, &r, 1e-12), "m {m}");
+                    assert!(!fixed.has_chord(), "m {m}");
+                }
+            }
+        }
+    }
 }

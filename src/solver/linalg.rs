@@ -226,6 +226,9 @@ pub(super) mod tests {
         // Not positive definite: refused.
         let mut l = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
         assert!(!ldl(l.as_mut_slice(), 2, &mut [0.0; 2]));
+        // Singular, its second pivot exactly zero: refused too.
+        let mut l = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+        assert!(!ldl(l.as_mut_slice(), 2, &mut [0.0; 2]));
     }
 
     /// `min_norm_solve` is `min_norm_step`: through the factor where `J J^T` is well
@@ -246,5 +249,36 @@ pub(super) mod tests {
         let r = DVector::from_vec(vec![1.0, 1.0]);
         let (fast, svd) = (min_norm_solve(&j, &r, 1e-9), min_norm_step(&j, &r, 1e-9));
         assert!(fast.iter().all(|x| x.is_finite()) && (&fast - &svd).norm() < 1e-12, "{fast} {svd}");
+    }
+
+    /// The damped step against its closed form `-(J^T J + mu s^2 I)^-1 J^T r` (nalgebra's
+    /// inverse), and the zero step where no direction lowers the residual: `J` zero, or with
+    /// no rows or no columns.
+    #[test]
+    fn damped_step_is_the_levenberg_marquardt_step() {
+        let mut next = uniform(0x853c_49e6_748f_ea9b);
+        for (m, n, mu) in [(1, 1, 1e-3), (3, 5, 1e-6), (6, 4, 0.1), (9, 9, 1e-2)] {
+            let j = DMatrix::from_fn(m, n, |_, _| next());
+            let r = DVector::from_fn(m, |_, _| next());
+            let s = j.clone().svd(false, false).singular_values.max();
+            let normal = j.transpose() * &j + DMatrix::identity(n, n) * (mu * s * s);
+            let expected = -(normal.try_inverse().expect("damped") * j.transpose() * &r);
+            let got = damped_step(&j, &r, mu);
+            assert!((&got - &expected).norm() < 1e-10 * expected.norm(), "{m} x {n}: {got} against {expected}");
+        }
+        let r = DVector::from_vec(vec![1.0, -2.0]);
+        assert_eq!(damped_step(&DMatrix::zeros(2, 3), &r, 1e-3), DVector::zeros(3));
+        assert_eq!(damped_step(&DMatrix::zeros(0, 3), &DVector::zeros(0), 1e-3), DVector::zeros(3));
+        assert_eq!(damped_step(&DMatrix::zeros(2, 0), &r, 1e-3), DVector::zeros(0));
+    }
+
+    /// `min_norm_solve` on a `J` conditioned worse than the factor's bound (`J J^T`'s condition
+    /// 1e11, `trace(A) trace(A^-1)` about 2e11) is the SVD's step to the bit: the factor's step
+    /// would be accurate to only about 1e-5 of itself there.
+    #[test]
+    fn min_norm_solve_takes_the_svd_beyond_the_bound() {
+        let j = DMatrix::from_row_slice(3, 4, &[1e3, 0.0, 0.0, 1.0, 0.0, 10f64.powf(-2.5), 0.0, 0.0, 0.0, 0.0, 10f64.powf(-2.5), 0.0]);
+        let r = DVector::from_vec(vec![1.0, 2.0, 3.0]);
+        assert_eq!(min_norm_solve(&j, &r, 1e-14), min_norm_step(&j, &r, 1e-14));
     }
 }
