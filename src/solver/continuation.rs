@@ -366,3 +366,116 @@ impl<'a> Solver<'a> {
         self.fresh = true;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::{assemble, SolverWorkspace};
+
+    /// The four-bar assembled, with Table 2's link 2 shortened to `length` as the change, and
+    /// the free joint coordinates: what a solver of that change starts from.
+    fn shortened(length: f64) -> (Mechanism, SolverWorkspace, Design, [Change; 1]) {
+        let model = Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).expect("the four-bar");
+        let mut sws = SolverWorkspace::new(&model);
+        let mut x = assemble(&model, &mut sws, &SolveOptions::default()).design;
+        let (change, _) = Change::parse(&model, "S23.s_parent", &[0.0, -length, 0.0]).expect("a change");
+        let changes = [change];
+        let free = params::group(&model, "q").expect("q");
+        sws.scratch.plan_path(&model, &mut x, &changes, &free);
+        (model, sws, x, changes)
+    }
+
+    /// Off the path, from a closest configuration far from closing (link 2 at 6, which no
+    /// configuration closes), no Newton step is tried: the iterations are the least squares'
+    /// alone, and the design is where it ended.
+    #[test]
+    fn no_newton_from_a_closest_configuration_far_from_closing() {
+        let opts = SolveOptions::default();
+        let (model, mut sws, x0, changes) = shortened(6.0);
+        let SolverWorkspace { kinematics: ws, scratch: sc } = &mut sws;
+        let (mut alone, mut x) = (x0.clone(), x0);
+        let (iterations, norm) = {
+            let mut s = Solver::new(&model, ws, sc, &changes, &opts);
+            s.move_design(&mut alone, 1.0);
+            s.least_squares(&mut alone);
+            (s.iterations, s.ws.residual.norm())
+        };
+        assert!(norm > 1.0, "{norm}");
+        let mut s = Solver::new(&model, ws, sc, &changes, &opts);
+        let (converged, stages, why) = s.off_the_path(&mut x, 0);
+        assert!(!converged && stages == 0 && why == Some(Failure::NoAssemblyOnPath), "{why:?}");
+        assert_eq!(s.iterations, iterations);
+        assert_eq!(x.q, alone.q);
+        assert_eq!(s.ws.residual.norm(), norm);
+    }
+
+    /// The least squares ends at the first step that lowers `||Phi||` by no more than 1e-14 of
+    /// itself (or that no damping makes lower), also where its steps stay above the step
+    /// tolerance (0 here): the same iteration cut short by the budget after `k` steps gives the
+    /// residuals `n_k`, and the whole iteration takes the first `k` with `n_(k-1) - n_k <=
+    /// 1e-14 n_k`.
+    #[test]
+    fn the_least_squares_ends_when_a_step_gains_nothing() {
+        let (model, mut sws, x0, changes) = shortened(6.0);
+        let mut run = |max_iterations| {
+            let opts = SolveOptions { step_tolerance: 0.0, max_iterations, ..SolveOptions::default() };
+            let SolverWorkspace { kinematics: ws, scratch: sc } = &mut sws;
+            let mut s = Solver::new(&model, ws, sc, &changes, &opts);
+            let mut x = x0.clone();
+            s.move_design(&mut x, 1.0);
+            s.least_squares(&mut x);
+            (s.iterations, s.ws.residual.norm())
+        };
+        let (whole, norm) = run(1000);
+        assert!(whole < 1000 && norm > 1.0, "{whole} iterations, {norm}");
+        let norms: Vec<f64> = (0..=whole).map(|k| run(k).1).collect();
+        assert_eq!(norms[whole], norm);
+        let first = (1..=whole).find(|&k| norms[k - 1] - norms[k] <= 1e-14 * norms[k]);
+        assert_eq!(first, Some(whole), "{norms:?}");
+    }
+
+    /// The Newton homotopy's offset `Phi(x0)` is the residual of the solve's start, whatever
+    /// stages follow: the four-bar from (120, -40, 10, 300) deg and no change (the path is the
+    /// homotopy's alone) ends its stages with the offset it took at the start, to the bit.
+    #[test]
+    fn the_homotopy_offsets_by_the_residual_of_the_start() {
+        let opts = SolveOptions::default();
+        let model = Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).expect("the four-bar");
+        let mut sws = SolverWorkspace::new(&model);
+        let mut x = model.nominal.clone();
+        for (q, deg) in x.q.iter_mut().zip([120.0_f64, -40.0, 10.0, 300.0]) {
+            *q = deg.to_radians();
+        }
+        let free = params::group(&model, "q").expect("q");
+        sws.scratch.plan_path(&model, &mut x, &[], &free);
+        let SolverWorkspace { kinematics: ws, scratch: sc } = &mut sws;
+        residual(&model, &x, ws);
+        let phi0 = ws.residual.clone();
+        let mut s = Solver::new(&model, ws, sc, &[], &opts);
+        let (t, stages, why) = s.stages(&mut x);
+        assert!(t >= 1.0 && stages >= 5 && why.is_none(), "t {t}, {stages} stages, {why:?}");
+        assert_eq!(s.homotopy, Some(true));
+        assert_eq!(s.sc.phi0, phi0);
+    }
+
+    /// A stage that still contracts after [`STAGE_ITERATIONS`] Newton steps counts as failed
+    /// (`stages` then halves it): the four-bar's link 2 from 12.2 to 7.7, near the shortest
+    /// that assembles (about 7.58), where the first stage (straight to the new design) lowers
+    /// `||Phi||` at every step without closing in eight. Taken up again where it stopped, the
+    /// same iteration closes the loop, so it was the cap that ended it.
+    #[test]
+    fn a_stage_fails_after_its_newton_steps() {
+        let opts = SolveOptions::default();
+        let (model, mut sws, mut x, changes) = shortened(7.7);
+        let SolverWorkspace { kinematics: ws, scratch: sc } = &mut sws;
+        let mut s = Solver::new(&model, ws, sc, &changes, &opts);
+        s.move_design(&mut x, 1.0);
+        let start = s.homotopy_residual(&x, 1.0);
+        assert!(matches!(s.corrector(&mut x, 1.0), StageEnd::Failed));
+        assert_eq!(s.iterations, STAGE_ITERATIONS);
+        let reached = s.homotopy_residual(&x, 1.0);
+        assert!(reached < 1e-2 * start, "{reached} from {start}");
+        assert!(matches!(s.corrector(&mut x, 1.0), StageEnd::Converged));
+        assert!(s.iterations < 2 * STAGE_ITERATIONS, "{}", s.iterations);
+    }
+}

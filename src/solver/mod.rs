@@ -22,7 +22,6 @@ pub use workspace::SolverWorkspace;
 
 use blocks::Method;
 use continuation::Solver;
-use workspace::Leg;
 
 use crate::kinematics::{residual, Workspace};
 use crate::model::{Design, Mechanism};
@@ -176,15 +175,7 @@ pub fn solve_in_place(
     opts: &SolveOptions,
 ) -> Summary {
     let SolverWorkspace { kinematics: ws, scratch: sc } = ws;
-    sc.prepare(model, free);
-    sc.path.clear();
-    for (i, c) in changes.iter().enumerate() {
-        if sc.plan.is_free(c.param) {
-            params::set(model, design, c.param, &c.value);
-        } else {
-            sc.path.push(Leg { param: c.param, from: params::get(model, design, c.param), change: i });
-        }
-    }
+    sc.plan_path(model, design, changes, free);
     if sc.plan.unknowns.is_empty() {
         // Nothing to solve for: the design with the changes applied is the answer.
         for leg in &sc.path {

@@ -6,7 +6,7 @@ use nalgebra::DVector;
 use super::blocks::{Blocks, Coordinates, Method, Step};
 use crate::kinematics::Workspace;
 use crate::model::{Design, Mechanism};
-use crate::params::{self, Field, Param, Places, Unknown, Value};
+use crate::params::{self, Change, Field, Param, Places, Unknown, Value};
 
 /// A changed parameter the solve holds: it moves from `from` to the value of `changes[change]`.
 #[derive(Clone, Copy, Debug)]
@@ -108,6 +108,21 @@ impl Scratch {
         }
         plan.blocks.chord(model, ws, Step(dx))?;
         Some(plan.places.apply(x, dx))
+    }
+
+    /// [`Scratch::prepare`] for `free`, and the continuation's path of `changes` from `design`:
+    /// a change of a free parameter is applied to `design` at once (it is only a start for the
+    /// solve), a held one becomes a leg from its value in `design`.
+    pub(super) fn plan_path(&mut self, model: &Mechanism, design: &mut Design, changes: &[Change], free: &[Param]) {
+        self.prepare(model, free);
+        self.path.clear();
+        for (i, c) in changes.iter().enumerate() {
+            if self.plan.is_free(c.param) {
+                params::set(model, design, c.param, &c.value);
+            } else {
+                self.path.push(Leg { param: c.param, from: params::get(model, design, c.param), change: i });
+            }
+        }
     }
 
     pub(super) fn prepare(&mut self, model: &Mechanism, free: &[Param]) {
