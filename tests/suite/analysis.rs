@@ -139,6 +139,61 @@ fn nearest_feasible_design_for_the_impossible_change() {
     assert!(change <= o.report.residual_norm + 1e-9, "change {change} vs gap {}", o.report.residual_norm);
 }
 
+/// The nearest feasible design's list of moved parameters is every free attachment vector and
+/// frame that the suggestion changes (by more than 1e-12, compared field by field on the two
+/// designs) and none it keeps: a body hanging off the rocker, whose joint's vector and frame are
+/// free but move no cut joint, is not in it; the set parameter is kept and not in it either.
+#[test]
+fn the_nearest_feasible_design_lists_the_parameters_it_moves_and_only_those() {
+    use reassembly::params::Field;
+    let mut f = fourbar().source.clone();
+    f.bodies.push("tip".into());
+    let mut tip = super::common::joint("tip_joint", "revolute", "rocker", "tip");
+    tip.s_parent = Some(vec![0.3, -0.2, 0.1]);
+    f.joints.push(tip);
+    let m = Mechanism::from_file(f).unwrap();
+    let mut ws = SolverWorkspace::new(&m);
+    let opts = SolveOptions::default();
+    let a = assemble(&m, &mut ws, &opts);
+    let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -6.0, 0.0])], &["q".into()]).unwrap();
+    let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &opts);
+    assert!(!o.report.converged);
+    let held: Vec<Param> = r.changes.iter().map(|c| c.param).collect();
+    let (nf, moved) = reassembly::analysis::nearest_feasible_in(&m, &mut ws, &o.design, &["s", "p"], &held, &opts).unwrap();
+    assert!(nf.report.converged, "{}", nf.report.message);
+    assert!(independent_violation(&m, &nf.design) < 1e-9);
+    let listed = |joint: usize, field: Field| moved.iter().any(|(p, _)| p.joint == joint && p.field == field);
+    let mut changed = 0;
+    for (k, (before, after)) in o.design.joints.iter().zip(&nf.design.joints).enumerate() {
+        for (field, apart) in [
+            (Field::SParent, (after.s_parent - before.s_parent).norm()),
+            (Field::SChild, (after.s_child - before.s_child).norm()),
+            (Field::FrameParent, (after.frame_parent - before.frame_parent).norm()),
+            (Field::FrameChild, (after.frame_child - before.frame_child).norm()),
+        ] {
+            assert_eq!(listed(k, field), apart > 1e-12, "{}, {field:?}: moved {apart:e}", m.joints[k].name);
+            changed += usize::from(apart > 1e-12);
+        }
+    }
+    assert!(changed >= 4 && moved.len() == changed, "{changed} changed, {} listed", moved.len());
+    let t = m.joint_index("tip_joint").unwrap();
+    assert_eq!(nf.design.joints[t], o.design.joints[t]);
+    assert!(!listed(m.joint_index("S23").unwrap(), Field::SParent));
+}
+
+/// The free-list groups of the four-bar, from its file: `q` the joints with coordinates (the
+/// spherical cut joint S23 has none), `s` every joint's `s_parent` and the cut joint's
+/// `s_child`, `p` the same for the frames.
+#[test]
+fn the_groups_are_the_joints_with_coordinates_and_every_attachment() {
+    let m = fourbar();
+    let names = |g: &str| -> Vec<Param> { g.split(' ').map(|n| Param::parse(&m, n).unwrap()).collect() };
+    assert_eq!(group(&m, "q").unwrap(), names("R41.q U12.q R43.q"));
+    assert_eq!(group(&m, "s").unwrap(), names("R41.s_parent U12.s_parent R43.s_parent S23.s_parent S23.s_child"));
+    assert_eq!(group(&m, "p").unwrap(), names("R41.frame_parent U12.frame_parent R43.frame_parent S23.frame_parent S23.frame_child"));
+    assert_eq!(group(&m, "x"), None);
+}
+
 /// The names of the unknowns that the JSON sensitivities and the node's Analyze response carry:
 /// `J.q` for a joint with one coordinate, `J.q[i]` for several, `J.field[i]` for every vector.
 #[test]
@@ -151,36 +206,74 @@ fn unknowns_are_named_by_joint_field_and_component() {
     assert_eq!(names, ["R41.q", "U12.q[0]", "U12.q[1]", "R43.s_parent[0]", "R43.s_parent[1]", "R43.s_parent[2]"]);
 }
 
+/// The singular values of the Jacobian of `free` at `design` taken by central differences
+/// of the residual (not the analytic Jacobian), largest first.
+fn central_difference_singular_values(m: &Mechanism, ws: &mut SolverWorkspace, design: &reassembly::Design, free: &[Param]) -> nalgebra::DVector<f64> {
+    use reassembly::kinematics::residual;
+    use reassembly::params::{apply_step, unknowns};
+    let us = unknowns(m, free);
+    let h = 1e-6;
+    residual(m, design, &mut ws.kinematics);
+    let mut j = nalgebra::DMatrix::zeros(ws.kinematics.residual.len(), us.len());
+    for c in 0..us.len() {
+        let mut e = vec![0.0; us.len()];
+        let mut side = |sign: f64| {
+            let mut d = design.clone();
+            e[c] = sign * h;
+            apply_step(m, &mut d, &us, &e);
+            residual(m, &d, &mut ws.kinematics);
+            ws.kinematics.residual.clone()
+        };
+        let (plus, minus) = (side(1.0), side(-1.0));
+        j.set_column(c, &((plus - minus) / (2.0 * h)));
+    }
+    let mut sv: Vec<f64> = j.svd(false, false).singular_values.iter().copied().collect();
+    sv.sort_by(|a, b| b.total_cmp(a));
+    nalgebra::DVector::from_vec(sv)
+}
+
+/// The rank cut is relative to the largest singular value: a rank tolerance between the
+/// four-bar's two smallest singular values (relative to its largest; all three from a
+/// central-difference Jacobian) counts one direction out: rank 2, two degrees of freedom, one
+/// redundant equation, a smallest singular value of 0 and a smallest nonzero one of the middle
+/// value. Without loops there is nothing to count: rank 0, every coordinate a degree of freedom,
+/// a smallest singular value of 0.
+#[test]
+fn the_rank_cut_is_relative_to_the_largest_singular_value() {
+    let m = fourbar();
+    let mut ws = SolverWorkspace::new(&m);
+    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    let q = group(&m, "q").unwrap();
+    let sv = central_difference_singular_values(&m, &mut ws, &a.design, &q);
+    assert_eq!(sv.len(), 3);
+    assert!(sv[0] > 2.0 * sv[1] && sv[1] > 2.0 * sv[2], "{sv}");
+    let tolerance = (sv[1] * sv[2]).sqrt() / sv[0];
+    let mo = mobility(&m, &mut ws.kinematics, &a.design, &q, tolerance);
+    assert_eq!((mo.rank, mo.dof, mo.redundant), (2, 2, 1));
+    assert_eq!(mo.smallest_singular_value, 0.0);
+    assert!((mo.largest_singular_value - sv[0]).abs() < 1e-6 * sv[0], "{} {}", mo.largest_singular_value, sv[0]);
+    assert!((mo.smallest_nonzero_singular_value - sv[1]).abs() < 1e-6 * sv[0], "{} {}", mo.smallest_nonzero_singular_value, sv[1]);
+
+    let mut tree = m.source.clone();
+    tree.joints.retain(|j| !j.cut);
+    let tree = Mechanism::from_file(tree).unwrap();
+    let mo = mobility(&tree, &mut reassembly::Workspace::new(&tree), &tree.nominal, &group(&tree, "q").unwrap(), 1e-9);
+    assert_eq!((mo.rank, mo.equations, mo.unknowns, mo.dof, mo.redundant), (0, 0, 4, 4, 0));
+    assert_eq!((mo.smallest_singular_value, mo.largest_singular_value), (0.0, 0.0));
+}
+
 /// The Bennett linkage's Jacobian is rank-deficient by construction (three redundant
 /// equations), so its smallest singular value is 0; the smallest one above the rank cut is the
 /// informative distance to a singularity. Checked against the SVD of a Jacobian taken by
 /// central differences of the residual (not the analytic one).
 #[test]
 fn mobility_reports_the_smallest_nonzero_singular_value() {
-    use nalgebra::DMatrix;
-    use reassembly::kinematics::residual;
-    use reassembly::params::{apply_step, unknowns};
     for (m, free) in [(Mechanism::from_file(bennett([0.6, 2.0, -0.5])).unwrap(), "q"), (fourbar(), "q")] {
         let mut ws = SolverWorkspace::new(&m);
         let a = assemble(&m, &mut ws, &SolveOptions::default());
         let fp = group(&m, free).unwrap();
         let mo = mobility(&m, &mut ws.kinematics, &a.design, &fp, 1e-9);
-        let us = unknowns(&m, &fp);
-        let h = 1e-6;
-        let mut j = DMatrix::zeros(ws.kinematics.residual.len(), us.len());
-        for c in 0..us.len() {
-            let mut e = vec![0.0; us.len()];
-            let mut side = |sign: f64| {
-                let mut d = a.design.clone();
-                e[c] = sign * h;
-                apply_step(&m, &mut d, &us, &e);
-                residual(&m, &d, &mut ws.kinematics);
-                ws.kinematics.residual.clone()
-            };
-            let (plus, minus) = (side(1.0), side(-1.0));
-            j.set_column(c, &((plus - minus) / (2.0 * h)));
-        }
-        let sv = j.svd(false, false).singular_values;
+        let sv = central_difference_singular_values(&m, &mut ws, &a.design, &fp);
         let smax = sv.max();
         let nonzero = sv.iter().copied().filter(|s| *s > 1e-6 * smax).fold(f64::INFINITY, f64::min);
         assert!((mo.smallest_nonzero_singular_value - nonzero).abs() < 1e-6 * smax, "{} {nonzero}", mo.smallest_nonzero_singular_value);
