@@ -114,16 +114,24 @@ fn driving_the_bennett_linkage_solves_the_passive_joints() {
     let _ = Request::parse(&m, &[], &[]);
 }
 
+/// The four-bar `m` (with whatever hangs off it) assembled, then link 2 shortened to 6 with the
+/// joint coordinates free, which no configuration closes: the workspace, the failed outcome
+/// (the closest configuration) and the parameter set.
+fn shortened_to_impossible(m: &Mechanism, opts: &SolveOptions) -> (SolverWorkspace, reassembly::Outcome, Vec<Param>) {
+    let mut ws = SolverWorkspace::new(m);
+    let a = assemble(m, &mut ws, opts);
+    let r = Request::parse(m, &[("S23.s_parent".into(), vec![0.0, -6.0, 0.0])], &["q".into()]).unwrap();
+    let o = solve(m, &mut ws, &a.design, &r.changes, &r.free, opts);
+    assert!(!o.report.converged);
+    let held = r.changes.iter().map(|c| c.param).collect();
+    (ws, o, held)
+}
+
 #[test]
 fn nearest_feasible_design_for_the_impossible_change() {
     let m = fourbar();
-    let mut ws = SolverWorkspace::new(&m);
     let opts = SolveOptions::default();
-    let a = assemble(&m, &mut ws, &opts);
-    let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -6.0, 0.0])], &["q".into()]).unwrap();
-    let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &opts);
-    assert!(!o.report.converged);
-    let held: Vec<Param> = r.changes.iter().map(|c| c.param).collect();
+    let (mut ws, o, held) = shortened_to_impossible(&m, &opts);
     let s = reassembly::params::free_params(&m, &["s".into()], &held).unwrap();
     let nf = reassembly::analysis::nearest_feasible(&m, &mut ws, &o.design, &s, &opts);
     assert!(nf.report.converged, "{}", nf.report.message);
@@ -152,13 +160,8 @@ fn the_nearest_feasible_design_lists_the_parameters_it_moves_and_only_those() {
     tip.s_parent = Some(vec![0.3, -0.2, 0.1]);
     f.joints.push(tip);
     let m = Mechanism::from_file(f).unwrap();
-    let mut ws = SolverWorkspace::new(&m);
     let opts = SolveOptions::default();
-    let a = assemble(&m, &mut ws, &opts);
-    let r = Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -6.0, 0.0])], &["q".into()]).unwrap();
-    let o = solve(&m, &mut ws, &a.design, &r.changes, &r.free, &opts);
-    assert!(!o.report.converged);
-    let held: Vec<Param> = r.changes.iter().map(|c| c.param).collect();
+    let (mut ws, o, held) = shortened_to_impossible(&m, &opts);
     let (nf, moved) = reassembly::analysis::nearest_feasible_in(&m, &mut ws, &o.design, &["s", "p"], &held, &opts).unwrap();
     assert!(nf.report.converged, "{}", nf.report.message);
     assert!(independent_violation(&m, &nf.design) < 1e-9);
