@@ -180,3 +180,40 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// A held change part of the way (a continuation stage's target): `a + t (b - a)` for
+    /// coordinates and vectors; for frames the rotation by `t` of the angle between them about
+    /// their fixed axis (nalgebra's axis-angle rotation, not the solver's exponential map).
+    #[test]
+    fn a_change_part_of_the_way_is_linear_and_along_the_geodesic(
+        t in 0.0f64..1.0,
+        q in prop::array::uniform4(-4.0f64..4.0),
+        v in prop::array::uniform6(-10.0f64..10.0),
+        axis in prop::array::uniform3(-1.0f64..1.0),
+        angle in 0.0f64..3.0,
+    ) {
+        use nalgebra::{Rotation3, Unit};
+        use reassembly::params::{set_between, Coordinates, Param, Value};
+        let m = super::common::fourbar();
+        let mut d = m.nominal.clone();
+        let p = |name: &str| Param::parse(&m, name).unwrap();
+        let k = m.joint_index("U12").unwrap();
+        set_between(&m, &mut d, p("U12.q"), &Value::Q(Coordinates::new(&q[..2])), &Value::Q(Coordinates::new(&q[2..])), t);
+        let off = m.joints[k].q_offset;
+        prop_assert_eq!(&d.q[off..off + 2], &[q[0] + t * (q[2] - q[0]), q[1] + t * (q[3] - q[1])][..]);
+        let (a, b) = (Vector3::new(v[0], v[1], v[2]), Vector3::new(v[3], v[4], v[5]));
+        set_between(&m, &mut d, p("U12.s_parent"), &Value::Vector(a), &Value::Vector(b), t);
+        prop_assert!((d.joints[k].s_parent - (a + t * (b - a))).norm() <= 1e-14 * (1.0 + a.norm() + b.norm()));
+        let axis = Vector3::from(axis);
+        prop_assume!(axis.norm() > 1e-3);
+        let axis = Unit::new_normalize(axis);
+        let from = m.nominal.joints[k].frame_parent;
+        let to = Rotation3::from_axis_angle(&axis, angle).matrix() * from;
+        set_between(&m, &mut d, p("U12.frame_parent"), &Value::Frame(from), &Value::Frame(to), t);
+        let expected = Rotation3::from_axis_angle(&axis, t * angle).matrix() * from;
+        prop_assert!((d.joints[k].frame_parent - expected).norm() < 1e-12, "{} against {}", d.joints[k].frame_parent, expected);
+    }
+}
