@@ -206,14 +206,20 @@ proptest! {
         prop_assert_eq!(&d.q[off..off + 2], &[q[0] + t * (q[2] - q[0]), q[1] + t * (q[3] - q[1])][..]);
         let (a, b) = (Vector3::new(v[0], v[1], v[2]), Vector3::new(v[3], v[4], v[5]));
         set_between(&m, &mut d, p("U12.s_parent"), &Value::Vector(a), &Value::Vector(b), t);
-        prop_assert!((d.joints[k].s_parent - (a + t * (b - a))).norm() <= 1e-14 * (1.0 + a.norm() + b.norm()));
+        set_between(&m, &mut d, p("U12.s_child"), &Value::Vector(b), &Value::Vector(a), t);
+        let bound = 1e-14 * (1.0 + a.norm() + b.norm());
+        prop_assert!((d.joints[k].s_parent - (a + t * (b - a))).norm() <= bound);
+        prop_assert!((d.joints[k].s_child - (b + t * (a - b))).norm() <= bound);
         let axis = Vector3::from(axis);
         prop_assume!(axis.norm() > 1e-3);
         let axis = Unit::new_normalize(axis);
         let from = m.nominal.joints[k].frame_parent;
         let to = Rotation3::from_axis_angle(&axis, angle).matrix() * from;
         set_between(&m, &mut d, p("U12.frame_parent"), &Value::Frame(from), &Value::Frame(to), t);
+        set_between(&m, &mut d, p("U12.frame_child"), &Value::Frame(to), &Value::Frame(from), t);
         let expected = Rotation3::from_axis_angle(&axis, t * angle).matrix() * from;
         prop_assert!((d.joints[k].frame_parent - expected).norm() < 1e-12, "{} against {}", d.joints[k].frame_parent, expected);
+        let back = Rotation3::from_axis_angle(&axis, (1.0 - t) * angle).matrix() * from;
+        prop_assert!((d.joints[k].frame_child - back).norm() < 1e-12, "{} against {}", d.joints[k].frame_child, back);
     }
 }
