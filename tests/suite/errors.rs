@@ -78,6 +78,11 @@ fn a_request_that_sets_a_parameter_twice_or_too_much_is_refused_with_the_limit()
     assert_eq!(e, Error::TooManyEntries { limit: MAX_CHANGES });
     one_line(&e, &format!("request: at most {MAX_CHANGES} changes and free entries per request"));
     assert!(Request::parse(&m, &[], &vec!["q".to_string(); MAX_CHANGES]).is_ok(), "the limit itself is allowed");
+    // The same limit on the changes: one over it refused before any is read; at it, read (and
+    // here refused for the first repeated parameter).
+    let many = |n: usize| vec![("R41.q".to_string(), vec![0.1]); n];
+    assert_eq!(Request::parse(&m, &many(MAX_CHANGES + 1), &[]).unwrap_err(), Error::TooManyEntries { limit: MAX_CHANGES });
+    assert_eq!(Request::parse(&m, &many(MAX_CHANGES), &[]).unwrap_err(), Error::SetTwice { parameter: "R41.q".into() });
 }
 
 #[test]
