@@ -11,17 +11,24 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 /// Newton's convergence. Worse-conditioned or rank-deficient blocks take the SVD.
 pub(super) const FACTOR_CONDITION: f64 = 1e10;
 
+/// Whether the steps through the SVD can be taken: `J` has rows and columns, and no entry that
+/// is infinite or NaN (nalgebra's SVD panics on those; no finite design gives them, the solver
+/// stops at a residual that is not finite). Where not, the step is zero.
+fn has_svd(j: &DMatrix<f64>) -> bool {
+    j.nrows() > 0 && j.ncols() > 0 && j.iter().all(|x| x.is_finite())
+}
+
 /// The Levenberg-Marquardt step `dx = -(J^T J + mu s^2 I)^-1 J^T r`, `s` the largest singular
 /// value, through the SVD.
 pub(super) fn damped_step(j: &DMatrix<f64>, r: &DVector<f64>, mu: f64) -> DVector<f64> {
     let n = j.ncols();
-    if n == 0 || j.nrows() == 0 {
+    if !has_svd(j) {
         return DVector::zeros(n);
     }
     let svd = j.clone().svd(true, true);
     let (Some(u), Some(vt)) = (&svd.u, &svd.v_t) else { return DVector::zeros(n) };
     let smax = svd.singular_values.max();
-    if !(smax > 0.0) || !smax.is_finite() {
+    if !(smax > 0.0) {
         return DVector::zeros(n);
     }
     let damping = mu * smax * smax;
@@ -157,12 +164,12 @@ pub(super) fn unit_forward_substitute(l: &[f64], m: usize, x: &mut [f64], from: 
 /// `rank_tolerance * sigma_max` are treated as zero.
 pub fn min_norm_step(j: &DMatrix<f64>, r: &DVector<f64>, rank_tolerance: f64) -> DVector<f64> {
     let n = j.ncols();
-    if n == 0 || j.nrows() == 0 {
+    if !has_svd(j) {
         return DVector::zeros(n);
     }
     let svd = j.clone().svd(true, true);
     let smax = svd.singular_values.max();
-    if !(smax > 0.0) || !smax.is_finite() {
+    if !(smax > 0.0) {
         return DVector::zeros(n);
     }
     match svd.solve(r, rank_tolerance * smax) {
@@ -280,5 +287,24 @@ pub(super) mod tests {
         let j = DMatrix::from_row_slice(3, 4, &[1e3, 0.0, 0.0, 1.0, 0.0, 10f64.powf(-2.5), 0.0, 0.0, 0.0, 0.0, 10f64.powf(-2.5), 0.0]);
         let r = DVector::from_vec(vec![1.0, 2.0, 3.0]);
         assert_eq!(min_norm_solve(&j, &r, 1e-14), min_norm_step(&j, &r, 1e-14));
+    }
+
+    /// The minimum-norm step's rank cut is relative to the largest singular value: with `J =
+    /// diag(10, s)` and a tolerance of 1e-9 the cut is at 1e-8, so `s = 5e-9` is a zero
+    /// singular value (its direction gets no step) and `s = 5e-7` is not (its step `-1 / s`).
+    /// A zero `J`, and one without rows or columns, give the zero step.
+    #[test]
+    fn min_norm_step_cuts_relative_to_the_largest_singular_value() {
+        let r = DVector::from_vec(vec![1.0, 1.0]);
+        let step = min_norm_step(&DMatrix::from_row_slice(2, 2, &[10.0, 0.0, 0.0, 5e-9]), &r, 1e-9);
+        assert_eq!(step, DVector::from_vec(vec![-0.1, 0.0]));
+        let step = min_norm_step(&DMatrix::from_row_slice(2, 2, &[10.0, 0.0, 0.0, 5e-7]), &r, 1e-9);
+        assert!((step - DVector::from_vec(vec![-0.1, -2e6])).norm() < 1e-6, "kept");
+        assert_eq!(min_norm_step(&DMatrix::zeros(2, 3), &r, 1e-9), DVector::zeros(3));
+        let overflowed = DMatrix::from_row_slice(2, 2, &[f64::INFINITY, 0.0, 0.0, 1.0]);
+        assert_eq!(min_norm_step(&overflowed, &r, 1e-9), DVector::zeros(2));
+        assert_eq!(damped_step(&overflowed, &r, 1e-3), DVector::zeros(2));
+        assert_eq!(min_norm_step(&DMatrix::zeros(0, 3), &DVector::zeros(0), 1e-9), DVector::zeros(3));
+        assert_eq!(min_norm_step(&DMatrix::zeros(2, 0), &r, 1e-9), DVector::zeros(0));
     }
 }

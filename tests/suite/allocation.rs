@@ -132,3 +132,29 @@ fn newton_steps_allocate_nothing() {
         assert!(norm > 1.0 && step > 0.0, "{norm} {step}");
     }
 }
+
+/// A request that sets every attachment vector and frame of every joint (sixteen held
+/// parameters on the four-bar's four joints, each a leg of the continuation's path) allocates
+/// nothing in a new workspace either: the path has room for every field of every joint.
+#[test]
+fn a_request_that_sets_every_parameter_allocates_nothing() {
+    let m = fourbar();
+    let opts = SolveOptions::default();
+    let start = assemble(&m, &mut SolverWorkspace::new(&m), &opts).design;
+    let mut sets = Vec::new();
+    for (j, joint) in m.joints.iter().zip(&start.joints) {
+        let s_parent = if j.name == "S23" { vec![0.0, -10.0, 0.0] } else { joint.s_parent.iter().copied().collect() };
+        let row_major = |f: &nalgebra::Matrix3<f64>| f.transpose().iter().copied().collect::<Vec<f64>>();
+        sets.push((format!("{}.s_parent", j.name), s_parent));
+        sets.push((format!("{}.s_child", j.name), joint.s_child.iter().copied().collect()));
+        sets.push((format!("{}.frame_parent", j.name), row_major(&joint.frame_parent)));
+        sets.push((format!("{}.frame_child", j.name), row_major(&joint.frame_child)));
+    }
+    let r = Request::parse(&m, &sets, &["q".to_string()]).unwrap();
+    assert_eq!(r.changes.len(), 16);
+    let mut ws = SolverWorkspace::new(&m);
+    let mut design = start.clone();
+    let (summary, n) = allocations(|| solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts));
+    assert_eq!(n, 0, "allocations in the solve");
+    assert!(summary.converged, "{summary:?}");
+}

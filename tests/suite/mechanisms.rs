@@ -368,3 +368,30 @@ fn a_solve_writes_the_grounds_pose() {
     assert_eq!(a.design, b.design);
     assert!(independent_violation(&m, &a.design) < 1e-9);
 }
+
+/// A change of a parameter the solve may move is only where that parameter starts: solving it
+/// is solving the design with that value written in and no change, to the bit (iterations,
+/// stages and design; the same free list, whose order is the unknowns' order), also where the
+/// continuation takes stages. Here the four-bar's link 2 shortened to 6 (no configuration
+/// closes that with q alone) with the attachment vectors free, and U12's angles moved far (six
+/// stages); each named in the free list (a changed parameter is held unless named).
+#[test]
+fn a_change_of_a_free_parameter_is_a_start() {
+    let opts = SolveOptions::default();
+    let (m, mut ws, d) = assembled(&opts);
+    for (set, free) in [
+        (("S23.s_parent", vec![0.0, -6.0, 0.0]), &["q", "s", "S23.s_parent"][..]),
+        (("U12.q", vec![2.0, -1.0]), &["q", "U12.q"][..]),
+    ] {
+        let free: Vec<String> = free.iter().map(|s| s.to_string()).collect();
+        let r = Request::parse(&m, &[(set.0.to_string(), set.1.clone())], &free).unwrap();
+        assert!(r.free.contains(&r.changes[0].param), "{}", set.0);
+        let changed = solve(&m, &mut ws, &d, &r.changes, &r.free, &opts);
+        let mut written = d.clone();
+        reassembly::params::set(&m, &mut written, r.changes[0].param, &r.changes[0].value);
+        let started = solve(&m, &mut ws, &written, &[], &r.free, &opts);
+        assert!(changed.report.converged, "{}: {}", set.0, changed.report.message);
+        assert_eq!((changed.report.iterations, changed.report.stages), (started.report.iterations, started.report.stages), "{}", set.0);
+        assert_eq!(changed.design, started.design, "{}", set.0);
+    }
+}
