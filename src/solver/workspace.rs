@@ -131,8 +131,9 @@ impl Scratch {
         }
         self.skips.resize(model.visits.len(), 0);
         for d in [&mut self.base, &mut self.trial, &mut self.best] {
-            if d.q.len() != model.nq || d.joints.len() != model.joints.len() {
-                // `Places::copy` into it needs a design of this mechanism.
+            if d.q.len() != model.nq {
+                // `Places::copy` into it writes the coordinates by index when they are all it
+                // copies (otherwise it clones the whole design).
                 *d = model.nominal.clone();
             }
         }

@@ -395,3 +395,27 @@ fn a_change_of_a_free_parameter_is_a_start() {
         assert_eq!(changed.design, started.design, "{}", set.0);
     }
 }
+
+/// A structure without a single joint coordinate (two fixed joints, one of them a cut whose
+/// attachment leaves a gap of 0.5 along x) is closed by its attachment vectors alone, with and
+/// without continuation; the closing attachments are checked by the independent evaluation.
+#[test]
+fn a_structure_without_coordinates_is_closed_by_its_attachments() {
+    let mut base = joint("Fa", "fixed", "ground", "beam");
+    base.s_parent = Some(vec![1.0, 0.0, 0.0]);
+    let mut cut = joint("Fb", "fixed", "beam", "ground");
+    cut.s_parent = Some(vec![0.5, 0.0, 0.0]);
+    cut.s_child = Some(vec![2.0, 0.0, 0.0]);
+    cut.cut = true;
+    let file = MechanismFile { name: "beam".into(), ground: "ground".into(), bodies: vec!["ground".into(), "beam".into()], joints: vec![base, cut] };
+    let m = Mechanism::from_file(file).unwrap();
+    assert_eq!(m.nq, 0);
+    assert!((independent_violation(&m, &m.nominal) - 0.5).abs() < 1e-12, "the gap");
+    for continuation in [true, false] {
+        let opts = SolveOptions { continuation, ..SolveOptions::default() };
+        let r = Request::parse(&m, &[], &["s".into()]).unwrap();
+        let o = solve(&m, &mut SolverWorkspace::new(&m), &m.nominal, &r.changes, &r.free, &opts);
+        assert!(o.report.converged, "continuation {continuation}: {}", o.report.message);
+        assert!(independent_violation(&m, &o.design) < 1e-12, "continuation {continuation}");
+    }
+}
