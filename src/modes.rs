@@ -785,3 +785,18 @@ pub fn nearest_feasible_over_modes(
     }
     None
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The starts' generator is Vigna's xorshift64* mapped to [0, 1) by its top 53 bits: its
+    /// first numbers from seed 1, against an independent implementation of the reference
+    /// algorithm (Python integers), to the bit. The same seed gives the same search.
+    #[test]
+    fn the_starts_come_from_xorshift64_star() {
+        let mut random = Uniform(1);
+        let first: Vec<f64> = (0..4).map(|_| random.next()).collect();
+        assert_eq!(first, [0.28083505005035947, 0.6711372530266764, 0.7258461452833668, 0.303529299965799]);
+    }
+}
