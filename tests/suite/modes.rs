@@ -637,3 +637,95 @@ fn the_closest_configurations_of_an_impossible_design_are_local_minima_and_the_f
     }
     assert!(best > 1.0 && found[0].1 <= best + 1e-9, "closest {} vs grid {best}", found[0].1);
 }
+
+/// A planar slider-crank: crank about z (held at 0.7 rad), a rod of 2.5 from the crank's tip to
+/// a slider on the global x axis (a prismatic joint whose z is global x).
+const SLIDER_CRANK: &str = "
+name: slider_crank
+ground: ground
+bodies: [ground, crank, rod, slider]
+joints:
+  - {name: R1, type: revolute, parent: ground, child: crank, q: [0.7]}
+  - {name: R2, type: revolute, parent: crank, child: rod, s_parent: [1, 0, 0], q: [-1.0]}
+  - {name: P3, type: prismatic, parent: ground, child: slider, frame_parent: [[0, 0, 1], [0, 1, 0], [-1, 0, 0]], q: [2.0]}
+  - {name: S4, type: spherical, parent: rod, child: slider, s_parent: [2.5, 0, 0], cut: true}
+";
+
+/// The slider-crank's two assemblies from the closed form (the slider at `x = B_x +- sqrt(2.5^2 -
+/// B_y^2)` for the crank's tip `B`), each at the distance from the design written from its
+/// values: the rod's angle the short way round, the slider's length as a length (no wrap). The
+/// rod's angle is an angle, the slide a length.
+#[test]
+fn a_slider_crank_has_the_two_assemblies_of_the_closed_form_at_their_distances() {
+    let m = Mechanism::from_yaml(SLIDER_CRANK).unwrap();
+    let out = found(&m, &m.nominal, &["R2.q", "P3.q"]).unwrap();
+    assert_eq!(out.modes.len(), 2);
+    let (r2, p3) = (m.joint_index("R2").unwrap(), m.joint_index("P3").unwrap());
+    let (a, x) = (m.joints[r2].q_offset, m.joints[p3].q_offset);
+    assert!(reassembly::modes::is_angle(&m, a) && !reassembly::modes::is_angle(&m, x));
+    let b = Vector3::new(0.7f64.cos(), 0.7f64.sin(), 0.0);
+    let along = (2.5f64 * 2.5 - b.y * b.y).sqrt();
+    let mut matched = [false; 2];
+    for mode in &out.modes {
+        assert!(independent_violation(&m, &mode.design) < 1e-9);
+        let slide = mode.design.q[x];
+        let k = [b.x + along, b.x - along].iter().position(|s| (s - slide).abs() < 1e-9).unwrap_or_else(|| panic!("slider at {slide}"));
+        matched[k] = true;
+        let rod = wrap((-b.y).atan2(slide - b.x) - 0.7);
+        assert!((wrap(mode.design.q[a]) - rod).abs() < 1e-9, "rod at {} against {rod}", mode.design.q[a]);
+        let distance = (wrap(rod - m.nominal.q[a]).powi(2) + (slide - m.nominal.q[x]).powi(2)).sqrt();
+        assert!((mode.distance - distance).abs() < 1e-9, "distance {} against {distance}", mode.distance);
+    }
+    assert_eq!(matched, [true, true]);
+}
+
+/// Any seed gives a search: 0 and 1 (which a generator of a zero state would turn into the
+/// same start again and again) find the paper's four-bar's assemblies as the default seed does
+/// (the same count, the same configurations to 1e-9).
+#[test]
+fn every_seed_finds_the_assemblies() {
+    let m = fourbar();
+    let free = free_params(&m, &["q".to_string()], &[]).unwrap();
+    let found_with = |seed: u64| -> Vec<Vec<f64>> {
+        let opts = ModeOptions { seed, ..ModeOptions::default() };
+        let out = modes(&m, &mut Workspace::new(&m), &m.nominal, &free, &opts).unwrap();
+        let mut q: Vec<Vec<f64>> = out.modes.iter().map(|mode| mode.design.q.iter().map(|&v| wrap(v)).collect()).collect();
+        q.sort_by(|a, b| a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal));
+        q
+    };
+    let expected = found_with(ModeOptions::default().seed);
+    assert!(expected.len() >= 2, "{expected:?}");
+    for seed in [0, 1, 2] {
+        let got = found_with(seed);
+        assert_eq!(got.len(), expected.len(), "seed {seed}: {got:?}");
+        for (g, e) in got.iter().zip(&expected) {
+            assert!(g.iter().zip(e).all(|(a, b)| wrap(a - b).abs() < 1e-9), "seed {seed}: {g:?} against {e:?}");
+        }
+    }
+}
+
+/// A loop that moves is refused with the degrees of freedom besides its idle spins: the paper's
+/// four-bar with its rocker on a cylindrical joint instead of a revolute (it also slides along
+/// its axis) has five coordinates and three independent equations, two degrees of freedom, one
+/// of them the coupler's idle spin. The same in any unit: in units 1e5 times smaller (the
+/// rank cut is relative to the largest singular value, which grows with the lengths).
+#[test]
+fn a_mobile_loop_is_refused_with_its_freedom_besides_idle_spins() {
+    for scale in [1.0, 1e5] {
+        let mut f = fourbar().source.clone();
+        for j in &mut f.joints {
+            for v in [&mut j.s_parent, &mut j.s_child].into_iter().flatten() {
+                v.iter_mut().for_each(|x| *x *= scale);
+            }
+        }
+        let r43 = f.joints.iter_mut().find(|j| j.name == "R43").unwrap();
+        r43.kind = "cylindrical".into();
+        r43.q_deg = None;
+        r43.q = Some(vec![3.6336, 0.0]);
+        let m = Mechanism::from_file(f).unwrap();
+        match found(&m, &m.nominal, &["q"]) {
+            Err(ModeError::Mobile { dof, cuts }) => assert_eq!((dof, cuts), (1, vec!["S23".to_string()]), "scale {scale}"),
+            other => panic!("scale {scale}: {:?}", other.map(|o| o.count)),
+        }
+    }
+}
