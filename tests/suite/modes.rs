@@ -146,6 +146,13 @@ fn a_spatial_rssr_with_its_crank_held_has_the_two_assemblies_of_the_closed_form(
         let p = independent_joint_points(&m, &mode.design)[s3];
         let k = expected.iter().position(|x| (x - p).norm() < 1e-9).unwrap_or_else(|| panic!("{p} is neither of {expected:?}"));
         matched[k] = true;
+        // A sphere's Z-Y-X angles are one of two sets for its rotation, (a, b, c) and (a + pi,
+        // pi - b, c + pi): a mode keeps the set nearer the design over the coordinates not idle
+        // (its first two angles; R4's is the same in both).
+        let (a, b) = (mode.design.q[s2], mode.design.q[s2 + 1]);
+        let (a0, b0) = (m.nominal.q[s2], m.nominal.q[s2 + 1]);
+        let apart = |x: f64, y: f64| (wrap(x - a0).powi(2) + wrap(y - b0).powi(2)).sqrt();
+        assert!(apart(a, b) <= apart(a + PI, PI - b), "({a}, {b}) is the farther set from ({a0}, {b0})");
     }
     assert_eq!(matched, [true, true]);
 }
@@ -364,6 +371,12 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     let all = found(&m, &changed, &["q"]).unwrap();
     let nearest = &all.modes[0].design;
     assert!((0..4).filter(|&q| q != 2).all(|q| wrap(out.design.q[q] - nearest.q[q]).abs() < 1e-8), "{:?} {:?}", out.design.q, nearest.q);
+    // Its iterations are those of both solves: the one from the start that failed, and the one
+    // from the mode to the solver's tolerances.
+    let failed = solve(&m, &mut ws, &start.design, &change(-10.0), &free, &opts).report.iterations;
+    let from_mode = solve(&m, &mut ws, nearest, &[], &free, &opts).report.iterations;
+    assert!(failed > 1, "{failed}");
+    assert_eq!(out.report.iterations, failed + from_mode, "{failed} + {from_mode}");
     // Reached from the start in its own mode: no search.
     let assembled = assemble(&m, &mut ws, &opts).design;
     let (ok, reached) = solve_in_any_mode(&m, &mut ws, &assembled, &change(-10.0), &free, &opts, &ModeOptions::default());
