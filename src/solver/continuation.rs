@@ -372,10 +372,14 @@ mod tests {
     use super::*;
     use crate::solver::{assemble, SolverWorkspace};
 
+    fn fourbar() -> Mechanism {
+        Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).expect("the four-bar")
+    }
+
     /// The four-bar assembled, with Table 2's link 2 shortened to `length` as the change, and
     /// the free joint coordinates: what a solver of that change starts from.
     fn shortened(length: f64) -> (Mechanism, SolverWorkspace, Design, [Change; 1]) {
-        let model = Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).expect("the four-bar");
+        let model = fourbar();
         let mut sws = SolverWorkspace::new(&model);
         let mut x = assemble(&model, &mut sws, &SolveOptions::default()).design;
         let (change, _) = Change::parse(&model, "S23.s_parent", &[0.0, -length, 0.0]).expect("a change");
@@ -385,22 +389,28 @@ mod tests {
         (model, sws, x, changes)
     }
 
+    /// The least-squares iteration alone from `x0` with the change at the new design: where it
+    /// ended, its iterations and the residual there.
+    fn least_squares_from(model: &Mechanism, sws: &mut SolverWorkspace, x0: &Design, changes: &[Change], opts: &SolveOptions) -> (Design, usize, f64) {
+        let SolverWorkspace { kinematics: ws, scratch: sc } = sws;
+        let mut s = Solver::new(model, ws, sc, changes, opts);
+        let mut x = x0.clone();
+        s.move_design(&mut x, 1.0);
+        s.least_squares(&mut x);
+        let (iterations, norm) = (s.iterations, s.ws.residual.norm());
+        (x, iterations, norm)
+    }
+
     /// Off the path, from a closest configuration far from closing (link 2 at 6, which no
     /// configuration closes), no Newton step is tried: the iterations are the least squares'
     /// alone, and the design is where it ended.
     #[test]
     fn no_newton_from_a_closest_configuration_far_from_closing() {
         let opts = SolveOptions::default();
-        let (model, mut sws, x0, changes) = shortened(6.0);
-        let SolverWorkspace { kinematics: ws, scratch: sc } = &mut sws;
-        let (mut alone, mut x) = (x0.clone(), x0);
-        let (iterations, norm) = {
-            let mut s = Solver::new(&model, ws, sc, &changes, &opts);
-            s.move_design(&mut alone, 1.0);
-            s.least_squares(&mut alone);
-            (s.iterations, s.ws.residual.norm())
-        };
+        let (model, mut sws, mut x, changes) = shortened(6.0);
+        let (alone, iterations, norm) = least_squares_from(&model, &mut sws, &x, &changes, &opts);
         assert!(norm > 1.0, "{norm}");
+        let SolverWorkspace { kinematics: ws, scratch: sc } = &mut sws;
         let mut s = Solver::new(&model, ws, sc, &changes, &opts);
         let (converged, stages, why) = s.off_the_path(&mut x, 0);
         assert!(!converged && stages == 0 && why == Some(Failure::NoAssemblyOnPath), "{why:?}");
@@ -419,12 +429,8 @@ mod tests {
         let (model, mut sws, x0, changes) = shortened(6.0);
         let mut run = |max_iterations| {
             let opts = SolveOptions { step_tolerance: 0.0, max_iterations, ..SolveOptions::default() };
-            let SolverWorkspace { kinematics: ws, scratch: sc } = &mut sws;
-            let mut s = Solver::new(&model, ws, sc, &changes, &opts);
-            let mut x = x0.clone();
-            s.move_design(&mut x, 1.0);
-            s.least_squares(&mut x);
-            (s.iterations, s.ws.residual.norm())
+            let (_, iterations, norm) = least_squares_from(&model, &mut sws, &x0, &changes, &opts);
+            (iterations, norm)
         };
         let (whole, norm) = run(1000);
         assert!(whole < 1000 && norm > 1.0, "{whole} iterations, {norm}");
@@ -440,7 +446,7 @@ mod tests {
     #[test]
     fn the_homotopy_offsets_by_the_residual_of_the_start() {
         let opts = SolveOptions::default();
-        let model = Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).expect("the four-bar");
+        let model = fourbar();
         let mut sws = SolverWorkspace::new(&model);
         let mut x = model.nominal.clone();
         for (q, deg) in x.q.iter_mut().zip([120.0_f64, -40.0, 10.0, 300.0]) {

@@ -141,10 +141,10 @@ fn a_request_that_sets_every_parameter_allocates_nothing() {
     let m = fourbar();
     let opts = SolveOptions::default();
     let start = assemble(&m, &mut SolverWorkspace::new(&m), &opts).design;
+    let row_major = |f: &nalgebra::Matrix3<f64>| f.transpose().iter().copied().collect::<Vec<f64>>();
     let mut sets = Vec::new();
     for (j, joint) in m.joints.iter().zip(&start.joints) {
         let s_parent = if j.name == "S23" { vec![0.0, -10.0, 0.0] } else { joint.s_parent.iter().copied().collect() };
-        let row_major = |f: &nalgebra::Matrix3<f64>| f.transpose().iter().copied().collect::<Vec<f64>>();
         sets.push((format!("{}.s_parent", j.name), s_parent));
         sets.push((format!("{}.s_child", j.name), joint.s_child.iter().copied().collect()));
         sets.push((format!("{}.frame_parent", j.name), row_major(&joint.frame_parent)));

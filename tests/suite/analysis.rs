@@ -5,7 +5,7 @@ use reassembly::params::{group, Request};
 use reassembly::solver::{assemble, solve, SolveOptions};
 use reassembly::{Mechanism, Param, SolverWorkspace};
 
-use super::common::{bennett, fourbar, independent_violation, two_loop, Scratch};
+use super::common::{assembled, bennett, fourbar, independent_violation, two_loop, Scratch};
 
 #[test]
 fn fourbar_mobility_is_one_idle_coordinate_so_it_is_a_structure() {
@@ -243,15 +243,13 @@ fn central_difference_singular_values(m: &Mechanism, ws: &mut SolverWorkspace, d
 /// a smallest singular value of 0.
 #[test]
 fn the_rank_cut_is_relative_to_the_largest_singular_value() {
-    let m = fourbar();
-    let mut ws = SolverWorkspace::new(&m);
-    let a = assemble(&m, &mut ws, &SolveOptions::default());
+    let (m, mut ws, design) = assembled(&SolveOptions::default());
     let q = group(&m, "q").unwrap();
-    let sv = central_difference_singular_values(&m, &mut ws, &a.design, &q);
+    let sv = central_difference_singular_values(&m, &mut ws, &design, &q);
     assert_eq!(sv.len(), 3);
     assert!(sv[0] > 2.0 * sv[1] && sv[1] > 2.0 * sv[2], "{sv}");
     let tolerance = (sv[1] * sv[2]).sqrt() / sv[0];
-    let mo = mobility(&m, &mut ws.kinematics, &a.design, &q, tolerance);
+    let mo = mobility(&m, &mut ws.kinematics, &design, &q, tolerance);
     assert_eq!((mo.rank, mo.dof, mo.redundant), (2, 2, 1));
     assert_eq!(mo.smallest_singular_value, 0.0);
     assert!((mo.largest_singular_value - sv[0]).abs() < 1e-6 * sv[0], "{} {}", mo.largest_singular_value, sv[0]);
