@@ -194,6 +194,60 @@ mod tests {
         assert!((d - skew(&w)).norm() < 1e-6);
     }
 
+    /// Down to the smallest angles (the last below the branch that skips the division by the
+    /// sine), `log` of a turn about z by `a` is `a` on z, to the rounding.
+    #[test]
+    fn log_of_small_turns_is_their_angle() {
+        for a in [0.5, 1e-5, 1e-150, 1e-299, 2e-301] {
+            let w = log(&rot_z(a));
+            assert!(w.x == 0.0 && w.y == 0.0 && (w.z - a).abs() <= 4.0 * f64::EPSILON * a, "{a:e}: {w:?}");
+        }
+    }
+
+    /// The sign rule of `euler_from_matrix`: the first parameter that is not zero is positive,
+    /// whichever sign nalgebra's quaternion comes with. Half turns (e0 = 0) about axes whose
+    /// first non-zero component is e1, e2 or e3, written as `2 e e^T - I` (Eq. 4 with e0 = 0),
+    /// and turns by -3 rad (e0 > 0, e1 < 0 after the rule) about x, y and z.
+    #[test]
+    fn euler_parameters_have_their_first_non_zero_positive() {
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        for e in [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, h, -h], [0.0, -h, h], [0.0, 0.0, -1.0], [-0.6, 0.0, 0.8]] {
+            let e = Vector3::from(e);
+            let r = e * e.transpose() * 2.0 - Matrix3::identity();
+            let p = euler_from_matrix(&r);
+            let sign = e.iter().copied().find(|v| *v != 0.0).unwrap().signum();
+            let want = [0.0, sign * e.x, sign * e.y, sign * e.z];
+            for (a, b) in p.iter().zip(want) {
+                assert!((a - b).abs() < 1e-15, "{e:?}: {p:?}");
+            }
+        }
+        for (k, r) in [rot_x(-3.0), rot_y(-3.0), rot_z(-3.0)].iter().enumerate() {
+            let p = euler_from_matrix(r);
+            let mut want = [1.5f64.cos(), 0.0, 0.0, 0.0];
+            want[k + 1] = -(1.5f64.sin());
+            for (a, b) in p.iter().zip(want) {
+                assert!((a - b).abs() < 1e-15, "axis {k}: {p:?}");
+            }
+        }
+    }
+
+    /// Four Euler parameters off unit norm by less than the limit are divided by their norm, each
+    /// of them (the rotation is the one of the unit parameters, orthonormal), with a warning; unit
+    /// ones give none.
+    #[test]
+    fn near_unit_euler_parameters_are_normalised_with_a_warning() {
+        let unit = [0.5, -0.5, 0.5, 0.5];
+        for scale in [1.0005, 0.9995] {
+            let values: Vec<f64> = unit.iter().map(|v| v * scale).collect();
+            let (r, warning) = rotation_from_values(&values).unwrap();
+            assert!((r - matrix_from_euler(&unit)).norm() < 1e-15, "{scale}: {r}");
+            assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-15);
+            assert!(warning.is_some_and(|w| w.contains("normalised")), "{scale}");
+        }
+        let (r, warning) = rotation_from_values(&unit).unwrap();
+        assert_eq!((r, warning), (matrix_from_euler(&unit), None));
+    }
+
     #[test]
     fn refuses_far_matrices_and_projects_near_ones() {
         assert!(rotation_from_values(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0]).is_err());
