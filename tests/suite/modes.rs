@@ -742,3 +742,28 @@ fn a_mobile_loop_is_refused_with_its_freedom_besides_idle_spins() {
         }
     }
 }
+
+/// The paper's four-bar in a unit a million times larger (every attachment times 1e-6, the
+/// tolerance with them) has the same assemblies at the same angles: the rank cut that tells a
+/// closure's freedom is relative to the largest singular value, which shrinks with the lengths
+/// (a cut of 1e-9 over it would take every singular value of the loop for a zero).
+#[test]
+fn the_papers_fourbar_has_its_assemblies_in_any_unit() {
+    let m = fourbar();
+    let unscaled = found(&m, &m.nominal, &["q"]).unwrap();
+    let scale = 1e-6;
+    let mut f = m.source.clone();
+    for j in &mut f.joints {
+        for v in [&mut j.s_parent, &mut j.s_child].into_iter().flatten() {
+            v.iter_mut().for_each(|x| *x *= scale);
+        }
+    }
+    let small = Mechanism::from_file(f).unwrap();
+    let free = free_params(&small, &["q".to_string()], &[]).unwrap();
+    let opts = ModeOptions { tolerance: 1e-10 * scale, ..ModeOptions::default() };
+    let out = modes(&small, &mut Workspace::new(&small), &small.nominal, &free, &opts).unwrap();
+    assert_eq!((out.count, out.loops[0].idle.clone()), (unscaled.count, unscaled.loops[0].idle.clone()));
+    for (a, b) in out.modes.iter().zip(&unscaled.modes) {
+        assert!(a.design.q.iter().zip(&b.design.q).all(|(x, y)| wrap(x - y).abs() < 1e-6), "{:?} against {:?}", a.design.q, b.design.q);
+    }
+}
