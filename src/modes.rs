@@ -304,18 +304,17 @@ impl<'a> Block<'a> {
                 for k in 0..a.nrows() {
                     a[(k, k)] += lambda * (1.0 + h[(k, k)]);
                 }
-                let Some(step) = a.cholesky().map(|c| -c.solve(&g)) else {
-                    lambda *= 4.0;
-                    continue;
-                };
-                trial.clone_from(x);
-                params::apply_step(self.model, &mut trial, &self.unknowns, step.as_slice());
-                let n = self.evaluate(&trial, ws);
-                if n < norm {
-                    std::mem::swap(x, &mut trial);
-                    norm = n;
-                    lambda = (lambda / 3.0).max(1e-12);
-                    break;
+                // A factor that fails (J^T J overflowed: lengths near 1e154) is a step refused.
+                if let Some(step) = a.cholesky().map(|c| -c.solve(&g)) {
+                    trial.clone_from(x);
+                    params::apply_step(self.model, &mut trial, &self.unknowns, step.as_slice());
+                    let n = self.evaluate(&trial, ws);
+                    if n < norm {
+                        std::mem::swap(x, &mut trial);
+                        norm = n;
+                        lambda = (lambda / 3.0).max(1e-12);
+                        break;
+                    }
                 }
                 lambda *= 4.0;
                 if lambda > 1e12 {

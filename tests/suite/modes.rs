@@ -767,3 +767,40 @@ fn the_papers_fourbar_has_its_assemblies_in_any_unit() {
         assert!(a.design.q.iter().zip(&b.design.q).all(|(x, y)| wrap(x - y).abs() < 1e-6), "{:?} against {:?}", a.design.q, b.design.q);
     }
 }
+
+/// The closest configurations of the impossible design above in lengths near 1e153 (every
+/// attachment times 2e153): there `J^T J` overflows, so its Cholesky factor fails, and the
+/// descent takes that for a refused step: it ends, with configurations no farther from closing
+/// than the design, each residual that of its configuration evaluated afresh.
+#[test]
+fn the_closest_configurations_end_where_the_normal_equations_overflow() {
+    use reassembly::kinematics::residual;
+    use reassembly::modes::closest_configurations;
+    let scale = 2e153;
+    let mut f = fourbar().source.clone();
+    for j in &mut f.joints {
+        for v in [&mut j.s_parent, &mut j.s_child].into_iter().flatten() {
+            v.iter_mut().for_each(|x| *x *= scale);
+        }
+    }
+    let m = Mechanism::from_file(f).unwrap();
+    let mut design = m.nominal.clone();
+    design.joints[m.joint_index("S23").unwrap()].s_parent = Vector3::new(0.0, -6.0 * scale, 0.0);
+    let free = free_params(&m, &["q".into()], &[]).unwrap();
+    let mut ws = Workspace::new(&m);
+    let mut norm = |d: &Design| {
+        residual(&m, d, &mut ws);
+        ws.residual.norm()
+    };
+    let start = norm(&design);
+    let mut at = Workspace::new(&m);
+    residual(&m, &design, &mut at);
+    reassembly::kinematics::jacobian(&m, &mut at, &reassembly::params::unknowns(&m, &free));
+    let j = &at.jacobian;
+    assert!(start.is_finite() && !(j.transpose() * j).iter().all(|v| v.is_finite()), "J^T J overflows, the residual does not");
+    let found = closest_configurations(&m, &mut Workspace::new(&m), &design, &free, &ModeOptions { starts: 4, ..ModeOptions::default() });
+    assert!(!found.is_empty());
+    for (d, r) in &found {
+        assert!(*r <= start && norm(d) == *r, "{r:e} from {start:e}");
+    }
+}
