@@ -804,3 +804,92 @@ fn the_closest_configurations_end_where_the_normal_equations_overflow() {
         assert!(*r <= start && norm(d) == *r, "{r:e} from {start:e}");
     }
 }
+
+/// The four-bar with S23's parent attachment at (0, -7, 0) cannot close and has two local
+/// minima of `||Phi||` over its coordinates (0.57 and 3.76, each a minimum by steps of 1e-4
+/// in every coordinate that moves the loop): starts scattered over the coordinates find both;
+/// the first start is the design itself.
+#[test]
+fn the_closest_configurations_come_from_scattered_starts() {
+    use reassembly::kinematics::residual;
+    use reassembly::modes::closest_configurations;
+    let m = fourbar();
+    let mut design = m.nominal.clone();
+    design.joints[m.joint_index("S23").unwrap()].s_parent = Vector3::new(0.0, -7.0, 0.0);
+    let free = free_params(&m, &["q".into()], &[]).unwrap();
+    let mut ws = Workspace::new(&m);
+    let found = closest_configurations(&m, &mut ws, &design, &free, &ModeOptions::default());
+    let mut norm = |d: &Design| {
+        residual(&m, d, &mut ws);
+        ws.residual.norm()
+    };
+    let residuals: Vec<f64> = found.iter().map(|f| f.1).collect();
+    assert!(residuals.len() == 2 && (residuals[0] - 0.571).abs() < 1e-3 && (residuals[1] - 3.760).abs() < 1e-3, "{residuals:?}");
+    for (d, r) in &found {
+        for q in [0, 1, 3] {
+            for h in [1e-4, -1e-4] {
+                let mut moved = d.clone();
+                moved.q[q] += h;
+                assert!(norm(&moved) >= r - 1e-9, "coordinate {q} step {h} lowers {r}");
+            }
+        }
+    }
+    // One start is the design itself: from the lower minimum, the descent stays there.
+    let alone = closest_configurations(&m, &mut ws, &found[0].0, &free, &ModeOptions { starts: 1, ..ModeOptions::default() });
+    assert!(alone.len() == 1 && (alone[0].1 - residuals[0]).abs() < 1e-12, "{} from {}", alone[0].1, residuals[0]);
+}
+
+/// The suggestion is the least move over every candidate configuration, which the test lists
+/// as the search does (the solve's closest and its closest configurations) and measures itself:
+/// the root of the summed squared moves of the attachment vectors and squared angles
+/// (`acos((tr(A^T B) - 1) / 2)`) of the frames. The four-bar with S23's parent attachment at
+/// (3, 6, 0), attachments alone: the solve ends near the minimum whose move is the larger (2.07
+/// against 0.31); the lengthened Bennett linkage, attachments and frames.
+#[test]
+fn the_nearest_feasible_design_is_the_least_move_over_the_closest_configurations() {
+    use reassembly::analysis::nearest_feasible_in;
+    use reassembly::modes::{closest_configurations, nearest_feasible_over_modes};
+    use reassembly::params::{get, Change, Value};
+    use reassembly::solver::{assemble, solve};
+    use reassembly::{SolveOptions, SolverWorkspace};
+    let opts = SolveOptions::default();
+    let b = Mechanism::from_yaml(include_str!("../../config/bennett.yaml")).unwrap();
+    let m = fourbar();
+    let cases = [(&m, "S23.s_parent", [3.0, 6.0, 0.0], "s"), (&b, "R2.s_parent", [2.5, 0.0, 0.0], "s,p")];
+    for (m, name, value, groups) in cases {
+        let mut ws = SolverWorkspace::new(m);
+        let start = assemble(m, &mut ws, &opts).design;
+        let free = free_params(m, &["q".into()], &[]).unwrap();
+        let change = Change::parse(m, name, &value).unwrap().0;
+        let failed = solve(m, &mut ws, &start, &[change.clone()], &free, &opts);
+        assert!(!failed.report.converged);
+        let held = [change.param];
+        let s = nearest_feasible_over_modes(m, &mut ws, &failed.design, &free, &held, &opts, &ModeOptions::default(), 8).expect("a suggestion");
+        assert_eq!(s.groups, groups);
+        let mut candidates = vec![failed.design.clone()];
+        candidates.extend(closest_configurations(m, &mut Workspace::new(m), &failed.design, &free, &ModeOptions::default()).into_iter().take(8).map(|c| c.0));
+        let group_list: Vec<&str> = groups.split(',').collect();
+        let mut sizes = Vec::new();
+        for c in &candidates {
+            let Ok((outcome, moved)) = nearest_feasible_in(m, &mut ws, c, &group_list, &held, &opts) else { continue };
+            if !outcome.report.converged {
+                continue;
+            }
+            let squares: f64 = moved
+                .iter()
+                .map(|(p, v)| match (get(m, &failed.design, *p), v) {
+                    (Value::Vector(a), Value::Vector(b)) => (0..3).map(|k| (b[k] - a[k]).powi(2)).sum::<f64>(),
+                    (Value::Frame(a), Value::Frame(b)) => (((a.transpose() * b).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos().powi(2),
+                    _ => 0.0,
+                })
+                .sum();
+            sizes.push(squares.sqrt());
+        }
+        let least = sizes.iter().copied().fold(f64::INFINITY, f64::min);
+        if groups == "s" {
+            // The solve's own end is not where the least move starts from.
+            assert!(sizes[0] - least > 1e-3, "{name}: {sizes:?}");
+        }
+        assert!((s.size - least).abs() < 1e-9, "{name}: {} is not the least of {sizes:?}", s.size);
+    }
+}
