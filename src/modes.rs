@@ -673,10 +673,8 @@ pub fn solve_in_mode(
     opts: &crate::SolveOptions,
     mode_opts: &ModeOptions,
 ) -> crate::Result<(crate::Outcome, Design)> {
-    // The changes' parameters the solve holds are not free coordinates of the modes.
-    let held: Vec<Param> = changes.iter().map(|c| c.param).filter(|p| !free.contains(p)).collect();
-    let coordinates: Vec<Param> = free.iter().copied().filter(|p| !held.contains(p)).collect();
-    let found = modes(model, &mut ws.kinematics, start, &coordinates, &ModeOptions { limit: k.max(1), ..mode_opts.clone() })?;
+    // The modes over the free coordinates: a parameter the changes hold is not free.
+    let found = modes(model, &mut ws.kinematics, start, free, &ModeOptions { limit: k.max(1), ..mode_opts.clone() })?;
     // Modes are numbered over a complete search: a cut one may number them otherwise.
     if let Some(l) = found.loops.iter().find(|l| l.timed_out) {
         return Err(crate::Error::ModesOutOfTime { mode: k, starts: l.starts, of: mode_opts.starts.max(1) });

@@ -893,3 +893,26 @@ fn the_nearest_feasible_design_is_the_least_move_over_the_closest_configurations
         assert!((s.size - least).abs() < 1e-9, "{name}: {} is not the least of {sizes:?}", s.size);
     }
 }
+
+/// `design_changes` lists exactly the attachment vectors and joint frames two designs differ in,
+/// with the second design's values, in joint order: not the coordinates.
+#[test]
+fn design_changes_are_the_attachments_and_frames_that_differ() {
+    use reassembly::modes::design_changes;
+    use reassembly::params::{Field, Param, Value};
+    let m = fourbar();
+    let from = m.nominal.clone();
+    let mut to = from.clone();
+    let (u12, s23) = (m.joint_index("U12").unwrap(), m.joint_index("S23").unwrap());
+    to.q[0] += 1.0;
+    to.joints[s23].s_parent = Vector3::new(0.0, -10.0, 0.0);
+    let turned = reassembly::rotation::exp(&Vector3::new(0.1, 0.0, 0.0)) * from.joints[u12].frame_child;
+    to.joints[u12].frame_child = turned;
+    let changes: Vec<(Param, Value)> = design_changes(&m, &from, &to).into_iter().map(|c| (c.param, c.value)).collect();
+    let expected = vec![
+        (Param { joint: u12, field: Field::FrameChild }, Value::Frame(turned)),
+        (Param { joint: s23, field: Field::SParent }, Value::Vector(Vector3::new(0.0, -10.0, 0.0))),
+    ];
+    assert_eq!(changes, expected);
+    assert!(design_changes(&m, &from, &from).is_empty());
+}

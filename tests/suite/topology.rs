@@ -157,3 +157,23 @@ fn file_round_trip_keeps_the_design() {
         assert!((a.s_parent - b.s_parent).norm() == 0.0);
     }
 }
+
+/// The size limits: a file of `MAX_BODIES` bodies or `MAX_JOINTS` joints is read (and refused
+/// for what else it is: bodies no joint connects, joints on no body), one more of either is
+/// refused as too large before anything else is read.
+#[test]
+fn files_beyond_the_size_limits_are_refused_at_one_past_each() {
+    use reassembly::model::{ModelError, MAX_BODIES, MAX_JOINTS};
+    let build = |bodies: usize, joints: usize| {
+        let bodies: Vec<String> = (0..bodies).map(|k| format!("b{k}")).collect();
+        let joints = (0..joints).map(|k| joint(&format!("j{k}"), "revolute", "nowhere", "b1")).collect();
+        Mechanism::from_file(MechanismFile { name: "large".into(), ground: "b0".into(), bodies, joints }).unwrap_err()
+    };
+    let too_large = |bodies, joints| Error::Model(ModelError::TooLarge { bodies, joints });
+    assert_eq!(build(MAX_BODIES + 1, 1), too_large(MAX_BODIES + 1, 1));
+    assert_eq!(build(2, MAX_JOINTS + 1), too_large(2, MAX_JOINTS + 1));
+    for (bodies, joints) in [(MAX_BODIES, 1), (2, MAX_JOINTS)] {
+        let e = build(bodies, joints);
+        assert!(!matches!(e, Error::Model(ModelError::TooLarge { .. })) && e.to_string().contains("nowhere"), "{e}");
+    }
+}
