@@ -223,3 +223,62 @@ fn sensitivity_in_the_json_is_the_derivative_of_the_solved_coordinates() {
         }
     }
 }
+
+/// Without `--json`, a table for people: both assemblies, a row per joint with its type (a cut
+/// joint says so), q in degrees and the attachments. Table 2's change: R41 at 28.9745 degrees
+/// in the paper (within the 0.0031 its four-digit C12 puts it off), the JSON's radians.
+#[test]
+fn the_table_gives_every_joint_in_degrees() {
+    let (code, out, _) = run(&["solve", "--set", "S23.s_parent=0,-10,0"]);
+    assert_eq!(code, 0);
+    let (initial, result) = out.split_once("result: ").expect("a result section");
+    assert!(initial.starts_with("initial assembly: "), "{out}");
+    let row = |section: &str, joint: &str| -> Vec<String> {
+        let line = section.lines().find(|l| l.split_whitespace().next() == Some(joint)).unwrap_or_else(|| panic!("no row {joint}: {section}"));
+        line.split_whitespace().map(str::to_string).collect()
+    };
+    for joint in ["R41", "U12", "R43", "S23"] {
+        row(initial, joint);
+    }
+    let r41 = row(result, "R41");
+    assert_eq!(r41[1], "revolute");
+    let q: f64 = r41[2].trim_matches(|c| c == '[' || c == ']').parse().unwrap();
+    assert!((q - 28.9745).abs() < 0.005, "degrees: {q}");
+    let v: serde_json::Value = serde_json::from_str(&run(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]).1).unwrap();
+    let radians = v["result"]["joints"]["R41"]["q"][0].as_f64().unwrap();
+    assert_eq!(r41[2], format!("[{:.4}]", radians.to_degrees()), "the JSON's radians, in degrees to four places");
+    let s23 = row(result, "S23");
+    assert_eq!(&s23[1..6], ["spherical", "(cut)", "[]", "[0.0000", "-10.0000"]);
+}
+
+/// The JSON's mobility over every joint coordinate: the four-bar's three spherical cut
+/// equations over its four coordinates (R41, U12's two, R43), one freedom, U12's spin about the
+/// coupler idle. A dense SVD: given for up to 400 coordinates, `null` beyond (chains of 400 and
+/// 401 revolute joints).
+#[test]
+fn the_json_gives_the_mobility_up_to_its_size_limit() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let (code, out, err) = run(args);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let v = json(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]);
+    let m = &v["result"]["mobility"];
+    let fields: Vec<&serde_json::Value> = ["rank", "equations", "coordinates", "dof", "redundant", "dof_without_idle"].iter().map(|k| &m[*k]).collect();
+    assert_eq!(fields, [3, 3, 4, 1, 0, 0].map(serde_json::Value::from).iter().collect::<Vec<_>>(), "{m}");
+    assert_eq!(m["idle"], serde_json::json!(["U12.q[1]"]));
+    assert!(m["smallest_singular_value"].as_f64().unwrap() > 0.1);
+    let dir = Scratch::new();
+    for (n, given) in [(400, true), (401, false)] {
+        let bodies: Vec<String> = (0..=n).map(|k| format!("b{k}")).collect();
+        let joints: Vec<String> = (1..=n).map(|k| format!("  - {{name: R{k}, type: revolute, parent: b{}, child: b{k}, s_parent: [1, 0, 0]}}", k - 1)).collect();
+        let text = format!("name: chain\nground: b0\nbodies: [{}]\njoints:\n{}\n", bodies.join(", "), joints.join("\n"));
+        let path = dir.file(&format!("chain{n}.yaml"), &text);
+        let v = json(&["solve", "--config", path.to_str().unwrap(), "--json"]);
+        let m = &v["result"]["mobility"];
+        assert_eq!(!m.is_null(), given, "{n} coordinates: {m}");
+        if given {
+            assert_eq!((m["coordinates"].as_u64(), m["equations"].as_u64(), m["dof"].as_u64()), (Some(400), Some(0), Some(400)));
+        }
+    }
+}
