@@ -9,6 +9,13 @@ fn run(args: &[&str]) -> (i32, String, String) {
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
+/// The JSON of a run that exits 0.
+fn json(args: &[&str]) -> serde_json::Value {
+    let (code, out, err) = run(args);
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&out).unwrap()
+}
+
 #[test]
 fn solve_json_contract_and_values() {
     let (code, out, _) = run(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]);
@@ -186,11 +193,6 @@ fn a_file_that_does_not_assemble_exits_1_before_any_change() {
 
 #[test]
 fn sensitivity_in_the_json_is_the_derivative_of_the_solved_coordinates() {
-    let json = |args: &[&str]| -> serde_json::Value {
-        let (code, out, err) = run(args);
-        assert_eq!(code, 0, "{err}");
-        serde_json::from_str(&out).unwrap()
-    };
     let s = [0.0, -10.0, 0.0];
     let v = json(&["solve", "--set", "S23.s_parent=0,-10,0", "--sensitivity", "S23.s_parent", "--json"]);
     let sens = &v["result"]["sensitivity"]["S23.s_parent"];
@@ -244,7 +246,7 @@ fn the_table_gives_every_joint_in_degrees() {
     assert_eq!(r41[1], "revolute");
     let q: f64 = r41[2].trim_matches(|c| c == '[' || c == ']').parse().unwrap();
     assert!((q - 28.9745).abs() < 0.005, "degrees: {q}");
-    let v: serde_json::Value = serde_json::from_str(&run(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]).1).unwrap();
+    let v = json(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]);
     let radians = v["result"]["joints"]["R41"]["q"][0].as_f64().unwrap();
     assert_eq!(r41[2], format!("[{:.4}]", radians.to_degrees()), "the JSON's radians, in degrees to four places");
     let s23 = row(result, "S23");
@@ -257,11 +259,6 @@ fn the_table_gives_every_joint_in_degrees() {
 /// 401 revolute joints).
 #[test]
 fn the_json_gives_the_mobility_up_to_its_size_limit() {
-    let json = |args: &[&str]| -> serde_json::Value {
-        let (code, out, err) = run(args);
-        assert_eq!(code, 0, "{err}");
-        serde_json::from_str(&out).unwrap()
-    };
     let v = json(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]);
     let m = &v["result"]["mobility"];
     let fields: Vec<&serde_json::Value> = ["rank", "equations", "coordinates", "dof", "redundant", "dof_without_idle"].iter().map(|k| &m[*k]).collect();
