@@ -279,3 +279,31 @@ fn the_json_gives_the_mobility_up_to_its_size_limit() {
         }
     }
 }
+
+/// An impossible change gets the nearest feasible design in the JSON: the attachments it moves
+/// (their move from the design's values is its size), which, sent back with `--set` beside the
+/// change, assemble.
+#[test]
+fn the_nearest_feasible_design_in_the_json_assembles_when_sent_back() {
+    let (code, out, err) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
+    assert_eq!(code, 1, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let nf = &v["result"]["nearest_feasible"];
+    assert_eq!((&nf["converged"], &nf["free"]), (&serde_json::json!(true), &serde_json::json!("s")), "{nf}");
+    let mut squares = 0.0;
+    let mut sets = Vec::new();
+    for (name, value) in nf["set"].as_object().unwrap() {
+        let (joint, field) = name.split_once('.').unwrap();
+        let was = &v["initial_assembly"]["joints"][joint][field];
+        let value: Vec<f64> = value.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        squares += (0..3).map(|k| (value[k] - was[k].as_f64().unwrap()).powi(2)).sum::<f64>();
+        sets.push(format!("{name}={}", value.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(",")));
+    }
+    assert!(!sets.is_empty() && (nf["size"].as_f64().unwrap() - squares.sqrt()).abs() < 1e-12, "{nf}");
+    let mut args = vec!["solve", "--set", "S23.s_parent=0,-6,0", "--json"];
+    for s in &sets {
+        args.extend(["--set", s.as_str()]);
+    }
+    let again = json(&args);
+    assert_eq!(again["result"]["converged"], true);
+}
