@@ -177,3 +177,16 @@ fn files_beyond_the_size_limits_are_refused_at_one_past_each() {
         assert!(!matches!(e, Error::Model(ModelError::TooLarge { .. })) && e.to_string().contains("nowhere"), "{e}");
     }
 }
+
+/// A frame matrix is three rows of three entries: ragged rows are refused even when they hold
+/// nine entries in all (the identity's, here), and so are two rows.
+#[test]
+fn a_frame_matrix_of_ragged_rows_is_refused() {
+    use reassembly::model::Frame;
+    for rows in [vec![vec![1.0, 0.0, 0.0, 0.0], vec![1.0, 0.0], vec![0.0, 0.0, 1.0]], vec![vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0]]] {
+        let mut j = joint("R1", "revolute", "ground", "a");
+        j.frame_parent = Some(Frame::Matrix(rows.clone()));
+        let e = model_error(file(vec![j], &["ground", "a"]));
+        assert!(e.contains("3 rows of 3 entries"), "{rows:?}: {e}");
+    }
+}
