@@ -190,3 +190,17 @@ fn a_frame_matrix_of_ragged_rows_is_refused() {
         assert!(e.contains("3 rows of 3 entries"), "{rows:?}: {e}");
     }
 }
+
+/// The size cap of a mechanism file's text: the four-bar's file padded with a comment to
+/// exactly `MAX_FILE_BYTES` is read; one byte more is refused before it is parsed.
+#[test]
+fn a_mechanism_text_of_the_size_cap_is_read_and_one_byte_more_refused() {
+    let limit = reassembly::model::file::MAX_FILE_BYTES;
+    let text = reassembly::SPATIAL_FOURBAR_YAML;
+    let padded = |n: usize| format!("{text}\n#{}", "x".repeat(n - text.len() - 2));
+    let at_cap = padded(limit);
+    assert_eq!(at_cap.len(), limit);
+    assert!(Mechanism::from_yaml(&at_cap).is_ok());
+    let e = Mechanism::from_yaml(&padded(limit + 1)).unwrap_err().to_string();
+    assert!(e.contains(&format!("larger than {limit} bytes")), "{e}");
+}
