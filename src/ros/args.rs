@@ -284,6 +284,29 @@ mod tests {
         assert!(params_from_yaml("[1, 2", "/n").is_err());
     }
 
+    /// `--params-file`s are read in their order, before the `-p` parameters (which the node
+    /// applies last, so that they win); a file that cannot be read is named.
+    #[test]
+    fn params_files_are_loaded_before_the_command_lines_parameters() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.yaml"), dir.path().join("b.yaml"));
+        std::fs::write(&a, "/**:\n  ros__parameters:\n    publish_rate: 2.5\n").unwrap();
+        std::fs::write(&b, "/reassembly:\n  ros__parameters:\n    solver:\n      max_iterations: 7\n").unwrap();
+        let args = s(&["--params-file", a.to_str().unwrap(), "-p", "publish_rate:=5", "--params-file", b.to_str().unwrap()]);
+        let mut r = RosArgs::parse("reassembly", &args).unwrap();
+        r.load_params_files().unwrap();
+        let want = vec![
+            ("publish_rate".into(), ParamValue::Double(2.5)),
+            ("solver.max_iterations".into(), ParamValue::Integer(7)),
+            ("publish_rate".into(), ParamValue::Integer(5)),
+        ];
+        assert_eq!(r.params, want);
+        let missing = dir.path().join("missing.yaml");
+        let mut r = RosArgs::parse("reassembly", &s(&["--params-file", missing.to_str().unwrap()])).unwrap();
+        let e = r.load_params_files().unwrap_err();
+        assert!(e.starts_with(&format!("params file {}: ", missing.display())), "{e}");
+    }
+
     #[test]
     fn string_lists_on_the_command_line_and_in_params_files() {
         let names = |v: &[&str]| ParamValue::StringArray(s(v));
