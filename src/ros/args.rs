@@ -268,6 +268,12 @@ mod tests {
         assert_eq!(root.resolve("~/design"), "/reassembly/design");
         assert_eq!(root.resolve("joint_states"), "/joint_states");
         assert!(RosArgs::parse("n", &s(&["-r", "__node:=a b"])).is_err());
+        // Namespaces: relative and trailing slashes made absolute, the root kept, each token checked.
+        let ns = |v: &str| RosArgs::parse("n", &s(&["-r", &format!("__ns:={v}")])).map(|r| r.fully_qualified_node());
+        assert_eq!((ns("robot/"), ns("/"), ns("/a/b")), (Ok("/robot/n".into()), Ok("/n".into()), Ok("/a/b/n".into())));
+        for bad in ["/a b", "/robot/2d", "/x__y"] {
+            assert!(ns(bad).is_err_and(|e| e.contains(&format!("namespace '{bad}'"))), "{bad}");
+        }
         assert!(RosArgs::parse("n", &s(&["--bogus"])).is_err());
         assert!(RosArgs::parse("n", &s(&["-p"])).is_err());
     }
