@@ -284,6 +284,11 @@ mod tests {
         assert_eq!(r.params[0], ("publish_rate".into(), ParamValue::Integer(5)));
         assert_eq!(r.params[1], ("solver.tolerance".into(), ParamValue::Double(1e-8)));
         assert_eq!(r.params[2], ("frame_prefix".into(), ParamValue::String("r1/".into())));
+        // Booleans as ROS 2 spells them on the command line.
+        for (t, b) in [("true", true), ("True", true), ("TRUE", true), ("false", false), ("False", false), ("FALSE", false)] {
+            assert_eq!(scalar(t), ParamValue::Bool(b), "{t}");
+        }
+        assert_eq!(scalar("yes"), ParamValue::String("yes".into()));
         let yaml = "/**:\n  ros__parameters:\n    publish_rate: 2.5\n    solver:\n      max_iterations: 7\nother:\n  ros__parameters:\n    publish_rate: 99.0\n";
         let p = params_from_yaml(yaml, "/reassembly").unwrap();
         assert_eq!(p, vec![("publish_rate".into(), ParamValue::Double(2.5)), ("solver.max_iterations".into(), ParamValue::Integer(7))]);
