@@ -318,6 +318,20 @@ mod tests {
         assert!(e.starts_with(&format!("params file {}: ", missing.display())), "{e}");
     }
 
+    /// The node sections a params file may give the node `/robot/asm`: every wildcard and name
+    /// form ROS 2 reads, and no other node's.
+    #[test]
+    fn params_file_sections_select_the_node_by_every_form() {
+        let section = |selector: &str| format!("\"{selector}\":\n  ros__parameters:\n    publish_rate: 3\n");
+        for selector in ["/**", "**", "/robot/asm", "robot/asm", "asm", "/**/asm"] {
+            let p = params_from_yaml(&section(selector), "/robot/asm").unwrap();
+            assert_eq!(p, vec![("publish_rate".into(), ParamValue::Integer(3))], "{selector}");
+        }
+        for selector in ["/robot/other", "other", "/**/other", "/robot"] {
+            assert_eq!(params_from_yaml(&section(selector), "/robot/asm").unwrap(), vec![], "{selector}");
+        }
+    }
+
     #[test]
     fn string_lists_on_the_command_line_and_in_params_files() {
         let names = |v: &[&str]| ParamValue::StringArray(s(v));
