@@ -157,10 +157,17 @@ def spin_executor(ex, cond, timeout):
 
 def run_checks(checks, procs, node):
     """Runs the checks in order, then kills any node process left and shuts rclpy down; the
-    closing line and the exit status."""
+    closing line and the exit status. A node a check started and left running (it failed before
+    stopping it) is killed when the check ends: it would otherwise go on publishing on the domain
+    the next check uses (its /tf, say) and fail that check too."""
     try:
         for c in checks:
+            started = len(procs)
             c()
+            for p in procs[started:]:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
     finally:
         cleanup(procs, node)
     return summary()
