@@ -717,6 +717,18 @@ fn every_seed_finds_the_assemblies() {
     }
 }
 
+/// The paper's four-bar's file with every attachment vector times `scale` (the same mechanism
+/// in another unit of length).
+fn fourbar_file_scaled(scale: f64) -> reassembly::model::MechanismFile {
+    let mut f = fourbar().source.clone();
+    for j in &mut f.joints {
+        for v in [&mut j.s_parent, &mut j.s_child].into_iter().flatten() {
+            v.iter_mut().for_each(|x| *x *= scale);
+        }
+    }
+    f
+}
+
 /// A loop that moves is refused with the degrees of freedom besides its idle spins: the paper's
 /// four-bar with its rocker on a cylindrical joint instead of a revolute (it also slides along
 /// its axis) has five coordinates and three independent equations, two degrees of freedom, one
@@ -725,12 +737,7 @@ fn every_seed_finds_the_assemblies() {
 #[test]
 fn a_mobile_loop_is_refused_with_its_freedom_besides_idle_spins() {
     for scale in [1.0, 1e5] {
-        let mut f = fourbar().source.clone();
-        for j in &mut f.joints {
-            for v in [&mut j.s_parent, &mut j.s_child].into_iter().flatten() {
-                v.iter_mut().for_each(|x| *x *= scale);
-            }
-        }
+        let mut f = fourbar_file_scaled(scale);
         let r43 = f.joints.iter_mut().find(|j| j.name == "R43").unwrap();
         r43.kind = "cylindrical".into();
         r43.q_deg = None;
@@ -752,13 +759,7 @@ fn the_papers_fourbar_has_its_assemblies_in_any_unit() {
     let m = fourbar();
     let unscaled = found(&m, &m.nominal, &["q"]).unwrap();
     let scale = 1e-6;
-    let mut f = m.source.clone();
-    for j in &mut f.joints {
-        for v in [&mut j.s_parent, &mut j.s_child].into_iter().flatten() {
-            v.iter_mut().for_each(|x| *x *= scale);
-        }
-    }
-    let small = Mechanism::from_file(f).unwrap();
+    let small = Mechanism::from_file(fourbar_file_scaled(scale)).unwrap();
     let free = free_params(&small, &["q".to_string()], &[]).unwrap();
     let opts = ModeOptions { tolerance: 1e-10 * scale, ..ModeOptions::default() };
     let out = modes(&small, &mut Workspace::new(&small), &small.nominal, &free, &opts).unwrap();
@@ -777,13 +778,7 @@ fn the_closest_configurations_end_where_the_normal_equations_overflow() {
     use reassembly::kinematics::residual;
     use reassembly::modes::closest_configurations;
     let scale = 2e153;
-    let mut f = fourbar().source.clone();
-    for j in &mut f.joints {
-        for v in [&mut j.s_parent, &mut j.s_child].into_iter().flatten() {
-            v.iter_mut().for_each(|x| *x *= scale);
-        }
-    }
-    let m = Mechanism::from_file(f).unwrap();
+    let m = Mechanism::from_file(fourbar_file_scaled(scale)).unwrap();
     let mut design = m.nominal.clone();
     design.joints[m.joint_index("S23").unwrap()].s_parent = Vector3::new(0.0, -6.0 * scale, 0.0);
     let free = free_params(&m, &["q".into()], &[]).unwrap();
