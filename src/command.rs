@@ -282,15 +282,25 @@ fn options(args: &SolveArgs) -> Result<SolveOptions, String> {
     .map_err(|e| format!("--{}", e.to_string().replace('_', "-")))
 }
 
-/// What a solve found: the first assembly (from the state file or the file's estimates), the
-/// result of the request, whether the result is in another assembly mode than the start (with
-/// the note that says so), and the mode search's options (its deadline is the solve's).
+/// What a solve found: the first assembly (from the state file or the file's estimates) and the
+/// request's answer from it.
 struct Solved {
     initial: solver::Outcome,
-    result: solver::Outcome,
-    mode_opts: reassembly::modes::ModeOptions,
-    branch_changed: Option<bool>,
-    branch_note: Option<String>,
+    answer: Option<reassembly::reassemble::Reassembled>,
+}
+
+impl Solved {
+    /// The request's outcome, or the failed initial assembly's.
+    fn result(&self) -> solver::Outcome {
+        match &self.answer {
+            Some(a) => a.outcome.clone(),
+            None => {
+                let mut r = self.initial.clone();
+                r.report.message = format!("initial assembly failed: {}", self.initial.report.message);
+                r
+            }
+        }
+    }
 }
 
 fn solve(args: SolveArgs) -> Result<u8, String> {
@@ -313,20 +323,24 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
         None => None,
     };
     let solved = solve_request(&model, &mut ws, resumed.as_ref(), &request, args.mode, &opts)?;
-    if let (Some(p), true) = (&args.state_file, solved.result.report.converged) {
-        reassembly::state::save(&model, &solved.result.design, p).map_err(|e| e.to_string())?;
+    let result = solved.result();
+    if let (Some(p), true) = (&args.state_file, result.report.converged) {
+        reassembly::state::save(&model, &result.design, p).map_err(|e| e.to_string())?;
     }
-    if let Some(note) = &solved.branch_note {
+    if let Some(note) = solved.answer.as_ref().and_then(|a| a.mode_note.as_ref()) {
         log::warn!("{note}");
     }
     if args.json {
-        let out = solve_json(&model, &mut ws, &request, &solved, &sensitivities, &args, &opts)?;
+        let out = solve_json(&model, &mut ws, &request, &solved, &result, &sensitivities, &args, &opts)?;
         println!("{out}");
     } else {
         print!("initial assembly: {}", report::table(&model, &solved.initial.design, &solved.initial.report));
-        print!("result: {}", report::table(&model, &solved.result.design, &solved.result.report));
+        print!("result: {}", report::table(&model, &result.design, &result.report));
+        if let Some(s) = solved.answer.as_ref().and_then(|a| a.nearest_feasible.as_ref()) {
+            print!("{}", report::suggestion_text(&model, s));
+        }
     }
-    Ok(if solved.result.report.converged { 0 } else { 1 })
+    Ok(if result.report.converged { 0 } else { 1 })
 }
 
 /// The parameters of `--sensitivity`, each with its name as given.
@@ -339,9 +353,8 @@ fn sensitivity_params(model: &Mechanism, list: Option<&str>) -> Result<Vec<(Stri
         .map_err(|e| e.to_string())
 }
 
-/// Assembles the start (or checks the resumed design: 0 iterations when it closes its loops),
-/// then solves the request in mode K of it, or in its own mode and, failing that, in the
-/// nearest mode that has an assembly.
+/// Assembles the start (or checks the resumed design), then answers the request from it through
+/// the library's one pipeline, [`reassembly::reassemble::reassemble`].
 fn solve_request(
     model: &Mechanism,
     ws: &mut SolverWorkspace,
@@ -350,46 +363,15 @@ fn solve_request(
     mode: Option<usize>,
     opts: &SolveOptions,
 ) -> Result<Solved, String> {
-    use reassembly::modes::Reached;
-    let initial = match resumed {
-        Some(d) => solver::solve(model, ws, d, &[], &[], opts),
-        None => solver::assemble(model, ws, opts),
-    };
-    let mode_opts = reassembly::modes::ModeOptions::for_solve(opts);
-    // Where the solve starts: the assembled design, or its mode K.
-    let mut start = initial.design.clone();
-    let (mut result, reached) = if let (Some(k), true) = (mode, initial.report.converged) {
-        let (o, from) = reassembly::modes::solve_in_mode(model, ws, &initial.design, k, &request.changes, &request.free, opts, &mode_opts)
-            .map_err(|e| format!("--mode: {e}"))?;
-        start = from;
-        (o, Reached::FromStart)
-    } else if initial.report.converged {
-        reassembly::modes::solve_in_any_mode(model, ws, &initial.design, &request.changes, &request.free, opts, &mode_opts)
+    use reassembly::reassemble::{self, ModeChoice};
+    let initial = reassemble::initial_assembly(model, ws, resumed, opts);
+    let answer = if initial.report.converged {
+        let choice = ModeChoice::from_number(mode);
+        Some(reassemble::reassemble(model, ws, &initial.design, request, choice, opts).map_err(|e| format!("--{e}"))?)
     } else {
-        let mut r = initial.clone();
-        r.report.message = format!("initial assembly failed: {}", initial.report.message);
-        (r, Reached::FromStart)
+        None
     };
-    if let Some(note) = reached.note() {
-        result.report.message = format!("{}; {note}", result.report.message);
-    }
-    let (branch_changed, branch_note) = match &reached {
-        Reached::OtherMode { count } => (
-            Some(true),
-            Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
-        ),
-        Reached::FromStart if result.report.converged && initial.report.converged => {
-            let loops = reassembly::modes::changed_loops(model, ws, &start, &result.design, &request.changes, &request.free, opts);
-            let why = if opts.continuation {
-                "the continuation found none in the start's (it passed a singular configuration)"
-            } else {
-                "the plain Newton iteration jumped; try without --no-continuation"
-            };
-            reassembly::modes::mode_note(&loops, &format!(": {why}"))
-        }
-        _ => (None, None),
-    };
-    Ok(Solved { initial, result, mode_opts, branch_changed, branch_note })
+    Ok(Solved { initial, answer })
 }
 
 /// The JSON `solve --json` prints: the topology, both sections with their mobility, the mode and
@@ -399,11 +381,12 @@ fn solve_json(
     ws: &mut SolverWorkspace,
     request: &Request,
     solved: &Solved,
+    result: &solver::Outcome,
     sensitivities: &[(String, reassembly::Param)],
     args: &SolveArgs,
     opts: &SolveOptions,
 ) -> Result<serde_json::Value, String> {
-    let (initial, result) = (&solved.initial, &solved.result);
+    let initial = &solved.initial;
     let mut out = report::topology_json(model);
     out["free"] = request.free.iter().map(|p| p.display(model).to_string()).collect();
     out["warnings"] = model.warnings.iter().chain(&request.warnings).cloned().collect();
@@ -415,18 +398,18 @@ fn solve_json(
     if let Some(k) = args.mode {
         out["result"]["mode"] = serde_json::json!(k);
     }
-    if let Some(changed) = solved.branch_changed {
-        out["result"]["branch_changed"] = serde_json::json!(changed);
-        if let Some(note) = &solved.branch_note {
-            out["result"]["branch_note"] = serde_json::json!(note);
+    if let Some(answer) = &solved.answer {
+        if let Some(changed) = answer.mode_changed {
+            out["result"]["branch_changed"] = serde_json::json!(changed);
+            if let Some(note) = &answer.mode_note {
+                out["result"]["branch_note"] = serde_json::json!(note);
+            }
         }
-    }
-    if !result.report.converged && initial.report.converged {
-        // What to change so that it assembles: the smallest move of the parameters the
-        // request did not set, over the closest configurations of the new design's modes.
-        let held: Vec<reassembly::Param> = request.changes.iter().map(|c| c.param).collect();
-        let found = reassembly::modes::nearest_feasible_over_modes(model, ws, &result.design, &request.free, &held, opts, &solved.mode_opts, 8);
-        out["result"]["nearest_feasible"] = report::suggestion_json(model, found.as_ref());
+        if !result.report.converged {
+            // What to change so that it assembles: the smallest move of the parameters the
+            // request did not set, checked by solving the request with it.
+            out["result"]["nearest_feasible"] = report::suggestion_json(model, answer.nearest_feasible.as_ref());
+        }
     }
     if !sensitivities.is_empty() {
         let mut map = serde_json::Map::new();
@@ -574,14 +557,16 @@ fn sweep(args: SweepArgs) -> Result<u8, String> {
         return Err(format!("initial assembly failed: {}", initial.report.message));
     }
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    // The free list with the driven joint held (checked once: the same at every step).
+    let held = Request::parse(&model, &[(format!("{}.q", args.drive), vec![args.from])], &free).map_err(|e| e.to_string())?;
     let names: Vec<&str> = model.joints.iter().filter(|j| !j.cut).flat_map(|j| j.coordinate_names.iter().map(String::as_str)).collect();
     println!("step,{},converged,iterations,residual_norm,{}", args.drive, names.join(","));
     let mut design = initial.design;
     let mut all = true;
     for i in 0..=args.steps {
         let v = args.from + (args.to - args.from) * i as f64 / args.steps as f64;
-        let req = Request::parse(&model, &[(format!("{}.q", args.drive), vec![v])], &free).map_err(|e| e.to_string())?;
-        let o = solver::solve(&model, &mut ws, &design, &req.changes, &req.free, &opts);
+        let changes = reassembly::reassemble::hold_coordinates(&model, &design, [(j, 0, v)]);
+        let o = solver::solve(&model, &mut ws, &design, &changes, &held.free, &opts);
         all &= o.report.converged;
         let q: Vec<String> = o.design.q.iter().map(|x| format!("{x:.17e}")).collect();
         println!("{i},{v:.17e},{},{},{:.3e},{}", o.report.converged, o.report.iterations, o.report.residual_norm, q.join(","));

@@ -53,6 +53,7 @@ pub mod params;
 pub mod render;
 pub mod report;
 pub mod ros;
+pub mod reassemble;
 pub mod rotation;
 pub mod solver;
 pub mod state;

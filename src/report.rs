@@ -217,6 +217,16 @@ pub fn suggestion_json(model: &Mechanism, found: Option<&crate::modes::Suggestio
     }
 }
 
+/// The nearest feasible design for people: its size and the `--set` arguments that take it.
+pub fn suggestion_text(model: &Mechanism, s: &crate::modes::Suggestion) -> String {
+    let sets: Vec<String> = s
+        .moved
+        .iter()
+        .map(|(p, v)| format!("--set {}={}", p.display(model), v.numbers().iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")))
+        .collect();
+    format!("nearest feasible design (a move of {:.6} of {}): {}\n", s.size, s.groups, sets.join(" "))
+}
+
 /// A sensitivity dx/db: `{"unknowns": [names of the rows], "matrix": [[row], ..]}`.
 pub fn sensitivity_json(rows: &[String], m: &nalgebra::DMatrix<f64>) -> Value {
     let matrix: Vec<Vec<f64>> = (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect();

@@ -409,44 +409,27 @@ impl NodeCore {
             Err(e) => return (self.refusal(&e, stamp), Outputs::default()),
         };
         let (request, opts) = parsed;
-        if self.settings.read_only && !req.dry_run {
+        self.answer(&request, &opts, crate::reassemble::ModeChoice::from_number(Some(req.mode as usize)), req.dry_run, stamp)
+    }
+
+    /// A validated request through the library's pipeline ([`crate::reassemble::reassemble`]),
+    /// its answer applied unless it is a dry run or did not converge.
+    fn answer(&mut self, request: &Request, opts: &SolveOptions, choice: crate::reassemble::ModeChoice, dry_run: bool, stamp: Time) -> (ReassembleResponse, Outputs) {
+        if self.settings.read_only && !dry_run {
             return (self.refusal(READ_ONLY_REFUSAL, stamp), Outputs::default());
         }
-        // Modes are closed to 1e-10 at least (they are told apart by the configuration).
-        // A change the held design's mode does not reach is tried in every mode of the new design
-        // before it counts as impossible; the mode reached is compared with the held design's.
-        let mode_opts = crate::modes::ModeOptions::for_solve(&opts);
-        // Mode K of the held design is where the solve starts (and stays), if asked for.
-        let mut start = self.design.clone();
-        let (mut o, reached) = if req.mode == 0 {
-            crate::modes::solve_in_any_mode(&self.model, &mut self.ws, &self.design, &request.changes, &request.free, &opts, &mode_opts)
-        } else {
-            match crate::modes::solve_in_mode(&self.model, &mut self.ws, &self.design, req.mode as usize, &request.changes, &request.free, &opts, &mode_opts) {
-                Ok((o, from)) => {
-                    start = from;
-                    (o, crate::modes::Reached::FromStart)
-                }
-                Err(e) => return (self.refusal(&format!("mode: {e}"), stamp), Outputs::default()),
-            }
+        let answer = match crate::reassemble::reassemble(&self.model, &mut self.ws, &self.design, request, choice, opts) {
+            Ok(a) => a,
+            Err(e) => return (self.refusal(&e.to_string(), stamp), Outputs::default()),
         };
-        let (mut branch_changed, mut branch_note) = (false, String::new());
-        match &reached {
-            crate::modes::Reached::OtherMode { count } => {
-                branch_changed = true;
-                branch_note = format!("no assembly in the held design's mode: the new design has {count} assembly mode(s) and the nearest is returned");
-            }
-            crate::modes::Reached::FromStart if o.report.converged => {
-                let loops = crate::modes::changed_loops(&self.model, &mut self.ws, &start, &o.design, &request.changes, &request.free, &opts);
-                let than = if req.mode == 0 { "in the held design".to_string() } else { format!("in mode {} of the held design", req.mode) };
-                (branch_changed, branch_note) = mode_note(loops, &than);
-            }
-            crate::modes::Reached::Nowhere { .. } | crate::modes::Reached::NotSearched(_) | crate::modes::Reached::FromStart => {}
-        }
-        if let Some(note) = reached.note() {
-            o.report.message = format!("{}; {note}", o.report.message);
-        }
+        let o = &answer.outcome;
+        let branch_changed = answer.mode_changed == Some(true);
+        let branch_note = answer.mode_note.clone().unwrap_or_default();
+        let nearest_feasible = match &answer.nearest_feasible {
+            Some(s) => s.moved.iter().map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() }).collect(),
+            None => Vec::new(),
+        };
         let r = &o.report;
-        let nearest_feasible = if r.converged || r.timed_out { Vec::new() } else { self.nearest_feasible(&request, &o.design, &opts, &mode_opts) };
         let (mut success, mut code) = match (r.converged, r.timed_out) {
             (true, _) => (true, status::CONVERGED),
             (false, true) => (false, status::TIMED_OUT),
@@ -463,7 +446,7 @@ impl NodeCore {
                 message = format!("{message}; not applied: {e}");
             }
         }
-        if success && !req.dry_run {
+        if success && !dry_run {
             if let Err(e) = self.persist(&o.design) {
                 success = false;
                 code = status::STORAGE_ERROR;
@@ -472,7 +455,7 @@ impl NodeCore {
         }
         if code == status::STORAGE_ERROR {
             // Refused above: the held design stays.
-        } else if success && req.dry_run {
+        } else if success && dry_run {
             message.push_str("; dry run: not applied");
         } else if success {
             self.set_design(o.design.clone());
@@ -501,16 +484,6 @@ impl NodeCore {
 
     fn cut_names(&self) -> Vec<String> {
         self.model.cuts.iter().map(|c| self.model.joints[c.joint].name.clone()).collect()
-    }
-
-    /// The smallest change of the attachment vectors the request did not set that makes the
-    /// mechanism assemble from `closest`, as design changes (empty if none was found).
-    fn nearest_feasible(&mut self, request: &Request, closest: &Design, opts: &SolveOptions, mode_opts: &crate::modes::ModeOptions) -> Vec<DesignChange> {
-        let held: Vec<crate::params::Param> = request.changes.iter().map(|c| c.param).collect();
-        match crate::modes::nearest_feasible_over_modes(&self.model, &mut self.ws, closest, &request.free, &held, opts, mode_opts, 8) {
-            Some(s) => s.moved.iter().map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() }).collect(),
-            None => Vec::new(),
-        }
     }
 
     /// The answer to an invalid request: the held design, unchanged.
@@ -552,27 +525,29 @@ impl NodeCore {
     /// published on joint_states) at its positions and solve the passive ones, as a Reassemble
     /// request with free q. A joint given only in part keeps its other coordinates as they are.
     pub fn drive(&mut self, input: &JointState, stamp: Time) -> (ReassembleResponse, Outputs) {
-        let mut changes: Vec<DesignChange> = Vec::new();
-        let mut error = None;
+        match self.drive_request(input) {
+            Ok(request) => self.answer(&request, &options(&self.settings), crate::reassemble::ModeChoice::Any, false, stamp),
+            Err(e) => (self.refusal(&format!("drive: {e}"), stamp), Outputs::default()),
+        }
+    }
+
+    /// The request of a ~/drive input: its coordinates held, every other joint coordinate free.
+    fn drive_request(&self, input: &JointState) -> Result<Request, String> {
         if input.name.len() != input.position.len() {
-            error = Some(format!("{} names but {} positions", input.name.len(), input.position.len()));
+            return Err(format!("{} names but {} positions", input.name.len(), input.position.len()));
         }
-        for (name, value) in input.name.iter().zip(&input.position) {
-            let Some((k, i)) = coordinate(&self.model, name) else {
-                error = Some(format!("unknown coordinate '{name}'"));
-                break;
-            };
-            let parameter = format!("{}.q", self.model.joints[k].name);
-            if !changes.iter().any(|c| c.parameter == parameter) {
-                changes.push(DesignChange { parameter: parameter.clone(), value: self.model.q_of(&self.design, k).to_vec() });
+        let mut held = Vec::with_capacity(input.name.len());
+        for (name, &value) in input.name.iter().zip(&input.position) {
+            let (k, i) = coordinate(&self.model, name).ok_or_else(|| format!("unknown coordinate '{name}'"))?;
+            if !value.is_finite() {
+                return Err(crate::Error::NotFinite { parameter: format!("{}.q", self.model.joints[k].name) }.to_string());
             }
-            let c = changes.iter_mut().find(|c| c.parameter == parameter).expect("just added");
-            c.value[i] = *value;
+            held.push((k, i, value));
         }
-        if let Some(e) = error {
-            return (self.refusal(&format!("drive: {e}"), stamp), Outputs::default());
-        }
-        self.reassemble(&ReassembleRequest { changes, free: vec!["q".into()], ..Default::default() }, stamp)
+        let changes = crate::reassemble::hold_coordinates(&self.model, &self.design, held);
+        let params: Vec<crate::params::Param> = changes.iter().map(|c| c.param).collect();
+        let free = crate::params::free_params(&self.model, &["q".to_string()], &params).map_err(|e| e.to_string())?;
+        Ok(Request { changes, free, warnings: Vec::new() })
     }
 
     /// The ~/analyze service: mobility and sensitivities at the held design. Changes nothing.
@@ -766,21 +741,7 @@ impl NodeCore {
                 return Err(format!("coordinate '{}': not a finite value", input.name[i]));
             }
         }
-        let mut changes: Vec<crate::params::Change> = Vec::new();
-        for &(i, k, c) in &measured {
-            let param = crate::params::Param { joint: k, field: crate::params::Field::Q };
-            let at = match changes.iter().position(|x| x.param == param) {
-                Some(at) => at,
-                None => {
-                    let q = crate::params::Coordinates::new(self.model.q_of(&self.tracked, k));
-                    changes.push(crate::params::Change { param, value: crate::params::Value::Q(q) });
-                    changes.len() - 1
-                }
-            };
-            if let crate::params::Value::Q(q) = &mut changes[at].value {
-                q[c] = input.position[i];
-            }
-        }
+        let changes = crate::reassemble::hold_coordinates(&self.model, &self.tracked, measured.iter().map(|&(i, k, c)| (k, c, input.position[i])));
         let held: Vec<crate::params::Param> = changes.iter().map(|c| c.param).collect();
         let free = crate::params::free_params(&self.model, &[], &held).map_err(|e| e.to_string())?;
         let opts = options(&self.settings);

@@ -307,3 +307,68 @@ fn the_nearest_feasible_design_in_the_json_assembles_when_sent_back() {
     let again = json(&args);
     assert_eq!(again["result"]["converged"], true);
 }
+
+/// The command line and the node are two front ends of one pipeline: the same request gives the
+/// same outcome (convergence, iterations, residual, every coordinate to the bit), the same mode
+/// judgement and note, and the same nearest feasible design: a change in the start's mode, one
+/// in mode 2, one the start's mode does not reach (another mode), and one that does not assemble.
+#[test]
+fn the_command_line_and_the_node_answer_a_request_alike() {
+    use reassembly::ros::msg::{DesignChange, ReassembleRequest, Time};
+    use reassembly::ros::{NodeCore, Settings};
+    let dir = Scratch::new();
+    let other = reassembly::SPATIAL_FOURBAR_YAML.replace("q_deg: [0]", "q_deg: [-128.73]").replace("q_deg: [180, 227.6]", "q_deg: [-62.37, 227.6]").replace("q_deg: [208.3]", "q_deg: [139.17]");
+    let other = dir.file("other-mode.yaml", &other);
+    let cases: [(Option<&std::path::Path>, &[f64], u32); 4] = [
+        (None, &[0.0, -10.0, 0.0], 0),
+        (None, &[0.0, -11.9, 0.0], 2),
+        (Some(&other), &[0.0, -10.0, 0.0], 0),
+        (None, &[0.0, -6.0, 0.0], 0),
+    ];
+    let mut seen = (false, false);
+    for (config, s, mode) in cases {
+        let text = config.map_or(reassembly::SPATIAL_FOURBAR_YAML.to_string(), |p| std::fs::read_to_string(p).unwrap());
+        let set = format!("S23.s_parent={},{},{}", s[0], s[1], s[2]);
+        let mut args = vec!["solve".to_string(), "--set".into(), set.clone(), "--json".into()];
+        if let Some(p) = config {
+            args.extend(["--config".into(), p.to_str().unwrap().into()]);
+        }
+        if mode > 0 {
+            args.extend(["--mode".into(), mode.to_string()]);
+        }
+        let (_, out, err) = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {err}"));
+        let r = &v["result"];
+        let mut core = NodeCore::new(reassembly::Mechanism::from_yaml(&text).unwrap(), Settings::default(), Time::default()).unwrap();
+        let request = ReassembleRequest {
+            changes: vec![DesignChange { parameter: "S23.s_parent".into(), value: s.to_vec() }],
+            free: vec!["q".into()],
+            mode,
+            ..Default::default()
+        };
+        let (resp, _) = core.reassemble(&request, Time::default());
+        let case = format!("{set} mode {mode} {config:?}");
+        assert_eq!(r["converged"], resp.success, "{case}");
+        assert_eq!(r["iterations"].as_u64().unwrap(), u64::from(resp.iterations), "{case}");
+        assert_eq!(r["residual_norm"].as_f64().unwrap(), resp.residual_norm, "{case}");
+        assert!(resp.message.starts_with(r["message"].as_str().unwrap()), "{case}: {} against {}", resp.message, r["message"]);
+        for (name, q) in resp.joint_state.name.iter().zip(&resp.joint_state.position) {
+            let (joint, k) = match name.rsplit_once('_') {
+                Some((j, k)) if r["joints"].get(j).is_some() => (j, k.parse::<usize>().unwrap() - 1),
+                _ => (name.as_str(), 0),
+            };
+            assert_eq!(r["joints"][joint]["q"][k].as_f64().unwrap(), *q, "{case}: {name}");
+        }
+        assert_eq!(r.get("branch_changed").and_then(|b| b.as_bool()).unwrap_or(false), resp.branch_changed, "{case}");
+        assert_eq!(r.get("branch_note").and_then(|b| b.as_str()).unwrap_or(""), resp.branch_note, "{case}");
+        let suggested: serde_json::Map<String, serde_json::Value> =
+            resp.nearest_feasible.iter().map(|d| (d.parameter.clone(), serde_json::json!(d.value))).collect();
+        match r.get("nearest_feasible") {
+            Some(nf) => assert_eq!(nf["set"], serde_json::Value::Object(suggested.clone()), "{case}"),
+            None => assert!(suggested.is_empty(), "{case}"),
+        }
+        seen.0 |= resp.branch_changed;
+        seen.1 |= !suggested.is_empty();
+    }
+    assert_eq!(seen, (true, true), "the cases include another mode and a suggestion");
+}
