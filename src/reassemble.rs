@@ -126,7 +126,7 @@ fn solve_and_judge(
         Reached::FromStart if outcome.report.converged => {
             let loops = modes::changed_loops(model, ws, &from, &outcome.design, changes, free, opts);
             let why = if opts.continuation {
-                "the continuation found none in the start's (it passed a singular configuration)"
+                "no path of small moves that close the loops leads there from the start (the solve crossed a region where they do not close)"
             } else {
                 "the plain Newton iteration jumped; try it with the continuation"
             };

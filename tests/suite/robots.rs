@@ -359,3 +359,51 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     let rod = "left-achilles-rod";
     assert!((exported.links[rod] - sdf.links[rod]).norm() > 1e-3);
 }
+
+/// Cassie's left achilles rod 1 cm longer, and its knee driven by 0.3 rad (free q, where the legs'
+/// loops move): the answer is the configuration next to the start, and the tool says it is in
+/// the start's assembly mode. The judgement here is the test's own: the change made in 400
+/// small steps, each solved from the last configuration and closed (checked by the suite's
+/// independent kinematics), each moving the coordinates little, ends next to the answer.
+#[test]
+fn cassie_small_changes_are_in_the_start_mode() {
+    use reassembly::{params, solver, Change, SolveOptions, SolverWorkspace};
+    let path = cassie("cassie_simple.sdf");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let model = reassembly::Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap();
+    for (joint, field, value) in [("left-achilles-spring-joint", "s_child", vec![0.511187, 0.00132298, 0.00170128]), ("left-knee-op", "q", vec![0.3])] {
+        let list = value.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+        let v = solve_json(&["solve", "--config", path.to_str().unwrap(), "--set", &format!("{joint}.{field}={list}"), "--json"]);
+        let result = &v["result"];
+        assert_eq!(result["converged"], true, "{joint}");
+        assert_eq!(result["branch_changed"], false, "{joint}: {}", result["branch_note"]);
+        // The path of small steps.
+        let opts = SolveOptions { continuation: false, ..SolveOptions::default() };
+        let mut ws = SolverWorkspace::new(&model);
+        let mut x = solver::assemble(&model, &mut ws, &opts).design;
+        let param = reassembly::Param::parse(&model, &format!("{joint}.{field}")).unwrap();
+        let from = params::get(&model, &x, param).numbers();
+        let free = params::free_params(&model, &["q".into()], &[param]).unwrap();
+        let steps = 400;
+        for k in 1..=steps {
+            let at: Vec<f64> = from.iter().zip(&value).map(|(a, b)| a + (b - a) * k as f64 / steps as f64).collect();
+            let (change, _) = Change::parse(&model, &format!("{joint}.{field}"), &at).unwrap();
+            let o = solver::solve(&model, &mut ws, &x, &[change], &free, &opts);
+            assert!(o.report.converged, "{joint} step {k}: {}", o.report.message);
+            let moved = o.design.q.iter().zip(&x.q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(moved < 0.01, "{joint} step {k}: a move of {moved}");
+            assert!(super::common::independent_violation(&model, &o.design) < 1e-9, "{joint} step {k}");
+            x = o.design;
+        }
+        let mut apart: f64 = 0.0;
+        for (k, j) in model.joints.iter().enumerate().filter(|(_, j)| !j.cut) {
+            for (i, q) in model.q_of(&x, k).iter().enumerate() {
+                apart = apart.max((result["joints"][&j.name]["q"][i].as_f64().unwrap() - q).abs());
+            }
+        }
+        // The legs move with their coordinates free: two ways of taking minimum-norm steps end a
+        // little apart along that motion (2e-3 rad for the rod), far less than a leg's other
+        // assembly (a loop folded the other way, tenths of a radian and more).
+        assert!(apart < 1e-2, "{joint}: the path of small steps ends {apart} rad from the answer");
+    }
+}
