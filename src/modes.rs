@@ -518,8 +518,9 @@ pub fn is_angle(model: &Mechanism, q: usize) -> bool {
 pub enum Reached {
     /// The solve from the start's configuration (its assembly mode, unless `branch_changed`).
     FromStart,
-    /// The solve did not assemble, the changed design has `count` modes, and the nearest to the
-    /// start's configuration is returned: another assembly mode.
+    /// The solve from the start did not assemble, the changed design has `count` modes, and the
+    /// nearest to the start's configuration is returned (whether it is in the start's mode is
+    /// for [`changed_loops`] to tell: the solve may have run out of iterations in it).
     OtherMode {
         /// How many modes the changed design has.
         count: f64,
@@ -561,8 +562,9 @@ pub fn solve_in_any_mode(
     mode_opts: &ModeOptions,
 ) -> (crate::Outcome, Reached) {
     let first = crate::solver::solve(model, ws, start, changes, free, opts);
-    // Out of time or iterations is the caller's budget, not a design without an assembly.
-    if first.report.converged || first.report.timed_out || first.report.iterations >= opts.max_iterations {
+    // Out of time is the caller's budget, not a design without an assembly. Out of iterations
+    // is not: the start's mode may reach none, and the others are searched (within the time).
+    if first.report.converged || first.report.timed_out {
         return (first, Reached::FromStart);
     }
     let mut changed = start.clone();
@@ -587,9 +589,9 @@ pub fn solve_in_any_mode(
     }
     out.report.iterations += first.report.iterations;
     out.report.message = format!(
-        "assembled in another assembly mode: the solve from the start did not reach the new design ({}); \
-         the new design has {} mode(s), the nearest to the start is returned ({} iterations in all, ||Phi|| = {:.3e})",
-        first.report.message, found.count, out.report.iterations, out.report.residual_norm
+        "assembled from the nearest of the new design's {} assembly mode(s) to the start: the solve from the start did \
+         not reach the new design ({}) ({} iterations in all, ||Phi|| = {:.3e})",
+        found.count, first.report.message, out.report.iterations, out.report.residual_norm
     );
     (out, Reached::OtherMode { count: found.count })
 }
@@ -880,11 +882,8 @@ pub struct Suggestion {
 }
 
 /// The smallest change of the design parameters a request did not set (`held` are those it
-/// set) that makes a design with no assembly assemble, over its closest configurations: the
-/// solve's own `closest` and the best `tries` others of [`closest_configurations`] over the joint
-/// coordinates among `free`, each carried to closure by
-/// [`nearest_feasible_in`](crate::analysis::nearest_feasible_in), attachment vectors first, with
-/// the joint frames too when those alone close from no configuration. `None` when neither does.
+/// set) that makes a design with no assembly assemble: the first of [`feasible_designs`].
+#[allow(clippy::too_many_arguments)]
 pub fn nearest_feasible_over_modes(
     model: &Mechanism,
     ws: &mut crate::SolverWorkspace,
@@ -895,11 +894,32 @@ pub fn nearest_feasible_over_modes(
     mode_opts: &ModeOptions,
     tries: usize,
 ) -> Option<Suggestion> {
+    feasible_designs(model, ws, closest, free, held, opts, mode_opts, tries).into_iter().next()
+}
+
+/// The changes of the design parameters a request did not set (`held` are those it set) that
+/// make a design with no assembly assemble, over its closest configurations: the solve's own
+/// `closest` and the best `tries` others of [`closest_configurations`] over the joint
+/// coordinates among `free`, each carried to closure by
+/// [`nearest_feasible_in`](crate::analysis::nearest_feasible_in), attachment vectors first, with
+/// the joint frames too when those alone close from no configuration. Smallest first, one per
+/// configuration that closed; empty when none did.
+#[allow(clippy::too_many_arguments)]
+pub fn feasible_designs(
+    model: &Mechanism,
+    ws: &mut crate::SolverWorkspace,
+    closest: &Design,
+    free: &[Param],
+    held: &[Param],
+    opts: &crate::SolveOptions,
+    mode_opts: &ModeOptions,
+    tries: usize,
+) -> Vec<Suggestion> {
     let coordinates: Vec<Param> = free.iter().copied().filter(|p| p.field == Field::Q).collect();
     let mut candidates = vec![closest.clone()];
     candidates.extend(closest_configurations(model, &mut ws.kinematics, closest, &coordinates, mode_opts).into_iter().take(tries).map(|c| c.0));
     for groups in [&["s"][..], &["s", "p"][..]] {
-        let mut best: Option<Suggestion> = None;
+        let mut found: Vec<Suggestion> = Vec::new();
         for c in &candidates {
             let Ok((outcome, moved)) = crate::analysis::nearest_feasible_in(model, ws, c, groups, held, opts) else { continue };
             if !outcome.report.converged {
@@ -914,15 +934,15 @@ pub fn nearest_feasible_over_modes(
                 })
                 .sum::<f64>()
                 .sqrt();
-            if best.as_ref().is_none_or(|b| size < b.size) {
-                best = Some(Suggestion { outcome, groups: if groups.len() == 1 { "s" } else { "s,p" }, moved, size });
-            }
+            found.push(Suggestion { outcome, groups: if groups.len() == 1 { "s" } else { "s,p" }, moved, size });
         }
-        if best.is_some() {
-            return best;
+        if !found.is_empty() {
+            // A stable sort: of two moves of one size, the earlier candidate's first.
+            found.sort_by(|a, b| a.size.total_cmp(&b.size));
+            return found;
         }
     }
-    None
+    Vec::new()
 }
 
 #[cfg(test)]

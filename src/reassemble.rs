@@ -119,10 +119,22 @@ fn solve_and_judge(
         outcome.report.message = format!("{}; {note}", outcome.report.message);
     }
     let (mode_changed, mode_note) = match &reached {
-        Reached::OtherMode { count } => (
-            Some(true),
-            Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
-        ),
+        // The nearest mode of the new design, found by the search: in the start's mode when the
+        // solve from the start only ran out of iterations on its way there.
+        Reached::OtherMode { count } => match modes::changed_loops(model, ws, &from, &outcome.design, changes, free, opts) {
+            Ok(loops) if loops.is_empty() => (Some(false), None),
+            Ok(loops) => (
+                Some(true),
+                Some(format!(
+                    "no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned (the loop(s) closed by {} changed mode)",
+                    loops.iter().map(|l| l.join(", ")).collect::<Vec<_>>().join("; ")
+                )),
+            ),
+            Err(_) => (
+                Some(true),
+                Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
+            ),
+        },
         Reached::FromStart if outcome.report.converged => {
             let loops = modes::changed_loops(model, ws, &from, &outcome.design, changes, free, opts);
             let why = if opts.continuation {
@@ -138,8 +150,9 @@ fn solve_and_judge(
 }
 
 /// The nearest feasible design of a request that did not assemble (`closest`: where its solve
-/// ended), offered only when the request with the suggested values added assembles through
-/// [`solve_and_judge`] from the same start: its outcome is then that solve's.
+/// ended): the smallest of [`modes::feasible_designs`] for which the request with the suggested
+/// values added assembles through [`solve_and_judge`] from the same start (its outcome is then
+/// that solve's); `None` when none does.
 fn nearest_feasible(
     model: &Mechanism,
     ws: &mut SolverWorkspace,
@@ -151,16 +164,21 @@ fn nearest_feasible(
 ) -> Option<Suggestion> {
     let held: Vec<Param> = request.changes.iter().map(|c| c.param).collect();
     let mode_opts = ModeOptions::for_solve(opts);
-    let mut found = modes::nearest_feasible_over_modes(model, ws, closest, &request.free, &held, opts, &mode_opts, NEAREST_FEASIBLE_TRIES)?;
-    let mut changes = request.changes.clone();
-    changes.extend(found.moved.iter().map(|(param, value)| Change { param: *param, value: *value }));
-    let free: Vec<Param> = request.free.iter().copied().filter(|p| !found.moved.iter().any(|(m, _)| m == p)).collect();
-    let taken = solve_and_judge(model, ws, start, &changes, &free, mode, opts).ok()?;
-    if !taken.outcome.report.converged {
-        return None;
+    let found = modes::feasible_designs(model, ws, closest, &request.free, &held, opts, &mode_opts, NEAREST_FEASIBLE_TRIES);
+    for mut suggestion in found {
+        let mut changes = request.changes.clone();
+        changes.extend(suggestion.moved.iter().map(|(param, value)| Change { param: *param, value: *value }));
+        let free: Vec<Param> = request.free.iter().copied().filter(|p| !suggestion.moved.iter().any(|(m, _)| m == p)).collect();
+        let Ok(taken) = solve_and_judge(model, ws, start, &changes, &free, mode, opts) else { continue };
+        if taken.outcome.report.converged {
+            suggestion.outcome = taken.outcome;
+            return Some(suggestion);
+        }
+        if taken.outcome.report.timed_out {
+            break;
+        }
     }
-    found.outcome = taken.outcome;
-    Some(found)
+    None
 }
 
 /// The changes that hold the coordinates `held` (joint, coordinate of the joint, value) and

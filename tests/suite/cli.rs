@@ -47,9 +47,9 @@ fn exit_codes() {
     let (code, out, err) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
     assert_eq!(code, 1, "no assembly exists");
     // Nor is a mode compared (or a comparison attempted and warned about) for a failed change,
-    // in any mode or in the mode asked for, or when the iterations ran out.
+    // in any mode or in the mode asked for.
     assert!(!err.contains("assembly mode"), "{err}");
-    for args in [&["--mode", "1", "--set", "S23.s_parent=0,-6,0"][..], &["--max-iterations", "3", "--set", "S23.s_parent=0,-10,0"]] {
+    for args in [&["--mode", "1", "--set", "S23.s_parent=0,-6,0"][..], &["--mode", "1", "--max-iterations", "3", "--set", "S23.s_parent=0,-10,0"]] {
         let (code, out, err) = run(&[&["solve", "--json"][..], args].concat());
         assert_eq!(code, 1, "{args:?}");
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();

@@ -363,7 +363,7 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     let (out, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &opts, &ModeOptions::default());
     assert!(!solve(&m, &mut ws, &start.design, &change(-10.0), &free, &opts).report.converged, "the plain solve fails from there");
     assert_eq!(reached, Reached::OtherMode { count: 2.0 });
-    assert!(out.report.converged && out.report.message.starts_with("assembled in another assembly mode"), "{}", out.report.message);
+    assert!(out.report.converged && out.report.message.starts_with("assembled from the nearest of the new design's 2 assembly mode(s)"), "{}", out.report.message);
     assert!(independent_violation(&m, &out.design) < 1e-9);
     // It is the mode of the new design nearest the start's configuration.
     let mut changed = start.design.clone();
@@ -391,9 +391,14 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     let (bad, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &mixed, &opts, &ModeOptions::default());
     assert!(!bad.report.converged);
     assert!(matches!(reached, Reached::NotSearched(ref why) if why.contains("joint coordinates only, and R41.frame_child")), "{reached:?}");
-    // Out of iterations is the caller's budget: no search.
+    // Out of iterations is not a design without an assembly: the modes are searched, and the
+    // same mode is returned.
     let (short, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &SolveOptions { max_iterations: 2, ..opts.clone() }, &ModeOptions::default());
-    assert!(!short.report.converged && reached == Reached::FromStart);
+    assert!(short.report.converged && reached == Reached::OtherMode { count: 2.0 }, "{reached:?} {}", short.report.message);
+    assert!((0..4).filter(|&q| q != 2).all(|q| wrap(short.design.q[q] - nearest.q[q]).abs() < 1e-8), "{:?} {:?}", short.design.q, nearest.q);
+    // Out of time is the caller's budget: no search.
+    let (late, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &SolveOptions { timeout: Some(std::time::Duration::from_nanos(1)), ..opts.clone() }, &ModeOptions::default());
+    assert!(!late.report.converged && late.report.timed_out && reached == Reached::FromStart, "{reached:?}");
 }
 
 /// A request's time limit bounds the search for modes too: past its deadline the search makes

@@ -136,9 +136,12 @@ fn impossible_design_and_timeout_leave_the_design_unchanged() {
 
     let mut r = req(&[("R43.frame_parent", &[0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])], &["q"]);
     r.max_iterations = 2;
+    r.dry_run = true;
     let (resp, _) = c.reassemble(&r, T1);
-    assert_eq!(resp.status, status::NOT_CONVERGED);
-    assert!(resp.iterations <= 2);
+    // Two iterations do not reach it from the held design; the search of the new design's modes
+    // does, and says so.
+    assert_eq!(resp.status, status::CONVERGED, "{}", resp.message);
+    assert!(resp.message.contains("assembled from the nearest") && resp.message.contains("after 2 iterations"), "{}", resp.message);
     assert_eq!(c.design(), &before);
 }
 

@@ -223,3 +223,48 @@ proptest! {
         prop_assert!((d.joints[k].frame_child - back).norm() < 1e-12, "{} against {}", d.joints[k].frame_child, back);
     }
 }
+
+/// Every nearest feasible design a request gets assembles when it is taken: random changes of
+/// the four-bar's coupler attachment and of a mobile two-loop mechanism's attachments (one
+/// degree of freedom with its coordinates free) that leave no assembly get a suggestion; its
+/// values, sent back as a user would (their numbers, beside the change, through the same
+/// pipeline), assemble, checked by the independent closure check, with the change kept.
+#[test]
+fn every_nearest_feasible_design_assembles_when_taken() {
+    use reassembly::reassemble::{reassemble, ModeChoice};
+    let mechanisms: [(Mechanism, &str); 2] = [
+        (super::common::fourbar(), "S23.s_parent"),
+        (Mechanism::from_file(super::common::two_loop()).unwrap(), "Sf.s_parent"),
+    ];
+    let opts = SolveOptions::default();
+    let mut random = proptest::test_runner::TestRng::deterministic_rng(proptest::test_runner::RngAlgorithm::ChaCha);
+    for (model, parameter) in &mechanisms {
+        let mut ws = SolverWorkspace::new(model);
+        let start = reassembly::solver::assemble(model, &mut ws, &opts);
+        assert!(start.report.converged);
+        let param = reassembly::Param::parse(model, parameter).unwrap();
+        let was = reassembly::params::get(model, &start.design, param).numbers();
+        let mut checked = 0;
+        for _ in 0..12 {
+            // A move of the attachment of 1 to 8 times its length, in a random direction.
+            let scale = Vector3::from_column_slice(&was).norm().max(1.0) * random.random_range(1.0..8.0);
+            let dir = Vector3::new(random.random_range(-1.0..1.0), random.random_range(-1.0..1.0), random.random_range(-1.0..1.0)).normalize();
+            let value: Vec<f64> = (0..3).map(|k| was[k] + scale * dir[k]).collect();
+            let request = Request::parse(model, &[(parameter.to_string(), value.clone())], &["q".into()]).unwrap();
+            let answer = reassemble(model, &mut ws, &start.design, &request, ModeChoice::Any, &opts).unwrap();
+            if answer.outcome.report.converged {
+                continue;
+            }
+            let Some(s) = answer.nearest_feasible else { continue };
+            let mut sets = vec![(parameter.to_string(), value.clone())];
+            sets.extend(s.moved.iter().map(|(p, v)| (p.display(model).to_string(), v.numbers())));
+            let again = Request::parse(model, &sets, &["q".into()]).unwrap();
+            let taken = reassemble(model, &mut ws, &start.design, &again, ModeChoice::Any, &opts).unwrap();
+            assert!(taken.outcome.report.converged, "{parameter}={value:?} with {sets:?}: {}", taken.outcome.report.message);
+            assert!(independent_violation(model, &taken.outcome.design) < 1e-9, "{parameter}={value:?}");
+            assert_eq!(reassembly::params::get(model, &taken.outcome.design, param).numbers(), value);
+            checked += 1;
+        }
+        assert!(checked >= 3, "{parameter}: only {checked} impossible changes got a suggestion");
+    }
+}
