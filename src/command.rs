@@ -61,9 +61,14 @@ struct ModelArgs {
     /// four-bar.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
-    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links.
+    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links (and
+    /// `initial:`, starting values of the tree joints).
     #[arg(long)]
     loops: Option<std::path::PathBuf>,
+    /// Where the initial assembly starts: JOINT.q=v1,... for a tree joint (radians, lengths),
+    /// instead of the file's configuration.
+    #[arg(long = "initial", value_name = "JOINT.q=V,..", allow_hyphen_values = true)]
+    initial: Vec<String>,
 }
 
 /// The mechanism, design changes and free unknowns of render, export and modes.
@@ -252,7 +257,15 @@ fn load_with_source(args: &ModelArgs) -> Result<(Mechanism, reassembly::import::
         Some(p) => read(p)?,
     };
     let loops = loops.map(read).transpose()?;
-    let imported = reassembly::import::import(config, &text, loops.as_deref()).map_err(|e| e.to_string())?;
+    let mut initial = Vec::with_capacity(args.initial.len());
+    for a in &args.initial {
+        let (name, values) = parse_set(a).map_err(|e| e.replacen("--set", "--initial", 1))?;
+        let joint = name.strip_suffix(".q").ok_or_else(|| format!("--initial {a}: starting values are a joint's coordinates, JOINT.q=v1,..."))?;
+        initial.push((joint.to_string(), values));
+    }
+    let imported = reassembly::import::import(config, &text, loops.as_deref())
+        .and_then(|i| i.with_initial(&initial))
+        .map_err(|e| e.to_string())?;
     let model = Mechanism::from_file(imported.file).map_err(|e| e.to_string())?;
     for w in &model.warnings {
         log::warn!("{w}");
@@ -364,7 +377,7 @@ fn solve_request(
     opts: &SolveOptions,
 ) -> Result<Solved, String> {
     use reassembly::reassemble::{self, ModeChoice};
-    let initial = reassemble::initial_assembly(model, ws, resumed, opts);
+    let initial = reassemble::start(model, ws, resumed, &model.nominal, opts);
     let answer = if initial.report.converged {
         let choice = ModeChoice::from_number(mode);
         Some(reassemble::reassemble(model, ws, &initial.design, request, choice, opts).map_err(|e| format!("--{e}"))?)
@@ -454,7 +467,7 @@ fn export(args: ExportArgs) -> Result<u8, String> {
     let request = args.change.request(&model)?;
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&model);
-    let initial = solver::assemble(&model, &mut ws, &opts);
+    let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
     if !initial.report.converged {
         return Err(format!("initial assembly failed: {}", initial.report.message));
     }
@@ -510,7 +523,7 @@ fn render(args: RenderArgs) -> Result<u8, String> {
         write_svg(&args.output, &render::svg_rows(&title, &rows))?;
         return Ok(0);
     }
-    let initial = solver::assemble(&model, &mut ws, &opts);
+    let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
     if !initial.report.converged {
         return Err(format!("initial assembly failed: {}", initial.report.message));
     }
@@ -552,7 +565,7 @@ fn sweep(args: SweepArgs) -> Result<u8, String> {
     }
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&model);
-    let initial = solver::assemble(&model, &mut ws, &opts);
+    let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
     if !initial.report.converged {
         return Err(format!("initial assembly failed: {}", initial.report.message));
     }
@@ -610,7 +623,7 @@ fn generate(args: GenerateArgs) -> Result<u8, String> {
 /// (else its estimates).
 fn search_modes(model: &Mechanism, request: &Request, opts: &reassembly::modes::ModeOptions) -> Result<reassembly::modes::Modes, String> {
     let mut ws = SolverWorkspace::new(model);
-    let initial = solver::assemble(model, &mut ws, &SolveOptions::default());
+    let initial = reassembly::reassemble::initial_assembly(model, &mut ws, &model.nominal, &SolveOptions::default());
     let mut design = if initial.report.converged { initial.design } else { model.nominal.clone() };
     for c in &request.changes {
         reassembly::params::set(model, &mut design, c.param, &c.value);

@@ -453,7 +453,7 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
 }
 
 /// `a - b`, the short way round for an angle.
-fn difference(model: &Mechanism, q: usize, a: f64, b: f64) -> f64 {
+pub fn difference(model: &Mechanism, q: usize, a: f64, b: f64) -> f64 {
     if model.angles[q] { wrap(a - b) } else { a - b }
 }
 

@@ -202,11 +202,66 @@ pub fn hold_coordinates(model: &Mechanism, design: &Design, held: impl IntoItera
     changes
 }
 
-/// The initial assembly: the `resumed` design checked (0 iterations when it closes its loops),
-/// or the mechanism file's estimates assembled.
-pub fn initial_assembly(model: &Mechanism, ws: &mut SolverWorkspace, resumed: Option<&Design>, opts: &SolveOptions) -> Outcome {
+/// Most of the search's closest configurations [`initial_assembly`] carries to closure.
+const INITIAL_TRIES: usize = 8;
+
+/// The initial assembly from `estimates` (the mechanism file's design, with any starting values
+/// given beside it), every joint coordinate free. When the solve from the estimates does not
+/// close (a stationary point of the residual, such as arms stretched straight out; estimates too
+/// far), the multi-start search of [`modes::closest_configurations`] looks for closed
+/// configurations within the time limit, and the one nearest the estimates that closes is
+/// returned, its message saying so; when none closes, the closest configuration found, with its
+/// residual.
+pub fn initial_assembly(model: &Mechanism, ws: &mut SolverWorkspace, estimates: &Design, opts: &SolveOptions) -> Outcome {
+    let free = params::group(model, "q").unwrap_or_default();
+    let first = solver::solve(model, ws, estimates, &[], &free, opts);
+    if first.report.converged || first.report.timed_out {
+        return first;
+    }
+    let mode_opts = ModeOptions::for_solve(opts);
+    let found = modes::closest_configurations(model, &mut ws.kinematics, estimates, &free, &mode_opts);
+    let mut closed: Vec<Outcome> = Vec::new();
+    let mut closest = first.clone();
+    for (design, _) in found.iter().take(INITIAL_TRIES) {
+        let o = solver::solve(model, ws, design, &[], &free, opts);
+        if o.report.converged {
+            closed.push(o);
+        } else if o.report.residual_norm < closest.report.residual_norm {
+            closest = o;
+        }
+    }
+    let distance = |d: &Design| (0..d.q.len()).map(|q| modes::difference(model, q, d.q[q], estimates.q[q]).powi(2)).sum::<f64>();
+    closed.sort_by(|a, b| distance(&a.design).total_cmp(&distance(&b.design)));
+    let count = closed.len();
+    match closed.into_iter().next() {
+        Some(mut o) => {
+            o.report.iterations += first.report.iterations;
+            o.report.message = format!(
+                "{} from the nearest to the estimates of the {count} closed configuration(s) a search from {} starts found \
+                 (Newton steps of the solves, the search's apart): the solve from the estimates did not assemble ({})",
+                o.report.message,
+                mode_opts.starts.max(1),
+                first.report.message
+            );
+            o
+        }
+        None => {
+            closest.report.message = format!(
+                "{}; a search from {} starts found no closed configuration: the closest has ||Phi|| = {:.3e}",
+                first.report.message,
+                mode_opts.starts.max(1),
+                closest.report.residual_norm
+            );
+            closest
+        }
+    }
+}
+
+/// The design checked at the start: a `resumed` design (a state file's) as it is, 0 iterations
+/// when it closes its loops, or the initial assembly from `estimates` ([`initial_assembly`]).
+pub fn start(model: &Mechanism, ws: &mut SolverWorkspace, resumed: Option<&Design>, estimates: &Design, opts: &SolveOptions) -> Outcome {
     match resumed {
         Some(d) => solver::solve(model, ws, d, &[], &[], opts),
-        None => solver::assemble(model, ws, opts),
+        None => initial_assembly(model, ws, estimates, opts),
     }
 }

@@ -167,7 +167,15 @@ fn urdf(model: &Mechanism, u: &super::urdf::UrdfSource, design: &Design) -> crat
     } else {
         let all = model.to_file(design);
         let joints = all.joints.into_iter().filter(|j| u.loops.contains(&j.name)).collect();
-        Some(serde_saphyr::to_string(&LoopsFile { joints }).map_err(|e| crate::Error::Request(format!("export: {e}")))?)
+        // The configuration, where solving the export starts (the URDF itself states q = 0).
+        let initial = model
+            .joints
+            .iter()
+            .enumerate()
+            .filter(|(k, j)| !j.cut && model.q_of(design, *k).iter().any(|&q| q != 0.0))
+            .map(|(k, j)| (j.name.clone(), model.q_of(design, k).to_vec()))
+            .collect();
+        Some(serde_saphyr::to_string(&LoopsFile { joints, initial }).map_err(|e| crate::Error::Request(format!("export: {e}")))?)
     };
     Ok(Exported { text: splice(&u.text, edits), loops })
 }

@@ -47,8 +47,12 @@
 //!   names; a 1-coordinate joint's JointState name is the joint name); a body is a link, its frame
 //!   the link frame; a joint's frames have z on its axis (a universal joint's y on its second axis),
 //!   so q is the rotation about / translation along the file's axis, in radians / metres, and a
-//!   ball joint in the tree has Z-Y-X angles in the joint frame; q = 0 is the file's pose, which
-//!   closes every loop exactly (the file states each joint's position once). `s_child` /
+//!   ball joint in the tree has Z-Y-X angles in the joint frame; q = 0 is the file's pose. An
+//!   SDFormat file's pose closes every loop exactly (the file states each joint's position
+//!   once); a URDF's loop-closure joints are stated apart from its pose, and q = 0 closes them
+//!   only if the loop-closure file was written for it: the initial assembly then solves for a
+//!   closed configuration, from the starting values of the loop-closure file's `initial:`
+//!   section (joint name: coordinates) or `--initial`, where given. `s_child` /
 //!   `frame_child` are the joint origin and frame in the child link's frame (SDFormat: the joint's
 //!   pose; URDF: zero and the axis frame, the child link's frame is the joint's), `s_parent` /
 //!   `frame_parent` in the parent link's frame at the file's pose (URDF: the `<origin>`). A `--set`
@@ -193,6 +197,31 @@ pub fn import(path: Option<&Path>, text: &str, loops: Option<&str>) -> crate::Re
             .map(|(file, s)| Imported { file, source: Source::Urdf(s) })
             .map_err(crate::Error::Parse),
     }
+}
+
+impl Imported {
+    /// Sets starting values of tree joints' coordinates (`(joint name, values)`, radians and
+    /// lengths): where the initial assembly starts, instead of the file's own.
+    pub fn with_initial(mut self, initial: &[(String, Vec<f64>)]) -> crate::Result<Imported> {
+        for (name, q) in initial {
+            set_initial(&mut self.file.joints, name, q).map_err(|e| crate::Error::Request(format!("initial: {e}")))?;
+        }
+        Ok(self)
+    }
+}
+
+/// Sets the starting values `q` of the tree joint `name` among `joints`.
+pub(crate) fn set_initial(joints: &mut [crate::model::file::JointFile], name: &str, q: &[f64]) -> Result<(), String> {
+    let j = joints.iter_mut().find(|j| j.name == name).ok_or_else(|| format!("no joint '{name}'"))?;
+    if j.cut {
+        return Err(format!("joint '{name}' is a loop-closure joint, whose coordinates are not starting values"));
+    }
+    if let Some(bad) = q.iter().find(|v| !v.is_finite()) {
+        return Err(format!("joint '{name}': {bad} is not a finite value"));
+    }
+    j.q = Some(q.to_vec());
+    j.q_deg = None;
+    Ok(())
 }
 
 /// `file:LINE:` for a node of a parsed document.

@@ -44,6 +44,11 @@ pub struct JointRecord {
 #[serde(deny_unknown_fields)]
 pub struct LoopsFile {
     pub(crate) joints: Vec<JointFile>,
+    /// Starting values of the tree joints' coordinates (radians, lengths) by joint name: where
+    /// the initial assembly starts instead of the URDF's q = 0, which may not close the loops
+    /// (or be a stationary point of their residual). `export` writes the design's here.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub(crate) initial: std::collections::BTreeMap<String, Vec<f64>>,
 }
 
 fn attr_vector(reader: &(&str, &Document), n: Node, key: &str, default: Vector3<f64>) -> Result<Vector3<f64>, String> {
@@ -134,6 +139,9 @@ pub(crate) fn import(name: &str, source: &str, loops: Option<&str>) -> Result<(M
             j.cut = true;
             loop_names.push(j.name.clone());
             joints.push(j);
+        }
+        for (name, q) in &parsed.initial {
+            super::set_initial(&mut joints, name, q).map_err(|e| format!("loop-closure file: initial: {e}"))?;
         }
     }
     let robot_name = robot.attribute("name").unwrap_or("robot").to_string();

@@ -310,7 +310,7 @@ impl NodeCore {
     pub fn open(model: Mechanism, settings: Settings, stamp: Time, state_file: Option<PathBuf>) -> Result<NodeCore, String> {
         let mut ws = SolverWorkspace::new(&model);
         let opts = settings.solve_options().map_err(|e| format!("parameter solver.{e}"))?;
-        let a = solver::assemble(&model, &mut ws, &opts);
+        let a = crate::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
         if !a.report.converged {
             return Err(format!("the mechanism does not assemble: {}", a.report.message));
         }

@@ -138,7 +138,7 @@ fn max_iterations_and_no_continuation_reach_the_solver() {
         assert!(code == 0 || code == 1, "{args:?}: {err}");
         serde_json::from_str::<serde_json::Value>(&out).unwrap()["result"].clone()
     };
-    let r = result(&["solve", "--set", "S23.s_parent=0,-10,0", "--max-iterations", "2", "--json"]);
+    let r = result(&["solve", "--set", "S23.s_parent=0,-10,0", "--max-iterations", "2", "--mode", "1", "--json"]);
     assert_eq!((r["converged"].as_bool(), r["iterations"].as_u64()), (Some(false), Some(2)));
     let r = result(&["solve", "--set", "S23.s_parent=0,-10,0", "--max-iterations", "5", "--json"]);
     assert_eq!((r["converged"].as_bool(), r["iterations"].as_u64()), (Some(true), Some(5)));
@@ -371,4 +371,43 @@ fn the_command_line_and_the_node_answer_a_request_alike() {
         seen.1 |= !suggested.is_empty();
     }
     assert_eq!(seen, (true, true), "the cases include another mode and a suggestion");
+}
+
+/// An arm whose file pose stretches it straight away from the point its tip must reach: q = 0
+/// is a stationary point of the residual (the minimum-norm Newton step there is zero), and the
+/// only closed configuration is the half turn (closed form: the tip at (cos q, sin q, 0) on
+/// (-1, 0, 0)). The initial assembly searches, finds it, and says so; from a start given with
+/// `--initial` it closes by Newton alone.
+#[test]
+fn an_initial_assembly_stuck_at_a_stationary_point_searches() {
+    let dir = Scratch::new();
+    let file = dir.file(
+        "stretched.yaml",
+        "name: stretched\nground: ground\nbodies: [ground, arm]\njoints:\n\
+         - {name: R, type: revolute, parent: ground, child: arm, q: [0]}\n\
+         - {name: S, type: spherical, parent: arm, child: ground, s_parent: [1, 0, 0], s_child: [-1, 0, 0], cut: true}\n",
+    );
+    let path = file.to_str().unwrap();
+    let v = json(&["solve", "--config", path, "--json"]);
+    let init = &v["initial_assembly"];
+    assert_eq!(init["converged"], true, "{}", init["message"]);
+    let q = init["joints"]["R"]["q"][0].as_f64().unwrap();
+    assert!((q.abs() - std::f64::consts::PI).abs() < 1e-9, "{q}");
+    assert!(init["message"].as_str().unwrap().contains("a search from 64 starts found"), "{}", init["message"]);
+    let v = json(&["solve", "--config", path, "--initial", "R.q=2.5", "--json"]);
+    let init = &v["initial_assembly"];
+    assert_eq!(init["converged"], true);
+    assert!((init["joints"]["R"]["q"][0].as_f64().unwrap() - std::f64::consts::PI).abs() < 1e-9);
+    assert!(!init["message"].as_str().unwrap().contains("search"), "{}", init["message"]);
+    // No closed configuration at all (the point out of reach): the closest one found, with its
+    // residual, and exit 1.
+    let far = dir.file("far.yaml", &std::fs::read_to_string(&file).unwrap().replace("s_child: [-1, 0, 0]", "s_child: [-3, 0, 0]"));
+    let (code, out, _) = run(&["solve", "--config", far.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 1);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let init = &v["initial_assembly"];
+    assert_eq!(init["converged"], false);
+    // The closest configuration: the arm pointing at the point, 2 away from it.
+    assert!((init["residual_norm"].as_f64().unwrap() - 2.0).abs() < 1e-6, "{}", init["residual_norm"]);
+    assert!(init["message"].as_str().unwrap().contains("found no closed configuration: the closest has ||Phi|| = 2.000e0"), "{}", init["message"]);
 }

@@ -918,3 +918,47 @@ fn sdf_refusals_give_their_reasons() {
     let e = refused("static.world", r#"<sdf version="1.6"><world name="w"><model name="floor"><static>1</static><link name="p"/></model></world></sdf>"#);
     assert!(e.contains("no model"), "{e}");
 }
+
+/// A driven design exported as URDF keeps its configuration: the loop-closure file beside it
+/// carries the tree joints' coordinates as starting values (`initial:`), so solving the export
+/// returns the driven configuration (the crank where it was driven, the rest from the closed
+/// form), not the URDF's q = 0. The same values given with `--initial` start the assembly there.
+#[test]
+fn urdf_export_of_a_driven_design_solves_back_to_its_configuration() {
+    let dir = Scratch::new();
+    let t0 = 0.9;
+    let urdf = dir.file("driven.urdf", &fourbar_urdf(t0));
+    let loops = dir.file("driven.loops.yaml", FOURBAR_LOOPS);
+    let out = dir.join("driven_out.urdf");
+    let (u, l, o) = (urdf.to_str().unwrap(), loops.to_str().unwrap(), out.to_str().unwrap());
+    let (code, _, err) = run(&["export", "--config", u, "--loops", l, "--set", "crank_joint.q=0.3", "-o", o]);
+    assert_eq!(code, 0, "{err}");
+    let loops_out = format!("{o}.loops.yaml");
+    let written = std::fs::read_to_string(&loops_out).unwrap();
+    assert!(written.contains("initial:") && written.contains("crank_joint:"), "{written}");
+    let back = json(&["solve", "--config", o, "--loops", &loops_out, "--json"]);
+    let init = &back["initial_assembly"];
+    assert_eq!((&init["converged"], &init["iterations"]), (&serde_json::json!(true), &serde_json::json!(0)), "closed where it starts");
+    let q = |n: &str| init["joints"][n]["q"][0].as_f64().unwrap();
+    let (t, (phi, psi), (phi0, psi0)) = (t0 + 0.3, closed(t0 + 0.3), closed(t0));
+    assert!((q("crank_joint") - 0.3).abs() < 1e-12);
+    assert!((t + (phi0 - t0) + q("coupler_joint") - phi).abs() < 1e-9, "coupler");
+    assert!((psi0 + q("rocker_joint") - psi).abs() < 1e-9, "rocker");
+    // --initial: the same starting values on the command line, for the original files.
+    let init_args: Vec<String> = ["crank_joint", "coupler_joint", "rocker_joint"].iter().map(|n| format!("--initial={n}.q={}", q(n))).collect();
+    let mut args = vec!["solve", "--config", u, "--loops", l, "--json"];
+    args.extend(init_args.iter().map(String::as_str));
+    let from = json(&args);
+    assert_eq!(from["initial_assembly"]["iterations"], 0);
+    assert!((from["initial_assembly"]["joints"]["rocker_joint"]["q"][0].as_f64().unwrap() - q("rocker_joint")).abs() < 1e-12);
+    // Refused in one line: a cut joint, an unknown joint, not a coordinate, a count.
+    for (bad, says) in [("pin.q=1", "loop-closure joint"), ("nobody.q=1", "no joint 'nobody'"), ("crank_joint.s_parent=1,0,0", "JOINT.q"), ("crank_joint.q=1,2", "crank_joint")] {
+        let (code, out, err) = run(&["solve", "--config", u, "--loops", l, &format!("--initial={bad}")]);
+        assert_eq!((code, out.as_str(), err.lines().count()), (2, "", 1), "{bad}: {err}");
+        assert!(err.starts_with("error: ") && err.contains(says), "{bad}: {err}");
+    }
+    let bad_loops = dir.file("bad.loops.yaml", &format!("{FOURBAR_LOOPS}initial:\n  pin: [1.0]\n"));
+    let (code, _, err) = run(&["solve", "--config", u, "--loops", bad_loops.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("initial: joint 'pin' is a loop-closure joint"), "{err}");
+}
