@@ -101,7 +101,7 @@ pub fn sensitivity(model: &Mechanism, ws: &mut Workspace, design: &Design, free:
     (ux.iter().map(|u| unknown_name(model, u)).collect(), out)
 }
 
-/// Largest number of coordinates for which the dense analyses (mobility, the branch signature,
+/// Largest number of coordinates for which the dense analyses (mobility, the mode signature,
 /// sensitivities: an SVD of the whole Jacobian) are made where a caller has not asked for them
 /// (`solve --json`, the node's design status) or accepted where it has (the node's Analyze).
 pub const MOBILITY_MAX_UNKNOWNS: usize = 400;

@@ -388,7 +388,7 @@ fn solve_request(
 }
 
 /// The JSON `solve --json` prints: the topology, both sections with their mobility, the mode and
-/// branch, the nearest feasible design of a failed change, the sensitivities and the timing.
+/// its judgement, the nearest feasible design of a failed change, the sensitivities and the timing.
 fn solve_json(
     model: &Mechanism,
     ws: &mut SolverWorkspace,
@@ -413,9 +413,9 @@ fn solve_json(
     }
     if let Some(answer) = &solved.answer {
         if let Some(changed) = answer.mode_changed {
-            out["result"]["branch_changed"] = serde_json::json!(changed);
+            out["result"]["mode_changed"] = serde_json::json!(changed);
             if let Some(note) = &answer.mode_note {
-                out["result"]["branch_note"] = serde_json::json!(note);
+                out["result"]["mode_note"] = serde_json::json!(note);
             }
         }
         if !result.report.converged {

@@ -516,7 +516,7 @@ pub fn is_angle(model: &Mechanism, q: usize) -> bool {
 /// How [`solve_in_any_mode`] reached its outcome.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Reached {
-    /// The solve from the start's configuration (its assembly mode, unless `branch_changed`).
+    /// The solve from the start's configuration (its assembly mode, unless `mode_changed`).
     FromStart,
     /// The solve from the start did not assemble, the changed design has `count` modes, and the
     /// nearest to the start's configuration is returned (whether it is in the start's mode is

@@ -26,10 +26,12 @@ JointDesign[] design
 string[] cut_joints
 float64[] cut_residuals
 # When the change converged: whether the result is in another assembly mode than the held design
-# it started from (mechanisms of up to 400 coordinates), and which loops, in words.
-bool branch_changed
-string branch_note
-# When the change did not assemble: the smallest change of the attachment vectors the request
-# did not set that makes the mechanism assemble from the closest configuration, as changes to
-# send (empty when it assembled, or when no such change was found).
+# it started from (no path of small moves that keep the loops closed leads from one to the
+# other), and which loops, in words.
+bool mode_changed
+string mode_note
+# When the change did not assemble: the smallest change of the attachment vectors (and, if those
+# cannot, the joint frames) the request did not set that makes it assemble, as changes to send
+# with it: the request with them was solved before the answer and assembles (empty when the
+# change assembled, or when no such change was found).
 DesignChange[] nearest_feasible

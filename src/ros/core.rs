@@ -423,8 +423,8 @@ impl NodeCore {
             Err(e) => return (self.refusal(&e.to_string(), stamp), Outputs::default()),
         };
         let o = &answer.outcome;
-        let branch_changed = answer.mode_changed == Some(true);
-        let branch_note = answer.mode_note.clone().unwrap_or_default();
+        let mode_changed = answer.mode_changed == Some(true);
+        let mode_note = answer.mode_note.clone().unwrap_or_default();
         let nearest_feasible = match &answer.nearest_feasible {
             Some(s) => s.moved.iter().map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() }).collect(),
             None => Vec::new(),
@@ -475,8 +475,8 @@ impl NodeCore {
             design: self.joint_designs(&o.design),
             cut_joints: self.cut_names(),
             cut_residuals: r.cut_residuals.clone(),
-            branch_changed,
-            branch_note,
+            mode_changed,
+            mode_note,
             nearest_feasible,
         };
         (resp, outputs)
@@ -585,15 +585,15 @@ impl NodeCore {
                 }
             })
             .collect();
-        // The held design's mode against the start-up design's: carried back to it.
-        let (branch_changed, branch_note);
+        // The held design's mode against the start-up design's: a path of small closing moves
+        // between them, or none.
         let q = crate::params::group(&self.model, "q").unwrap_or_default();
         let back = crate::modes::design_changes(&self.model, &self.assembled, &self.design);
         let loops = crate::modes::changed_loops(&self.model, &mut self.ws, &self.assembled, &self.design, &back, &q, &SolveOptions::default());
-        (branch_changed, branch_note) = mode_note(loops, "at start-up");
+        let (mode_changed, mode_note) = start_up_mode(loops);
         AnalyzeResponse {
-            branch_changed,
-            branch_note,
+            mode_changed,
+            mode_note,
             success: true,
             message: format!("rank {} of {} equations, {} degrees of freedom", m.rank, m.equations, m.dof),
             equations: m.equations as u32,
@@ -931,9 +931,9 @@ fn options(s: &Settings) -> SolveOptions {
     s.solve_options().unwrap_or_default()
 }
 
-/// `branch_changed` and `branch_note` of a response from [`crate::modes::changed_loops`]: which
-/// loops are in another assembly mode than `than` (the held design, start-up).
-fn mode_note(loops: crate::Result<Vec<Vec<String>>>, than: &str) -> (bool, String) {
-    let (changed, note) = crate::modes::mode_note(&loops, &format!(" than {than}"));
+/// Analyze's `mode_changed` and `mode_note` from [`crate::modes::changed_loops`]: which loops of
+/// the held design are in another assembly mode than the design assembled at start-up.
+fn start_up_mode(loops: crate::Result<Vec<Vec<String>>>) -> (bool, String) {
+    let (changed, note) = crate::modes::mode_note(&loops, " than at start-up");
     (changed.unwrap_or(false), note.unwrap_or_default())
 }

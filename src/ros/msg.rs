@@ -149,8 +149,8 @@ pub struct ReassembleResponse {
     pub design: Vec<JointDesign>,
     pub cut_joints: Vec<String>,
     pub cut_residuals: Vec<f64>,
-    pub branch_changed: bool,
-    pub branch_note: String,
+    pub mode_changed: bool,
+    pub mode_note: String,
     pub nearest_feasible: Vec<DesignChange>,
 }
 
@@ -212,8 +212,8 @@ pub struct AnalyzeResponse {
     pub smallest_singular_value: f64,
     pub largest_singular_value: f64,
     pub smallest_nonzero_singular_value: f64,
-    pub branch_changed: bool,
-    pub branch_note: String,
+    pub mode_changed: bool,
+    pub mode_note: String,
     pub sensitivities: Vec<Sensitivity>,
 }
 

@@ -381,7 +381,7 @@ def main():
         assert a.success, a.message
         assert (a.equations, a.unknowns, a.rank, a.dof, a.redundant) == (3, 4, 3, 1, 0), a
         assert list(a.idle) == ["U12.q[1]"] and a.dof_without_idle == 0, a.idle
-        assert not a.branch_changed and a.branch_note == "", a.branch_note
+        assert not a.mode_changed and a.mode_note == "", a.mode_note
         s = a.sensitivities[0]
         assert s.parameter == "S23.s_parent" and s.columns == 3 and len(s.values) == 12, s
         eps = 1e-5
@@ -413,7 +413,7 @@ def main():
         seen = []
         for k in (1, 2, 3, 4):
             r = h.call(reassemble, Reassemble.Request(changes=[change("S23.s_parent", [0, -11.9, 0])], free=["q"], dry_run=True, mode=k))
-            assert r.success and not r.branch_changed, (k, r.message, r.branch_note)
+            assert r.success and not r.mode_changed, (k, r.message, r.mode_note)
             r41 = joint_dict(r.joint_state)["R41"]
             assert all(abs(r41 - other) > 0.01 for other in seen), (k, r41, seen)
             seen.append(r41)

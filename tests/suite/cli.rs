@@ -53,13 +53,13 @@ fn exit_codes() {
         let (code, out, err) = run(&[&["solve", "--json"][..], args].concat());
         assert_eq!(code, 1, "{args:?}");
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-        assert!(v["result"].get("branch_changed").is_none() && !err.contains("assembly mode"), "{args:?}: {err} {}", v["result"]);
+        assert!(v["result"].get("mode_changed").is_none() && !err.contains("assembly mode"), "{args:?}: {err} {}", v["result"]);
     }
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["result"]["converged"], false);
     assert!(v["result"]["residual_norm"].as_f64().unwrap() > 1.0);
     // Nothing closes, so there is no assembly mode to compare with the start's.
-    assert!(v["result"].get("branch_changed").is_none() && v["result"].get("branch_note").is_none(), "{}", v["result"]);
+    assert!(v["result"].get("mode_changed").is_none() && v["result"].get("mode_note").is_none(), "{}", v["result"]);
 
     for bad in [
         &["solve", "--set", "S99.s_parent=0,0,0"][..],
@@ -186,7 +186,7 @@ fn a_file_that_does_not_assemble_exits_1_before_any_change() {
     assert!(message.starts_with("initial assembly failed: "), "{message}");
     // The result is the failed assembly itself, with no design suggested and no mode compared.
     assert_eq!(v["result"]["residual_norm"], v["initial_assembly"]["residual_norm"]);
-    for absent in ["nearest_feasible", "branch_changed", "branch_note"] {
+    for absent in ["nearest_feasible", "mode_changed", "mode_note"] {
         assert!(v["result"].get(absent).is_none(), "{absent}: {}", v["result"]);
     }
 }
@@ -359,15 +359,15 @@ fn the_command_line_and_the_node_answer_a_request_alike() {
             };
             assert_eq!(r["joints"][joint]["q"][k].as_f64().unwrap(), *q, "{case}: {name}");
         }
-        assert_eq!(r.get("branch_changed").and_then(|b| b.as_bool()).unwrap_or(false), resp.branch_changed, "{case}");
-        assert_eq!(r.get("branch_note").and_then(|b| b.as_str()).unwrap_or(""), resp.branch_note, "{case}");
+        assert_eq!(r.get("mode_changed").and_then(|b| b.as_bool()).unwrap_or(false), resp.mode_changed, "{case}");
+        assert_eq!(r.get("mode_note").and_then(|b| b.as_str()).unwrap_or(""), resp.mode_note, "{case}");
         let suggested: serde_json::Map<String, serde_json::Value> =
             resp.nearest_feasible.iter().map(|d| (d.parameter.clone(), serde_json::json!(d.value))).collect();
         match r.get("nearest_feasible") {
             Some(nf) => assert_eq!(nf["set"], serde_json::Value::Object(suggested.clone()), "{case}"),
             None => assert!(suggested.is_empty(), "{case}"),
         }
-        seen.0 |= resp.branch_changed;
+        seen.0 |= resp.mode_changed;
         seen.1 |= !suggested.is_empty();
     }
     assert_eq!(seen, (true, true), "the cases include another mode and a suggestion");

@@ -313,8 +313,8 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["result"]["converged"], true);
-    assert_eq!(v["result"]["branch_changed"], true);
-    assert!(v["result"]["branch_note"].as_str().unwrap().starts_with("no assembly in the start's mode: the new design has 2 assembly mode(s)"), "{}", v["result"]);
+    assert_eq!(v["result"]["mode_changed"], true);
+    assert!(v["result"]["mode_note"].as_str().unwrap().starts_with("no assembly in the start's mode: the new design has 2 assembly mode(s)"), "{}", v["result"]);
     // --mode K starts from mode K of the assembled design and stays in it: four different
     // results for a small change, each in its own mode, and no fifth mode.
     let mut r41 = Vec::new();
@@ -322,7 +322,7 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
         let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-11.9,0", "--mode", &k.to_string(), "--json"]);
         assert_eq!(code, 0, "mode {k}");
         let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-        assert_eq!((v["result"]["converged"].clone(), v["result"]["branch_changed"].clone(), v["result"]["mode"].clone()), (true.into(), false.into(), k.into()));
+        assert_eq!((v["result"]["converged"].clone(), v["result"]["mode_changed"].clone(), v["result"]["mode"].clone()), (true.into(), false.into(), k.into()));
         r41.push(v["result"]["joints"]["R41"]["q"][0].as_f64().unwrap());
     }
     assert!(r41.iter().enumerate().all(|(i, a)| r41[..i].iter().all(|b| (a - b).abs() > 0.1)), "{r41:?}");

@@ -117,7 +117,7 @@ fn impossible_design_and_timeout_leave_the_design_unchanged() {
     // with the same change, assemble (checked independently).
     assert_eq!(resp.cut_joints, ["S23"]);
     assert!((resp.cut_residuals[0] - resp.residual_norm).abs() < 1e-12);
-    assert!(!resp.nearest_feasible.is_empty() && !resp.branch_changed);
+    assert!(!resp.nearest_feasible.is_empty() && !resp.mode_changed);
     assert!(resp.nearest_feasible.iter().all(|d| d.parameter.ends_with(".s_parent") || d.parameter.ends_with(".s_child")));
     let mut fix: Vec<(&str, &[f64])> = vec![("S23.s_parent", &[0.0, -6.0, 0.0])];
     fix.extend(resp.nearest_feasible.iter().map(|d| (d.parameter.as_str(), d.value.as_slice())));
@@ -303,7 +303,7 @@ fn analyze_reports_mobility_and_sensitivity_without_changing_the_design() {
         let analytic = s.values[row * 3 + 1];
         assert!((fd - analytic).abs() < 1e-5 * (1.0 + fd.abs()), "{}: {fd} vs {analytic}", s.unknowns[row]);
     }
-    assert!(!a.branch_changed && a.branch_note.is_empty());
+    assert!(!a.mode_changed && a.mode_note.is_empty());
     // Refusals say why and change nothing.
     for bad in [analyze(&["X99.q"], &[]), analyze(&[], &["S23.nothing"])] {
         let r = c.analyze(&bad);
@@ -361,20 +361,20 @@ fn analyze_reports_another_assembly_mode() {
     };
     // A small change stays on the held design's branch (and the node now knows that branch).
     let (first, _) = c.reassemble(&small(), T1);
-    assert!(first.success && !first.branch_changed, "{}", first.branch_note);
+    assert!(first.success && !first.mode_changed, "{}", first.mode_note);
     let q = c.model().nominal.q.clone();
     let u12 = [300f64.to_radians(), q[2]];
     let r43 = [250f64.to_radians()];
     let (resp, _) = c.reassemble(&req(&[("R41.q", &q[..1]), ("U12.q", &u12), ("R43.q", &r43)], &["R41.q", "U12.q", "R43.q"]), T1);
     assert!(resp.success, "{}", resp.message);
-    assert!(resp.branch_changed && resp.branch_note.contains("S23"), "{}", resp.branch_note);
+    assert!(resp.mode_changed && resp.mode_note.contains("S23"), "{}", resp.mode_note);
     // Against the design now held, the same small change stays on its (new) branch.
     let (again, _) = c.reassemble(&small(), T1);
-    assert!(again.success && !again.branch_changed, "{}", again.branch_note);
+    assert!(again.success && !again.mode_changed, "{}", again.mode_note);
     assert!(super::common::independent_violation(c.model(), c.design()) < 1e-9);
     let a = c.analyze(&analyze(&[], &[]));
-    assert!(a.success && a.branch_changed, "{a:?}");
-    assert!(a.branch_note.contains("S23") && a.branch_note.contains("another assembly mode"), "{}", a.branch_note);
+    assert!(a.success && a.mode_changed, "{a:?}");
+    assert!(a.mode_note.contains("S23") && a.mode_note.contains("another assembly mode"), "{}", a.mode_note);
 }
 
 /// A node on a robot description publishes it anew after an accepted change, in its own format,
@@ -817,7 +817,7 @@ fn a_request_can_ask_for_an_assembly_mode() {
         let mut r = req(&[("S23.s_parent", &[0.0, -11.9, 0.0])], &["q"]);
         (r.mode, r.dry_run) = (k, true);
         let (resp, _) = c.reassemble(&r, T1);
-        assert!(resp.success && !resp.branch_changed, "mode {k}: {} {}", resp.message, resp.branch_note);
+        assert!(resp.success && !resp.mode_changed, "mode {k}: {} {}", resp.message, resp.mode_note);
         results.push(deg(&resp.joint_state, "R41"));
     }
     assert!(results.iter().enumerate().all(|(i, a)| results[..i].iter().all(|b| (a - b).abs() > 1.0)), "{results:?}");

@@ -376,7 +376,7 @@ fn cassie_small_changes_are_in_the_start_mode() {
         let v = solve_json(&["solve", "--config", path.to_str().unwrap(), "--set", &format!("{joint}.{field}={list}"), "--json"]);
         let result = &v["result"];
         assert_eq!(result["converged"], true, "{joint}");
-        assert_eq!(result["branch_changed"], false, "{joint}: {}", result["branch_note"]);
+        assert_eq!(result["mode_changed"], false, "{joint}: {}", result["mode_note"]);
         // The path of small steps.
         let opts = SolveOptions { continuation: false, ..SolveOptions::default() };
         let mut ws = SolverWorkspace::new(&model);
