@@ -226,7 +226,7 @@ pub fn main() -> ExitCode {
     let _ = ros_args;
     let result = match cli.command {
         Command::Solve(args) => solve(args),
-        Command::Paper => reassembly::paper::print().map(|()| 0),
+        Command::Paper => reassembly::paper::tables().map_err(Stop::Error).and_then(|t| emit(format_args!("{t}"))).map(|()| 0),
         #[cfg(feature = "ros")]
         Command::Node(a) => node(a, &ros_args),
         Command::Sweep(a) => sweep(a),
@@ -237,11 +237,56 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(code) => ExitCode::from(code),
-        Err(e) => {
+        // A reader that went away (`| head`) has what it wanted: quietly, with success.
+        Err(Stop::ClosedOutput) => ExitCode::SUCCESS,
+        Err(Stop::Error(e)) => {
             eprintln!("error: {e}");
             ExitCode::from(2)
         }
     }
+}
+
+/// Why a command stopped early: an error (its one line), or standard output closed by its
+/// reader.
+enum Stop {
+    Error(String),
+    ClosedOutput,
+}
+
+impl From<&str> for Stop {
+    fn from(e: &str) -> Stop {
+        Stop::Error(e.to_string())
+    }
+}
+
+impl From<String> for Stop {
+    fn from(e: String) -> Stop {
+        Stop::Error(e)
+    }
+}
+
+/// Writes to standard output; a closed pipe is [`Stop::ClosedOutput`], not a panic.
+fn emit(text: std::fmt::Arguments) -> Result<(), Stop> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_fmt(text) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(Stop::ClosedOutput),
+        Err(e) => Err(Stop::Error(format!("cannot write to standard output: {e}"))),
+    }
+}
+
+/// `print!` through [`emit`], returning from the command when the output is closed.
+macro_rules! out {
+    ($($t:tt)*) => {
+        emit(format_args!($($t)*))?
+    };
+}
+
+/// `println!` through [`emit`].
+macro_rules! outln {
+    ($($t:tt)*) => {
+        emit(format_args!("{}\n", format_args!($($t)*)))?
+    };
 }
 
 fn load(args: &ModelArgs) -> Result<Mechanism, String> {
@@ -316,7 +361,7 @@ impl Solved {
     }
 }
 
-fn solve(args: SolveArgs) -> Result<u8, String> {
+fn solve(args: SolveArgs) -> Result<u8, Stop> {
     let opts = options(&args)?;
     let model = load(&args.model)?;
     let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
@@ -345,12 +390,12 @@ fn solve(args: SolveArgs) -> Result<u8, String> {
     }
     if args.json {
         let out = solve_json(&model, &mut ws, &request, &solved, &result, &sensitivities, &args, &opts)?;
-        println!("{out}");
+        outln!("{out}");
     } else {
-        print!("initial assembly: {}", report::table(&model, &solved.initial.design, &solved.initial.report));
-        print!("result: {}", report::table(&model, &result.design, &result.report));
+        out!("initial assembly: {}", report::table(&model, &solved.initial.design, &solved.initial.report));
+        out!("result: {}", report::table(&model, &result.design, &result.report));
         if let Some(s) = solved.answer.as_ref().and_then(|a| a.nearest_feasible.as_ref()) {
-            print!("{}", report::suggestion_text(&model, s));
+            out!("{}", report::suggestion_text(&model, s));
         }
     }
     Ok(if result.report.converged { 0 } else { 1 })
@@ -450,14 +495,14 @@ fn solve_json(
 }
 
 #[cfg(feature = "ros")]
-fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, String> {
+fn node(args: NodeArgs, ros_args: &[String]) -> Result<u8, Stop> {
     let ros = reassembly::ros::args::RosArgs::parse("reassembly", ros_args)?;
     let (model, source) = load_with_source(&args.model)?;
     reassembly::ros::node::run(model, source, ros, args.state_file)?;
     Ok(0)
 }
 
-fn export(args: ExportArgs) -> Result<u8, String> {
+fn export(args: ExportArgs) -> Result<u8, Stop> {
     use reassembly::import::{self, Format};
     let (model, source) = load_with_source(&args.change.model)?;
     let format = match &args.format {
@@ -469,7 +514,7 @@ fn export(args: ExportArgs) -> Result<u8, String> {
     let mut ws = SolverWorkspace::new(&model);
     let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
     if !initial.report.converged {
-        return Err(format!("initial assembly failed: {}", initial.report.message));
+        return Err(Stop::Error(format!("initial assembly failed: {}", initial.report.message)));
     }
     let result = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
     if !result.report.converged {
@@ -488,7 +533,7 @@ fn export(args: ExportArgs) -> Result<u8, String> {
             }
         }
         None => {
-            print!("{}", out.text);
+            out!("{}", out.text);
             if out.loops.is_some() {
                 log::warn!("the loop-closure joints are written only with -o FILE (as FILE.loops.yaml)");
             }
@@ -497,7 +542,7 @@ fn export(args: ExportArgs) -> Result<u8, String> {
     Ok(0)
 }
 
-fn render(args: RenderArgs) -> Result<u8, String> {
+fn render(args: RenderArgs) -> Result<u8, Stop> {
     use reassembly::render;
     let model = load(&args.change.model)?;
     let request = args.change.request(&model)?;
@@ -507,7 +552,7 @@ fn render(args: RenderArgs) -> Result<u8, String> {
         let mode_opts = reassembly::modes::ModeOptions::default();
         let found = search_modes(&model, &request, &mode_opts)?;
         if found.count == 0.0 {
-            return Err(no_mode(&model, &found, mode_opts.starts));
+            return Err(Stop::Error(no_mode(&model, &found, mode_opts.starts)));
         }
         let rows: Vec<[render::Layer; 1]> = found
             .modes
@@ -525,7 +570,7 @@ fn render(args: RenderArgs) -> Result<u8, String> {
     }
     let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
     if !initial.report.converged {
-        return Err(format!("initial assembly failed: {}", initial.report.message));
+        return Err(Stop::Error(format!("initial assembly failed: {}", initial.report.message)));
     }
     let mut layers = vec![render::layer(&model, &mut ws.kinematics, &initial.design, &format!("{} as assembled", model.name))];
     let mut converged = true;
@@ -547,18 +592,18 @@ fn render(args: RenderArgs) -> Result<u8, String> {
     Ok(if converged { 0 } else { 1 })
 }
 
-fn write_svg(output: &Option<std::path::PathBuf>, svg: &str) -> Result<(), String> {
+fn write_svg(output: &Option<std::path::PathBuf>, svg: &str) -> Result<(), Stop> {
     match output {
-        Some(p) => std::fs::write(p, svg).map_err(|e| format!("cannot write {}: {e}", p.display())),
-        None => Ok(print!("{svg}")),
+        Some(p) => std::fs::write(p, svg).map_err(|e| Stop::Error(format!("cannot write {}: {e}", p.display()))),
+        None => emit(format_args!("{svg}")),
     }
 }
 
-fn sweep(args: SweepArgs) -> Result<u8, String> {
+fn sweep(args: SweepArgs) -> Result<u8, Stop> {
     let model = load(&args.model)?;
     let j = model.joint_index(&args.drive).ok_or_else(|| format!("--drive: unknown joint '{}'", args.drive))?;
     if model.joints[j].nq() != 1 {
-        return Err(format!("--drive: joint {} has {} coordinates; drive a joint with one", args.drive, model.joints[j].nq()));
+        return Err(Stop::Error(format!("--drive: joint {} has {} coordinates; drive a joint with one", args.drive, model.joints[j].nq())));
     }
     if !(args.from.is_finite() && args.to.is_finite()) || args.steps == 0 || args.steps > 1_000_000 {
         return Err("--from and --to must be finite and --steps from 1 to 1000000".into());
@@ -567,13 +612,13 @@ fn sweep(args: SweepArgs) -> Result<u8, String> {
     let mut ws = SolverWorkspace::new(&model);
     let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
     if !initial.report.converged {
-        return Err(format!("initial assembly failed: {}", initial.report.message));
+        return Err(Stop::Error(format!("initial assembly failed: {}", initial.report.message)));
     }
     let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
     // The free list with the driven joint held (checked once: the same at every step).
     let held = Request::parse(&model, &[(format!("{}.q", args.drive), vec![args.from])], &free).map_err(|e| e.to_string())?;
     let names: Vec<&str> = model.joints.iter().filter(|j| !j.cut).flat_map(|j| j.coordinate_names.iter().map(String::as_str)).collect();
-    println!("step,{},converged,iterations,residual_norm,{}", args.drive, names.join(","));
+    outln!("step,drive:{},converged,iterations,residual_norm,{}", args.drive, names.join(","));
     let mut design = initial.design;
     let mut all = true;
     for i in 0..=args.steps {
@@ -582,7 +627,7 @@ fn sweep(args: SweepArgs) -> Result<u8, String> {
         let o = solver::solve(&model, &mut ws, &design, &changes, &held.free, &opts);
         all &= o.report.converged;
         let q: Vec<String> = o.design.q.iter().map(|x| format!("{x:.17e}")).collect();
-        println!("{i},{v:.17e},{},{},{:.3e},{}", o.report.converged, o.report.iterations, o.report.residual_norm, q.join(","));
+        outln!("{i},{v:.17e},{},{},{:.3e},{}", o.report.converged, o.report.iterations, o.report.residual_norm, q.join(","));
         if o.report.converged {
             design = o.design;
         }
@@ -607,15 +652,15 @@ fn timing(n: usize, mut f: impl FnMut()) -> Result<serde_json::Value, String> {
     Ok(serde_json::json!({"repeat": n, "median_ns": at(0.5), "p10_ns": at(0.1), "p90_ns": at(0.9)}))
 }
 
-fn generate(args: GenerateArgs) -> Result<u8, String> {
+fn generate(args: GenerateArgs) -> Result<u8, Stop> {
     if args.loops == 0 || args.loops > 100_000 {
         return Err("--loops must be from 1 to 100000".into());
     }
     let kind = if args.kind == "chain" { reassembly::generate::Kind::Chain } else { reassembly::generate::Kind::Independent };
     let file = reassembly::generate::fourbars(args.loops, kind);
     let yaml = reassembly::model::file::to_yaml(&file).map_err(|e| e.to_string())?;
-    println!("# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.", args.loops, args.kind);
-    print!("{yaml}");
+    outln!("# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.", args.loops, args.kind);
+    out!("{yaml}");
     Ok(0)
 }
 
@@ -637,19 +682,19 @@ fn no_mode(model: &Mechanism, found: &reassembly::modes::Modes, starts: usize) -
     format!("no assembly: the loop(s) closed by {} closed from none of {starts} starts", none.join(", "))
 }
 
-fn modes(args: ModesArgs) -> Result<u8, String> {
+fn modes(args: ModesArgs) -> Result<u8, Stop> {
     use reassembly::modes::ModeOptions;
     let model = load(&args.change.model)?;
     let request = args.change.request(&model)?;
     if !(1..=100_000).contains(&args.starts) {
-        return Err(format!("--starts must be from 1 to 100000, not {}", args.starts));
+        return Err(Stop::Error(format!("--starts must be from 1 to 100000, not {}", args.starts)));
     }
     let opts = ModeOptions { starts: args.starts, limit: args.limit, ..ModeOptions::default() };
     let found = search_modes(&model, &request, &opts)?;
     if args.json {
-        println!("{}", report::modes_json(&model, &found));
+        outln!("{}", report::modes_json(&model, &found));
     } else {
-        print!("{}", report::modes_table(&model, &found));
+        out!("{}", report::modes_table(&model, &found));
     }
     if found.count == 0.0 {
         eprintln!("{}", no_mode(&model, &found, args.starts));

@@ -4,6 +4,8 @@
 
 #![allow(clippy::approx_constant)] // 0.7071 is what the paper prints.
 
+use std::fmt::Write;
+
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Param, Request, Value};
 use crate::rotation::euler_from_matrix;
@@ -198,57 +200,66 @@ pub fn residual_norm(model: &Mechanism, ws: &mut Workspace, d: &Design) -> f64 {
     ws.residual.norm()
 }
 
-fn print_column(model: &Mechanism, ws: &mut Workspace, title: &str, paper: &Column, ours: &Outcome, paper_design: &Design) {
+fn print_column(out: &mut String, model: &Mechanism, ws: &mut Workspace, title: &str, paper: &Column, ours: &Outcome, paper_design: &Design) -> std::fmt::Result {
     let (q, s, _p) = variables(model, &ours.design);
-    println!("  {title}");
-    println!("    {:<6} {:>30} {:>30}", "", "paper", "here");
+    writeln!(out, "  {title}")?;
+    writeln!(out, "    {:<6} {:>30} {:>30}", "", "paper", "here")?;
     for (i, (n, _, _)) in Q_NAMES.iter().enumerate() {
-        println!("    {n:<6} {:>30.4} {:>30.4}", paper.q_deg[i], q[i]);
+        writeln!(out, "    {n:<6} {:>30.4} {:>30.4}", paper.q_deg[i], q[i])?;
     }
     if let Some(ps) = paper.s {
         for (i, (n, _)) in S_NAMES.iter().enumerate() {
             let f = |v: [f64; 3]| format!("[{:.4} {:.4} {:.4}]", v[0], v[1], v[2]);
-            println!("    {n:<6} {:>30} {:>30}", f(ps[i]), f(s[i]));
+            writeln!(out, "    {n:<6} {:>30} {:>30}", f(ps[i]), f(s[i]))?;
         }
     }
-    println!("    {:<6} {:>30.4e} {:>30.4e}", "||Phi||", paper.residual, ours.report.residual_norm);
-    println!("    {:<6} {:>30} {:>30}", "iter.", paper.iterations, ours.report.iterations);
-    println!(
+    writeln!(out, "    {:<6} {:>30.4e} {:>30.4e}", "||Phi||", paper.residual, ours.report.residual_norm)?;
+    writeln!(out, "    {:<6} {:>30} {:>30}", "iter.", paper.iterations, ours.report.iterations)?;
+    writeln!(
+        out,
         "    the paper's printed values give ||Phi|| = {:.4e} here",
         residual_norm(model, ws, paper_design)
-    );
+    )?;
+    Ok(())
 }
 
-/// Prints both tables (angles in degrees: a table for people).
-pub fn print() -> Result<(), String> {
+/// Both tables as text (angles in degrees: a table for people).
+pub fn tables() -> Result<String, String> {
     let model = Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).map_err(|e| e.to_string())?;
-    let mut ws = SolverWorkspace::new(&model);
+    let mut out = String::new();
+    write_tables(&mut out, &model).map_err(|e| e.to_string())?;
+    Ok(out)
+}
+
+fn write_tables(out: &mut String, model: &Mechanism) -> std::fmt::Result {
+    let mut ws = SolverWorkspace::new(model);
     let opts = SolveOptions::default();
-    println!(
+    writeln!(
+        out,
         "Solver: tolerance ||Phi|| <= {:e}, last step <= {:e}; q3 is the universal joint's second angle.",
         opts.tolerance, opts.step_tolerance
-    );
-    let init = solver::assemble(&model, &mut ws, &opts);
-    println!("\nInitial assembly from q = {INITIAL_ESTIMATES_DEG:?} deg");
-    let pd = design_of(&model, &model.nominal, &INITIAL_ASSEMBLY);
-    print_column(&model, &mut ws.kinematics, "column 3", &INITIAL_ASSEMBLY, &init, &pd);
+    )?;
+    let init = solver::assemble(model, &mut ws, &opts);
+    writeln!(out, "\nInitial assembly from q = {INITIAL_ESTIMATES_DEG:?} deg")?;
+    let pd = design_of(model, &model.nominal, &INITIAL_ASSEMBLY);
+    print_column(out, model, &mut ws.kinematics, "column 3", &INITIAL_ASSEMBLY, &init, &pd)?;
 
-    println!("\nTable 2: {} = {:?}", TABLE2_CHANGE.0, TABLE2_CHANGE.1);
+    writeln!(out, "\nTable 2: {} = {:?}", TABLE2_CHANGE.0, TABLE2_CHANGE.1)?;
     for (i, c) in TABLE2.iter().enumerate() {
-        let o = run(&model, &mut ws, &init.design, (TABLE2_CHANGE.0, &TABLE2_CHANGE.1), c, &opts);
-        let mut pd = design_of(&model, &init.design, c);
-        let (ch, _) = Change::parse(&model, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).expect("valid");
-        params::set(&model, &mut pd, ch.param, &ch.value);
-        print_column(&model, &mut ws.kinematics, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd);
+        let o = run(model, &mut ws, &init.design, (TABLE2_CHANGE.0, &TABLE2_CHANGE.1), c, &opts);
+        let mut pd = design_of(model, &init.design, c);
+        let (ch, _) = Change::parse(model, TABLE2_CHANGE.0, &TABLE2_CHANGE.1).expect("valid");
+        params::set(model, &mut pd, ch.param, &ch.value);
+        print_column(out, model, &mut ws.kinematics, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd)?;
     }
     for (reading, values) in [("as the printed matrix", &TABLE3_MATRIX[..]), ("as the printed Euler parameters", &TABLE3_EULER[..])] {
-        println!("\nTable 3: R43.frame_parent = {values:?} ({reading})");
+        writeln!(out, "\nTable 3: R43.frame_parent = {values:?} ({reading})")?;
         for (i, c) in TABLE3.iter().enumerate() {
-            let o = run(&model, &mut ws, &init.design, ("R43.frame_parent", values), c, &opts);
-            let mut pd = design_of(&model, &init.design, c);
-            let (ch, _) = Change::parse(&model, "R43.frame_parent", values).expect("valid");
-            params::set(&model, &mut pd, ch.param, &ch.value);
-            print_column(&model, &mut ws.kinematics, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd);
+            let o = run(model, &mut ws, &init.design, ("R43.frame_parent", values), c, &opts);
+            let mut pd = design_of(model, &init.design, c);
+            let (ch, _) = Change::parse(model, "R43.frame_parent", values).expect("valid");
+            params::set(model, &mut pd, ch.param, &ch.value);
+            print_column(out, model, &mut ws.kinematics, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd)?;
         }
     }
     Ok(())

@@ -94,7 +94,7 @@ fn driving_the_bennett_linkage_solves_the_passive_joints() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "step,R1,converged,iterations,residual_norm,R1,R2,R3");
+    assert_eq!(lines.next().unwrap(), "step,drive:R1,converged,iterations,residual_norm,R1,R2,R3");
     let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
     assert_eq!(rows.len(), 11);
     for (i, r) in rows.iter().enumerate() {

@@ -411,3 +411,48 @@ fn an_initial_assembly_stuck_at_a_stationary_point_searches() {
     assert!((init["residual_norm"].as_f64().unwrap() - 2.0).abs() < 1e-6, "{}", init["residual_norm"]);
     assert!(init["message"].as_str().unwrap().contains("found no closed configuration: the closest has ||Phi|| = 2.000e0"), "{}", init["message"]);
 }
+
+/// A reader that closes the pipe (`| head -2`) ends the command quietly with success, as for
+/// every command-line tool of the kind: no panic, no error line. Every command that prints, its
+/// standard output a pipe whose reading end is closed before it writes (so the first write
+/// fails, however little it prints), and one reader that goes away after a line of a long sweep.
+#[test]
+fn a_closed_output_ends_the_command_quietly() {
+    use std::io::{BufRead, BufReader};
+    for args in [
+        &["sweep", "--config", "config/bennett.yaml", "--drive", "R1", "--from", "0.2", "--to", "1.2", "--steps", "100"][..],
+        &["generate", "--loops", "50", "--kind", "chain"],
+        &["paper"],
+        &["solve", "--set", "S23.s_parent=0,-10,0"],
+        &["solve", "--json", "--set", "S23.s_parent=0,-10,0", "--sensitivity", "S23.s_parent"],
+        &["modes"],
+        &["modes", "--json"],
+        &["render", "--modes"],
+        &["render"],
+        &["export", "--format", "yaml"],
+    ] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let out = Command::new(env!("CARGO_BIN_EXE_reassembly"))
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(writer)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
+        assert!(!err.contains("panicked") && !err.contains("error"), "{args:?}: {err}");
+    }
+    let mut child = Command::new(env!("CARGO_BIN_EXE_reassembly"))
+        .args(["sweep", "--config", "config/bennett.yaml", "--drive", "R1", "--from", "0.2", "--to", "1.2", "--steps", "100000"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut header = String::new();
+    BufReader::new(child.stdout.take().unwrap()).read_line(&mut header).unwrap();
+    assert!(header.starts_with("step,drive:R1,converged"), "{header}");
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+}
