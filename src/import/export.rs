@@ -88,6 +88,12 @@ fn joint(model: &Mechanism, name: &str) -> crate::Result<usize> {
     model.joint_index(name).ok_or_else(|| crate::Error::Request(format!("export: joint '{name}' is not in the model")))
 }
 
+/// How far (relative to the link's distance from the origin, and in rotation-matrix entries) a
+/// link may be from the file's placement and keep the file's text: the round-off a solve leaves
+/// in loops it did not change (Newton's minimum-norm steps on closed loops near a singular
+/// configuration move them by up to about 1e-12), far below any design change.
+const UNMOVED: f64 = 1e-10;
+
 fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement: Placement) -> crate::Result<String> {
     let mut ws = Workspace::new(model);
     match placement {
@@ -98,9 +104,21 @@ fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement:
             kinematics::residual(model, &at_zero, &mut ws);
         }
     }
+    // The file's own pose (q = 0 of the file's design), to keep the text of what did not move.
+    let mut file_pose = model.nominal.clone();
+    file_pose.q.iter_mut().for_each(|q| *q = 0.0);
+    let mut ws0 = Workspace::new(model);
+    kinematics::residual(model, &file_pose, &mut ws0);
+    let index = |name: &str| model.bodies.iter().position(|b| b == name).ok_or_else(|| crate::Error::Request(format!("export: link '{name}' is not in the model")));
     let body = |name: &str| -> crate::Result<Pose> {
-        let b = model.bodies.iter().position(|b| b == name).ok_or_else(|| crate::Error::Request(format!("export: link '{name}' is not in the model")))?;
+        let b = index(name)?;
         Ok(s.ground_in_model * iso(&ws.body_pos[b], &ws.body_rot[b]))
+    };
+    // A link placed where the file places it, to round-off: its text stays.
+    let unmoved = |name: &str| -> crate::Result<bool> {
+        let b = index(name)?;
+        let scale = ws0.body_pos[b].amax().max(1.0);
+        Ok((ws.body_pos[b] - ws0.body_pos[b]).amax() <= UNMOVED * scale && (ws.body_rot[b] - ws0.body_rot[b]).amax() <= UNMOVED)
     };
     let new = s.version >= (1, 7);
     let pose_element = |relative_to: &str, p: &Pose| {
@@ -112,6 +130,9 @@ fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement:
     };
     let mut edits = Vec::new();
     for l in &s.links {
+        if unmoved(&l.name)? {
+            continue;
+        }
         let element = pose_element("__model__", &body(&l.name)?);
         match &l.pose {
             Some(r) => edits.push((r.clone(), element)),
@@ -119,7 +140,12 @@ fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement:
         }
     }
     for j in &s.joints {
-        let p = &design.joints[joint(model, &j.name)?];
+        let k = joint(model, &j.name)?;
+        let (p, f) = (&design.joints[k], &file_pose.joints[k]);
+        let same_pose = p.s_child == f.s_child && p.frame_child == f.frame_child;
+        if same_pose && unmoved(&j.child)? {
+            continue;
+        }
         let in_child = iso(&p.s_child, &(p.frame_child * j.axes_frame.transpose()));
         let element = pose_element(&j.child, &in_child);
         match &j.pose {
@@ -144,7 +170,13 @@ fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement:
 fn urdf(model: &Mechanism, u: &super::urdf::UrdfSource, design: &Design) -> crate::Result<Exported> {
     let mut edits = Vec::new();
     for j in &u.joints {
-        let p = &design.joints[joint(model, &j.name)?];
+        let k = joint(model, &j.name)?;
+        let p = &design.joints[k];
+        // An origin the design did not change keeps its text.
+        let f = &model.nominal.joints[k];
+        if p.s_parent == f.s_parent && p.frame_parent == f.frame_parent && p.s_child == f.s_child && p.frame_child == f.frame_child {
+            continue;
+        }
         if p.s_child.norm() > 1e-12 || (p.frame_child - j.axes_frame).norm() > 1e-12 {
             return Err(crate::Error::Request(format!(
                 "export: joint '{}': a URDF puts the child link's frame at the joint, so its s_child and frame_child cannot change (change s_parent or frame_parent)",

@@ -962,3 +962,24 @@ fn urdf_export_of_a_driven_design_solves_back_to_its_configuration() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("initial: joint 'pin' is a loop-closure joint"), "{err}");
 }
+
+/// Export keeps what the design did not change byte for byte: with no change the URDF and its
+/// loops come out as they went in (no origin rewritten through a rotation matrix); with one
+/// origin changed, only that element differs, written with the shortest text of its values.
+#[test]
+fn export_keeps_the_text_of_what_it_did_not_change() {
+    let dir = Scratch::new();
+    let text = fourbar_urdf(0.9);
+    let urdf = dir.file("keep.urdf", &text);
+    let loops = dir.file("keep.loops.yaml", FOURBAR_LOOPS);
+    let (u, l) = (urdf.to_str().unwrap(), loops.to_str().unwrap());
+    let (code, out, err) = run(&["export", "--config", u, "--loops", l]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out == text, "{out}");
+    let (code, out, err) = run(&["export", "--config", u, "--loops", l, "--set", "coupler_joint.s_parent=1.1,0,0"]);
+    assert_eq!(code, 0, "{err}");
+    let changed: Vec<(&str, &str)> = text.lines().zip(out.lines()).filter(|(a, b)| a != b).collect();
+    assert_eq!(changed.len(), 1, "{changed:?}");
+    assert!(changed[0].0.contains("<origin xyz=\"3.5 0 0\"") || changed[0].0.contains("<origin xyz="), "{changed:?}");
+    assert!(changed[0].1.contains("<origin xyz=\"1.1 0 0\""), "{changed:?}");
+}

@@ -324,6 +324,7 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     // Without a change: the same design read back.
     let (code, _, err) = run(&["export", "--config", path.to_str().unwrap(), "-o", same.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read_to_string(&same).unwrap() == original, "unchanged, the file comes out byte for byte");
     let a = solve_json(&["solve", "--config", path.to_str().unwrap(), "--json"]);
     let b = solve_json(&["solve", "--config", same.to_str().unwrap(), "--json"]);
     let vals = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
@@ -343,6 +344,17 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     let (code, _, err) = run(&["export", "--config", path.to_str().unwrap(), "--set", &change, "-o", changed_file.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     let text = std::fs::read_to_string(&changed_file).unwrap();
+    // Only the left leg's links and joints moved: every line of the right leg is the file's.
+    let mut element = String::new();
+    assert_eq!(text.lines().count(), original.lines().count());
+    for (was, now) in original.lines().zip(text.lines()) {
+        if let Some(at) = was.find(" name=\"") {
+            if was.contains("<link") || was.contains("<joint") {
+                element = was[at..].to_string();
+            }
+        }
+        assert!(was == now || element.contains("left-"), "{element}: {was} -> {now}");
+    }
     for element in ["<inertial>", "<visual", "<collision", "<limit>", "<mesh>"] {
         assert_eq!(text.matches(element).count(), original.matches(element).count(), "{element} kept");
     }
