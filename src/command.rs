@@ -296,7 +296,7 @@ fn load(args: &ModelArgs) -> Result<Mechanism, String> {
 /// The mechanism of `--config` (any format) and where it came from, for export.
 fn load_with_source(args: &ModelArgs) -> Result<(Mechanism, reassembly::import::Source), String> {
     let (config, loops) = (args.config.as_deref(), args.loops.as_deref());
-    let read = |p: &std::path::Path| std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
+    let read = |p: &std::path::Path| reassembly::model::file::read_bounded(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
     let text = match config {
         None => reassembly::SPATIAL_FOURBAR_YAML.to_string(),
         Some(p) => read(p)?,

@@ -149,7 +149,7 @@ pub fn from_text(model: &Mechanism, text: &str) -> Result<Design> {
 
 /// Reads the state file at `path`, if there is one.
 pub fn load(model: &Mechanism, path: &Path) -> Result<Option<Design>> {
-    match fs::read_to_string(path) {
+    match crate::model::file::read_bounded(path) {
         Ok(text) => from_text(model, &text).map(Some),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(Error::Io(format!("state file {}: {e}", path.display()))),

@@ -106,6 +106,26 @@ impl Frame {
 /// Largest mechanism file accepted, in bytes.
 pub const MAX_FILE_BYTES: usize = 64 << 20;
 
+/// The text of the file at `path`, refused before it is read when it is larger than
+/// [`MAX_FILE_BYTES`] (by its size, and for files whose size is not known, such as pipes and
+/// devices, by reading at most one byte more than the cap). The error is the I/O error, or the
+/// size, without the path (the caller names the file).
+pub fn read_bounded(path: &std::path::Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path)?;
+    let too_large = || std::io::Error::new(std::io::ErrorKind::InvalidData, format!("file is larger than {MAX_FILE_BYTES} bytes"));
+    let known = file.metadata().map(|m| m.is_file().then_some(m.len())).unwrap_or(None);
+    if known.is_some_and(|n| n > MAX_FILE_BYTES as u64) {
+        return Err(too_large());
+    }
+    let mut bytes = Vec::with_capacity(known.map_or(0, |n| n as usize));
+    file.take(MAX_FILE_BYTES as u64 + 1).read_to_end(&mut bytes)?;
+    if bytes.len() > MAX_FILE_BYTES {
+        return Err(too_large());
+    }
+    String::from_utf8(bytes).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
+}
+
 /// A mechanism file's text read into the schema.
 pub fn parse(text: &str) -> crate::Result<MechanismFile> {
     parse_as(text).map_err(crate::Error::Parse)

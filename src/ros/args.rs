@@ -78,7 +78,7 @@ impl RosArgs {
     pub fn load_params_files(&mut self) -> Result<(), String> {
         let mut from_files = Vec::new();
         for f in &self.params_files {
-            let text = std::fs::read_to_string(f).map_err(|e| format!("params file {}: {e}", f.display()))?;
+            let text = crate::model::file::read_bounded(f).map_err(|e| format!("params file {}: {e}", f.display()))?;
             from_files.extend(params_from_yaml(&text, &self.fully_qualified_node()).map_err(|e| format!("params file {}: {e}", f.display()))?);
         }
         from_files.append(&mut self.params);

@@ -456,3 +456,28 @@ fn a_closed_output_ends_the_command_quietly() {
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// A file over the size cap is refused in one line before it is read: by its size (a sparse
+/// file of 1 GiB, which no reader holds in memory here), and for a file of no known size
+/// (`/dev/zero`, endless) after one byte more than the cap; for the mechanism, the loop-closure
+/// and the state file alike.
+#[test]
+fn files_over_the_size_cap_are_refused_before_they_are_read() {
+    let dir = Scratch::new();
+    let big = dir.join("big.yaml");
+    std::fs::File::create(&big).unwrap().set_len(1 << 30).unwrap();
+    let big = big.to_str().unwrap();
+    let cases: [&[&str]; 4] = [
+        &["solve", "--config", big],
+        &["solve", "--config", "/dev/zero"],
+        &["solve", "--state-file", big],
+        &["solve", "--config", "config/bennett.yaml", "--loops", "/dev/zero"],
+    ];
+    for args in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        let last = err.lines().last().unwrap_or("");
+        assert!(last.starts_with("error: ") && last.contains("file is larger than 67108864 bytes"), "{args:?}: {err}");
+    }
+}
