@@ -106,38 +106,3 @@ pub fn sensitivity(model: &Mechanism, ws: &mut Workspace, design: &Design, free:
 /// (`solve --json`, the node's design status) or accepted where it has (the node's Analyze).
 pub const MOBILITY_MAX_UNKNOWNS: usize = 400;
 
-/// The smallest change of the design parameters `free` (usually the attachment vectors) that
-/// makes `closest` assemble: the minimum-norm Newton iteration on them alone, from the closest
-/// configuration a failed solve returned. The outcome's design is the suggested design.
-pub fn nearest_feasible(model: &Mechanism, ws: &mut crate::SolverWorkspace, closest: &Design, free: &[Param], opts: &crate::SolveOptions) -> crate::Outcome {
-    crate::solver::solve(model, ws, closest, &[], free, opts)
-}
-
-/// [`nearest_feasible`] over the parameter groups `groups` (`s`: attachment vectors, `p`: joint
-/// frames) a request did not set (`held` are the parameters it set), with the parameters it
-/// moved and their suggested values: what the CLI and the node tell the designer to change.
-pub fn nearest_feasible_in(
-    model: &Mechanism,
-    ws: &mut crate::SolverWorkspace,
-    closest: &Design,
-    groups: &[&str],
-    held: &[Param],
-    opts: &crate::SolveOptions,
-) -> crate::Result<(crate::Outcome, Vec<(Param, params::Value)>)> {
-    let groups: Vec<String> = groups.iter().map(|g| g.to_string()).collect();
-    let free = params::free_params(model, &groups, held)?;
-    let nf = nearest_feasible(model, ws, closest, &free, opts);
-    let moved = free
-        .iter()
-        .filter_map(|p| {
-            let (a, b) = (params::get(model, closest, *p), params::get(model, &nf.design, *p));
-            let apart = match (&a, &b) {
-                (params::Value::Vector(a), params::Value::Vector(b)) => (b - a).norm(),
-                (params::Value::Frame(a), params::Value::Frame(b)) => (b - a).norm(),
-                _ => 0.0,
-            };
-            (apart > 1e-12).then_some((*p, b))
-        })
-        .collect();
-    Ok((nf, moved))
-}

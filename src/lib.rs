@@ -8,8 +8,10 @@
 //! - [`params`]: named parameters, free unknowns, design changes;
 //! - [`solver`]: Newton with the Moore-Penrose step, continuation for large changes, over a
 //!   [`SolverWorkspace`] (the kinematics' workspace and the solver's own memory);
-//! - [`analysis`]: mobility, sensitivities, nearest feasible designs;
-//! - [`modes`]: every assembly mode of a design, solving in one, telling which loops changed;
+//! - [`analysis`]: mobility and sensitivities;
+//! - [`modes`]: every assembly mode of a design, solving in one, telling which loops changed,
+//!   the nearest feasible design of one that does not assemble;
+//! - [`reassemble`]: one request from start to answer, the pipeline the CLI and the node share;
 //! - [`import`]: SDFormat and URDF in, and the re-assembled design written back;
 //! - [`ros`]: the ROS 2 node's messages and its request handler, [`ros::NodeCore`], without DDS
 //!   (the node itself, `ros::node`, with the default feature `ros`).

@@ -133,7 +133,7 @@ fn nearest_feasible_design_for_the_impossible_change() {
     let opts = SolveOptions::default();
     let (mut ws, o, held) = shortened_to_impossible(&m, &opts);
     let s = reassembly::params::free_params(&m, &["s".into()], &held).unwrap();
-    let nf = reassembly::analysis::nearest_feasible(&m, &mut ws, &o.design, &s, &opts);
+    let nf = reassembly::modes::nearest_feasible(&m, &mut ws, &o.design, &s, &opts);
     assert!(nf.report.converged, "{}", nf.report.message);
     assert!(independent_violation(&m, &nf.design) < 1e-9, "the suggested design assembles");
     assert_eq!(nf.design.joints[3].s_parent, o.design.joints[3].s_parent, "the set parameter is kept");
@@ -162,7 +162,7 @@ fn the_nearest_feasible_design_lists_the_parameters_it_moves_and_only_those() {
     let m = Mechanism::from_file(f).unwrap();
     let opts = SolveOptions::default();
     let (mut ws, o, held) = shortened_to_impossible(&m, &opts);
-    let (nf, moved) = reassembly::analysis::nearest_feasible_in(&m, &mut ws, &o.design, &["s", "p"], &held, &opts).unwrap();
+    let (nf, moved) = reassembly::modes::nearest_feasible_in(&m, &mut ws, &o.design, &["s", "p"], &held, &opts).unwrap();
     assert!(nf.report.converged, "{}", nf.report.message);
     assert!(independent_violation(&m, &nf.design) < 1e-9);
     let listed = |joint: usize, field: Field| moved.iter().any(|(p, _)| p.joint == joint && p.field == field);

@@ -533,7 +533,7 @@ fn the_plain_iteration_is_followed_through_a_rise_and_ends_at_its_smallest_resid
 /// joint frames too, saying so.
 #[test]
 fn the_nearest_feasible_design_is_the_smallest_over_the_modes_and_turns_frames_when_it_must() {
-    use reassembly::analysis::nearest_feasible_in;
+    use reassembly::modes::nearest_feasible_in;
     use reassembly::modes::nearest_feasible_over_modes;
     use reassembly::params::{set, Change};
     use reassembly::solver::{assemble, solve};
@@ -847,7 +847,7 @@ fn the_closest_configurations_come_from_scattered_starts() {
 /// against 0.31); the lengthened Bennett linkage, attachments and frames.
 #[test]
 fn the_nearest_feasible_design_is_the_least_move_over_the_closest_configurations() {
-    use reassembly::analysis::nearest_feasible_in;
+    use reassembly::modes::nearest_feasible_in;
     use reassembly::modes::{closest_configurations, nearest_feasible_over_modes};
     use reassembly::params::{get, Change, Value};
     use reassembly::solver::{assemble, solve};
