@@ -434,6 +434,7 @@ fn solve_request(
 
 /// The JSON `solve --json` prints: the topology, both sections with their mobility, the mode and
 /// its judgement, the nearest feasible design of a failed change, the sensitivities and the timing.
+#[allow(clippy::too_many_arguments)]
 fn solve_json(
     model: &Mechanism,
     ws: &mut SolverWorkspace,

@@ -486,9 +486,9 @@ struct Column {
     end: usize,
 }
 
-/// A tree joint coordinate's entry on a spherical cut: the motion of one cut point, `+-(o x a
-/// + a x P)` for a rotation about the axis `a` through `o` or `+-a` for a translation along it,
-/// in the junction's frame.
+/// A tree joint coordinate's entry on a spherical cut: the motion of one cut point,
+/// `+-(o x a + a x P)` for a rotation about the axis `a` through `o` or `+-a` for a translation
+/// along it, in the junction's frame.
 #[derive(Clone, Copy, Debug)]
 struct PointEntry {
     column: usize,

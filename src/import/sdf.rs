@@ -398,7 +398,7 @@ pub(crate) fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSour
 fn parse_version(v: Option<&str>) -> Option<(u32, u32)> {
     let (a, b) = v?.trim().split_once('.')?;
     let v = (a.parse().ok()?, b.parse().ok()?);
-    ((1, 4) <= v && v <= (1, 11)).then_some(v)
+    ((1, 4)..=(1, 11)).contains(&v).then_some(v)
 }
 
 /// The one model of the file: `<sdf><model>`, or the `<world>`'s model that is not static.

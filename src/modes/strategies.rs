@@ -93,6 +93,7 @@ pub fn solve_in_any_mode(
 /// to the changed design. Returns the outcome and the mode's configuration it started from;
 /// `Err` when the modes cannot be counted, there are fewer than `k`, or the deadline cut the
 /// search short.
+#[allow(clippy::too_many_arguments)]
 pub fn solve_in_mode(
     model: &Mechanism,
     ws: &mut crate::SolverWorkspace,

@@ -446,13 +446,12 @@ impl NodeCore {
                 message = format!("{message}; not applied: {e}");
             }
         }
-        if success && !dry_run {
-            if let Err(e) = self.persist(&o.design) {
+        if success && !dry_run
+            && let Err(e) = self.persist(&o.design) {
                 success = false;
                 code = status::STORAGE_ERROR;
                 message = format!("{message}; not applied: {e}");
             }
-        }
         if code == status::STORAGE_ERROR {
             // Refused above: the held design stays.
         } else if success && dry_run {
@@ -736,7 +735,7 @@ impl NodeCore {
             if measured.iter().filter(|m| (m.1, m.2) == (k, c)).count() > 1 {
                 return Err(format!("coordinate '{}' given twice", input.name[i]));
             }
-            let finite = input.position[i].is_finite() && input.velocity.get(i).map_or(true, |v| v.is_finite());
+            let finite = input.position[i].is_finite() && input.velocity.get(i).is_none_or(|v| v.is_finite());
             if !finite {
                 return Err(format!("coordinate '{}': not a finite value", input.name[i]));
             }

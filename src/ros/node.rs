@@ -360,29 +360,25 @@ impl Endpoints {
     /// Publishes what the core's answer carries: the latched topics always, the gated ones to
     /// their subscribers.
     fn publish(&self, node: &Node, out: &Outputs) {
-        if let Some(m) = &out.design {
-            if let Err(e) = self.design.publish(m.clone()) {
+        if let Some(m) = &out.design
+            && let Err(e) = self.design.publish(m.clone()) {
                 log::warn!("publishing the design: {e:?}");
             }
-        }
-        if let Some(m) = &out.joint_state {
-            if subscribed(&self.joint_states, node, &self.joint_states_seen) {
+        if let Some(m) = &out.joint_state
+            && subscribed(&self.joint_states, node, &self.joint_states_seen) {
                 let _ = self.joint_states.publish(m.clone());
             }
-        }
-        if let Some(m) = &out.tf {
-            if subscribed(&self.tf, node, &self.tf_seen) {
+        if let Some(m) = &out.tf
+            && subscribed(&self.tf, node, &self.tf_seen) {
                 let _ = self.tf.publish(m.clone());
             }
-        }
         if let Some(m) = &out.markers {
             let _ = self.markers.publish(m.clone());
         }
-        if let (Some(p), Some(m)) = (&self.robot_description, &out.robot_description) {
-            if let Err(e) = p.publish(m.clone()) {
+        if let (Some(p), Some(m)) = (&self.robot_description, &out.robot_description)
+            && let Err(e) = p.publish(m.clone()) {
                 log::warn!("publishing robot_description: {e:?}");
             }
-        }
     }
 
     /// The joint state (made only if someone subscribes) and with `publish_tf` the transforms

@@ -220,11 +220,10 @@ impl<'a> Solver<'a> {
     }
 
     fn out_of_budget(&mut self) -> bool {
-        if let (Some(limit), Some(started)) = (self.opts.timeout, self.started) {
-            if started.elapsed() > limit {
+        if let (Some(limit), Some(started)) = (self.opts.timeout, self.started)
+            && started.elapsed() > limit {
                 self.timed_out = true;
             }
-        }
         self.timed_out || self.iterations >= self.opts.max_iterations
     }
 

@@ -83,11 +83,10 @@ impl SolveOptions {
         if !(self.rank_tolerance > 0.0 && self.rank_tolerance < 1.0) {
             return bad("rank_tolerance", self.rank_tolerance, "(0, 1)");
         }
-        if let Some(t) = self.timeout {
-            if t.is_zero() || t > MAX_TIMEOUT {
+        if let Some(t) = self.timeout
+            && (t.is_zero() || t > MAX_TIMEOUT) {
                 return bad("timeout", t.as_secs_f64(), &format!("(0, {}] seconds", MAX_TIMEOUT.as_secs()));
             }
-        }
         Ok(self)
     }
 }

@@ -88,7 +88,7 @@ fn every_method_allocates_nothing_after_its_first_solve() {
     let t2 = ("S23.s_parent", vec![0.0, -10.0, 0.0]);
     let t3 = ("R43.frame_parent", vec![0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0]);
     for (set, free) in [(&t2, &["s"][..]), (&t2, &["q", "s"]), (&t3, &["q"]), (&t3, &["q", "s"]), (&t3, &["q", "s", "p"])] {
-        let r = request(&m, &[set.clone()], free);
+        let r = request(&m, std::slice::from_ref(set), free);
         let mut design = start.clone();
         let first = solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts);
         assert!(first.converged, "{free:?}: {first:?}");

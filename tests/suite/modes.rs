@@ -861,7 +861,7 @@ fn the_nearest_feasible_design_is_the_least_move_over_the_closest_configurations
         let start = assemble(m, &mut ws, &opts).design;
         let free = free_params(m, &["q".into()], &[]).unwrap();
         let change = Change::parse(m, name, &value).unwrap().0;
-        let failed = solve(m, &mut ws, &start, &[change.clone()], &free, &opts);
+        let failed = solve(m, &mut ws, &start, std::slice::from_ref(&change), &free, &opts);
         assert!(!failed.report.converged);
         let held = [change.param];
         let s = nearest_feasible_over_modes(m, &mut ws, &failed.design, &free, &held, &opts, &ModeOptions::default(), 8).expect("a suggestion");

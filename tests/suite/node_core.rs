@@ -623,6 +623,7 @@ fn an_input_that_cannot_be_completed_is_counted_and_changes_nothing() {
     let mut c = bennett_core(Settings::default());
     let held = c.design().clone();
     let good = c.complete(&measured(&["R1"], &[held.q[0] + 0.1], &[], T1)).unwrap();
+    #[allow(clippy::type_complexity)]
     let cases: [(&[&str], &[f64], &[f64], &str); 6] = [
         (&["nope"], &[0.0], &[], "unknown coordinate 'nope'"),
         (&["R1"], &[f64::NAN], &[], "not a finite value"),

@@ -348,11 +348,10 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     let mut element = String::new();
     assert_eq!(text.lines().count(), original.lines().count());
     for (was, now) in original.lines().zip(text.lines()) {
-        if let Some(at) = was.find(" name=\"") {
-            if was.contains("<link") || was.contains("<joint") {
+        if let Some(at) = was.find(" name=\"")
+            && (was.contains("<link") || was.contains("<joint")) {
                 element = was[at..].to_string();
             }
-        }
         assert!(was == now || element.contains("left-"), "{element}: {was} -> {now}");
     }
     for element in ["<inertial>", "<visual", "<collision", "<limit>", "<mesh>"] {
