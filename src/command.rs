@@ -87,10 +87,20 @@ struct ChangeArgs {
 impl ChangeArgs {
     /// The changes and the free list, checked against `model`.
     fn request(&self, model: &Mechanism) -> Result<Request, String> {
-        let sets = self.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
-        let free: Vec<String> = self.free.split(',').map(|s| s.trim().to_string()).collect();
-        Request::parse(model, &sets, &free).map_err(|e| e.to_string())
+        request(model, &self.set, &self.free)
     }
+}
+
+/// The request of `--set` arguments and a `--free` list, checked against `model`: the one
+/// reading of both for every subcommand.
+fn request(model: &Mechanism, sets: &[String], free: &str) -> Result<Request, String> {
+    let sets = sets.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
+    Request::parse(model, &sets, &free_list(free)).map_err(|e| e.to_string())
+}
+
+/// A `--free` list's entries.
+fn free_list(free: &str) -> Vec<String> {
+    free.split(',').map(|s| s.trim().to_string()).collect()
 }
 
 #[derive(clap::Args)]
@@ -364,9 +374,7 @@ impl Solved {
 fn solve(args: SolveArgs) -> Result<u8, Stop> {
     let opts = options(&args)?;
     let model = load(&args.model)?;
-    let sets = args.set.iter().map(|s| parse_set(s)).collect::<Result<Vec<_>, _>>()?;
-    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
-    let request = Request::parse(&model, &sets, &free).map_err(|e| e.to_string())?;
+    let request = request(&model, &args.set, &args.free)?;
     for w in &request.warnings {
         log::warn!("{w}");
     }
@@ -513,10 +521,7 @@ fn export(args: ExportArgs) -> Result<u8, Stop> {
     let request = args.change.request(&model)?;
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&model);
-    let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
-    if !initial.report.converged {
-        return Err(Stop::Error(format!("initial assembly failed: {}", initial.report.message)));
-    }
+    let initial = assembled(&model, &mut ws, &opts)?;
     let result = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
     if !result.report.converged {
         eprintln!("error: not exported: {}", result.report.message);
@@ -569,10 +574,7 @@ fn render(args: RenderArgs) -> Result<u8, Stop> {
         write_svg(&args.output, &render::svg_rows(&title, &rows))?;
         return Ok(0);
     }
-    let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
-    if !initial.report.converged {
-        return Err(Stop::Error(format!("initial assembly failed: {}", initial.report.message)));
-    }
+    let initial = assembled(&model, &mut ws, &opts)?;
     let mut layers = vec![render::layer(&model, &mut ws.kinematics, &initial.design, &format!("{} as assembled", model.name))];
     let mut converged = true;
     if !request.changes.is_empty() {
@@ -593,6 +595,15 @@ fn render(args: RenderArgs) -> Result<u8, Stop> {
     Ok(if converged { 0 } else { 1 })
 }
 
+/// The initial assembly of the file's design, or the error that it does not assemble.
+fn assembled(model: &Mechanism, ws: &mut SolverWorkspace, opts: &SolveOptions) -> Result<solver::Outcome, Stop> {
+    let initial = reassembly::reassemble::initial_assembly(model, ws, &model.nominal, opts);
+    if !initial.report.converged {
+        return Err(Stop::Error(format!("initial assembly failed: {}", initial.report.message)));
+    }
+    Ok(initial)
+}
+
 fn write_svg(output: &Option<std::path::PathBuf>, svg: &str) -> Result<(), Stop> {
     match output {
         Some(p) => std::fs::write(p, svg).map_err(|e| Stop::Error(format!("cannot write {}: {e}", p.display()))),
@@ -611,13 +622,9 @@ fn sweep(args: SweepArgs) -> Result<u8, Stop> {
     }
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&model);
-    let initial = reassembly::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
-    if !initial.report.converged {
-        return Err(Stop::Error(format!("initial assembly failed: {}", initial.report.message)));
-    }
-    let free: Vec<String> = args.free.split(',').map(|s| s.trim().to_string()).collect();
+    let initial = assembled(&model, &mut ws, &opts)?;
     // The free list with the driven joint held (checked once: the same at every step).
-    let held = Request::parse(&model, &[(format!("{}.q", args.drive), vec![args.from])], &free).map_err(|e| e.to_string())?;
+    let held = Request::parse(&model, &[(format!("{}.q", args.drive), vec![args.from])], &free_list(&args.free)).map_err(|e| e.to_string())?;
     let names: Vec<&str> = model.joints.iter().filter(|j| !j.cut).flat_map(|j| j.coordinate_names.iter().map(String::as_str)).collect();
     outln!("step,drive:{},converged,iterations,residual_norm,{}", args.drive, names.join(","));
     let mut design = initial.design;
