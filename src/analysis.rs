@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::kinematics::{jacobian, residual, Workspace};
+use crate::kinematics::{Workspace, jacobian, residual};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Param, Unknown};
 
@@ -51,7 +51,13 @@ fn singular_values(j: &DMatrix<f64>) -> DVector<f64> {
 }
 
 /// Mobility at `design` with respect to `free` (relative rank tolerance as the solver's).
-pub fn mobility(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], rank_tolerance: f64) -> Mobility {
+pub fn mobility(
+    model: &Mechanism,
+    ws: &mut Workspace,
+    design: &Design,
+    free: &[Param],
+    rank_tolerance: f64,
+) -> Mobility {
     let us = params::unknowns(model, free);
     residual(model, design, ws);
     jacobian(model, ws, &us);
@@ -76,7 +82,12 @@ pub fn mobility(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[
         dof_without_idle: busy.len() - rank_reduced,
         smallest_singular_value: smallest,
         largest_singular_value: smax,
-        smallest_nonzero_singular_value: sv.iter().copied().filter(|s| *s > cut).fold(f64::INFINITY, f64::min).min(smax),
+        smallest_nonzero_singular_value: sv
+            .iter()
+            .copied()
+            .filter(|s| *s > cut)
+            .fold(f64::INFINITY, f64::min)
+            .min(smax),
     }
 }
 
@@ -84,7 +95,14 @@ pub fn mobility(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[
 /// `dx/db = -J_x+ J_b` (minimum-norm where the mechanism is mobile). Rows: the free unknowns,
 /// columns: the parameter's components (for frames: a virtual rotation about the body axis).
 /// The parameter itself is held (left out of the free unknowns if it is among them).
-pub fn sensitivity(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], of: Param, rank_tolerance: f64) -> (Vec<String>, DMatrix<f64>) {
+pub fn sensitivity(
+    model: &Mechanism,
+    ws: &mut Workspace,
+    design: &Design,
+    free: &[Param],
+    of: Param,
+    rank_tolerance: f64,
+) -> (Vec<String>, DMatrix<f64>) {
     let free: Vec<Param> = free.iter().copied().filter(|p| *p != of).collect();
     let ux = params::unknowns(model, &free);
     let ub = params::unknowns(model, &[of]);
@@ -105,4 +123,3 @@ pub fn sensitivity(model: &Mechanism, ws: &mut Workspace, design: &Design, free:
 /// sensitivities: an SVD of the whole Jacobian) are made where a caller has not asked for them
 /// (`solve --json`, the node's design status) or accepted where it has (the node's Analyze).
 pub const MOBILITY_MAX_UNKNOWNS: usize = 400;
-

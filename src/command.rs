@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use reassembly::params::Request;
-use reassembly::{report, solver, Mechanism, SolveOptions, SolverWorkspace};
+use reassembly::{Mechanism, SolveOptions, SolverWorkspace, report, solver};
 
 #[derive(Parser)]
 #[command(name = "reassembly", version, about = "Re-assembles closed-loop mechanisms after a design change")]
@@ -214,7 +214,8 @@ struct SolveArgs {
 }
 
 pub fn main() -> ExitCode {
-    let default_level = if std::env::args().nth(1).as_deref() == Some("node") { "warn,reassembly=info" } else { "warn" };
+    let default_level =
+        if std::env::args().nth(1).as_deref() == Some("node") { "warn,reassembly=info" } else { "warn" };
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(default_level))
         .format_timestamp(None)
         .init();
@@ -236,7 +237,9 @@ pub fn main() -> ExitCode {
     let _ = ros_args;
     let result = match cli.command {
         Command::Solve(args) => solve(args),
-        Command::Paper => reassembly::paper::tables().map_err(Stop::Error).and_then(|t| emit(format_args!("{t}"))).map(|()| 0),
+        Command::Paper => {
+            reassembly::paper::tables().map_err(Stop::Error).and_then(|t| emit(format_args!("{t}"))).map(|()| 0)
+        }
         #[cfg(feature = "ros")]
         Command::Node(a) => node(a, &ros_args),
         Command::Sweep(a) => sweep(a),
@@ -306,7 +309,9 @@ fn load(args: &ModelArgs) -> Result<Mechanism, String> {
 /// The mechanism of `--config` (any format) and where it came from, for export.
 fn load_with_source(args: &ModelArgs) -> Result<(Mechanism, reassembly::import::Source), String> {
     let (config, loops) = (args.config.as_deref(), args.loops.as_deref());
-    let read = |p: &std::path::Path| reassembly::model::file::read_bounded(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
+    let read = |p: &std::path::Path| {
+        reassembly::model::file::read_bounded(p).map_err(|e| format!("cannot read {}: {e}", p.display()))
+    };
     let text = match config {
         None => reassembly::SPATIAL_FOURBAR_YAML.to_string(),
         Some(p) => read(p)?,
@@ -315,7 +320,9 @@ fn load_with_source(args: &ModelArgs) -> Result<(Mechanism, reassembly::import::
     let mut initial = Vec::with_capacity(args.initial.len());
     for a in &args.initial {
         let (name, values) = parse_set(a).map_err(|e| e.replacen("--set", "--initial", 1))?;
-        let joint = name.strip_suffix(".q").ok_or_else(|| format!("--initial {a}: starting values are a joint's coordinates, JOINT.q=v1,..."))?;
+        let joint = name
+            .strip_suffix(".q")
+            .ok_or_else(|| format!("--initial {a}: starting values are a joint's coordinates, JOINT.q=v1,..."))?;
         initial.push((joint.to_string(), values));
     }
     let imported = reassembly::import::import(config, &text, loops.as_deref())
@@ -481,7 +488,14 @@ fn solve_json(
     if !sensitivities.is_empty() {
         let mut map = serde_json::Map::new();
         for (name, p) in sensitivities {
-            let (rows, m) = reassembly::analysis::sensitivity(model, &mut ws.kinematics, &result.design, &request.free, *p, opts.rank_tolerance);
+            let (rows, m) = reassembly::analysis::sensitivity(
+                model,
+                &mut ws.kinematics,
+                &result.design,
+                &request.free,
+                *p,
+                opts.rank_tolerance,
+            );
             map.insert(name.clone(), report::sensitivity_json(&rows, &m));
         }
         out["result"]["sensitivity"] = serde_json::Value::Object(map);
@@ -527,8 +541,11 @@ fn export(args: ExportArgs) -> Result<u8, Stop> {
         eprintln!("error: not exported: {}", result.report.message);
         return Ok(1);
     }
-    let out = import::export::export(&model, &source, &result.design, format, import::export::Placement::Solved).map_err(|e| e.to_string())?;
-    let write = |p: &std::path::Path, text: &str| std::fs::write(p, text).map_err(|e| format!("cannot write {}: {e}", p.display()));
+    let out = import::export::export(&model, &source, &result.design, format, import::export::Placement::Solved)
+        .map_err(|e| e.to_string())?;
+    let write = |p: &std::path::Path, text: &str| {
+        std::fs::write(p, text).map_err(|e| format!("cannot write {}: {e}", p.display()))
+    };
     match &args.output {
         Some(p) => {
             write(p, &out.text)?;
@@ -575,7 +592,8 @@ fn render(args: RenderArgs) -> Result<u8, Stop> {
         return Ok(0);
     }
     let initial = assembled(&model, &mut ws, &opts)?;
-    let mut layers = vec![render::layer(&model, &mut ws.kinematics, &initial.design, &format!("{} as assembled", model.name))];
+    let mut layers =
+        vec![render::layer(&model, &mut ws.kinematics, &initial.design, &format!("{} as assembled", model.name))];
     let mut converged = true;
     if !request.changes.is_empty() {
         let o = solver::solve(&model, &mut ws, &initial.design, &request.changes, &request.free, &opts);
@@ -615,7 +633,11 @@ fn sweep(args: SweepArgs) -> Result<u8, Stop> {
     let model = load(&args.model)?;
     let j = model.joint_index(&args.drive).ok_or_else(|| format!("--drive: unknown joint '{}'", args.drive))?;
     if model.joints[j].nq() != 1 {
-        return Err(Stop::Error(format!("--drive: joint {} has {} coordinates; drive a joint with one", args.drive, model.joints[j].nq())));
+        return Err(Stop::Error(format!(
+            "--drive: joint {} has {} coordinates; drive a joint with one",
+            args.drive,
+            model.joints[j].nq()
+        )));
     }
     if !(args.from.is_finite() && args.to.is_finite()) || args.steps == 0 || args.steps > 1_000_000 {
         return Err("--from and --to must be finite and --steps from 1 to 1000000".into());
@@ -624,8 +646,10 @@ fn sweep(args: SweepArgs) -> Result<u8, Stop> {
     let mut ws = SolverWorkspace::new(&model);
     let initial = assembled(&model, &mut ws, &opts)?;
     // The free list with the driven joint held (checked once: the same at every step).
-    let held = Request::parse(&model, &[(format!("{}.q", args.drive), vec![args.from])], &free_list(&args.free)).map_err(|e| e.to_string())?;
-    let names: Vec<&str> = model.joints.iter().filter(|j| !j.cut).flat_map(|j| j.coordinate_names.iter().map(String::as_str)).collect();
+    let held = Request::parse(&model, &[(format!("{}.q", args.drive), vec![args.from])], &free_list(&args.free))
+        .map_err(|e| e.to_string())?;
+    let names: Vec<&str> =
+        model.joints.iter().filter(|j| !j.cut).flat_map(|j| j.coordinate_names.iter().map(String::as_str)).collect();
     outln!("step,drive:{},converged,iterations,residual_norm,{}", args.drive, names.join(","));
     let mut design = initial.design;
     let mut all = true;
@@ -635,7 +659,13 @@ fn sweep(args: SweepArgs) -> Result<u8, Stop> {
         let o = solver::solve(&model, &mut ws, &design, &changes, &held.free, &opts);
         all &= o.report.converged;
         let q: Vec<String> = o.design.q.iter().map(|x| format!("{x:.17e}")).collect();
-        outln!("{i},{v:.17e},{},{},{:.3e},{}", o.report.converged, o.report.iterations, o.report.residual_norm, q.join(","));
+        outln!(
+            "{i},{v:.17e},{},{},{:.3e},{}",
+            o.report.converged,
+            o.report.iterations,
+            o.report.residual_norm,
+            q.join(",")
+        );
         if o.report.converged {
             design = o.design;
         }
@@ -664,17 +694,26 @@ fn generate(args: GenerateArgs) -> Result<u8, Stop> {
     if args.loops == 0 || args.loops > 100_000 {
         return Err("--loops must be from 1 to 100000".into());
     }
-    let kind = if args.kind == "chain" { reassembly::generate::Kind::Chain } else { reassembly::generate::Kind::Independent };
+    let kind =
+        if args.kind == "chain" { reassembly::generate::Kind::Chain } else { reassembly::generate::Kind::Independent };
     let file = reassembly::generate::fourbars(args.loops, kind);
     let yaml = reassembly::model::file::to_yaml(&file).map_err(|e| e.to_string())?;
-    outln!("# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.", args.loops, args.kind);
+    outln!(
+        "# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.",
+        args.loops,
+        args.kind
+    );
     out!("{yaml}");
     Ok(0)
 }
 
 /// The modes of the file's design after `request`'s changes, measured from the assembled file
 /// (else its estimates).
-fn search_modes(model: &Mechanism, request: &Request, opts: &reassembly::modes::ModeOptions) -> Result<reassembly::modes::Modes, String> {
+fn search_modes(
+    model: &Mechanism,
+    request: &Request,
+    opts: &reassembly::modes::ModeOptions,
+) -> Result<reassembly::modes::Modes, String> {
     let mut ws = SolverWorkspace::new(model);
     let initial = reassembly::reassemble::initial_assembly(model, &mut ws, &model.nominal, &SolveOptions::default());
     let mut design = if initial.report.converged { initial.design } else { model.nominal.clone() };
@@ -686,7 +725,8 @@ fn search_modes(model: &Mechanism, request: &Request, opts: &reassembly::modes::
 
 /// The one line for a design none of whose modes closes.
 fn no_mode(model: &Mechanism, found: &reassembly::modes::Modes, starts: usize) -> String {
-    let none: Vec<String> = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| model.cut_names(&l.cuts)).collect();
+    let none: Vec<String> =
+        found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| model.cut_names(&l.cuts)).collect();
     format!("no assembly: the loop(s) closed by {} closed from none of {starts} starts", none.join(", "))
 }
 

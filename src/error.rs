@@ -114,24 +114,35 @@ impl fmt::Display for Error {
             Error::NotAParameter(s) => write!(f, "request: '{s}' is not JOINT.FIELD"),
             Error::UnknownJoint { joint, text } => write!(f, "request: unknown joint '{joint}' in '{text}'"),
             Error::UnknownField { field, text } => {
-                write!(f, "request: unknown field '{field}' in '{text}' (q, s_parent, s_child, frame_parent or frame_child)")
+                write!(
+                    f,
+                    "request: unknown field '{field}' in '{text}' (q, s_parent, s_child, frame_parent or frame_child)"
+                )
             }
             Error::NoCoordinates { joint, cut } => {
                 write!(f, "request: joint {joint} {} and has no coordinates", if *cut { "is cut" } else { "is fixed" })
             }
             Error::NotFinite { parameter } => write!(f, "request: {parameter}: values must be finite"),
-            Error::Count { parameter, expected, given } => write!(f, "request: {parameter}: needs {expected} values, {given} given"),
+            Error::Count { parameter, expected, given } => {
+                write!(f, "request: {parameter}: needs {expected} values, {given} given")
+            }
             Error::Rotation { parameter, error } => write!(f, "request: {parameter}: {error}"),
-            Error::TooManyEntries { limit } => write!(f, "request: at most {limit} changes and free entries per request"),
+            Error::TooManyEntries { limit } => {
+                write!(f, "request: at most {limit} changes and free entries per request")
+            }
             Error::SetTwice { parameter } => write!(f, "request: {parameter} is set twice"),
             Error::Request(m) => write!(f, "request: {m}"),
             Error::Option(e) => write!(f, "{e}"),
             Error::Modes(e) => write!(f, "{e}"),
-            Error::NoSuchMode { mode, count } => write!(f, "mode {mode}: the start has {count} assembly mode(s) (numbered from 1, nearest first)"),
+            Error::NoSuchMode { mode, count } => {
+                write!(f, "mode {mode}: the start has {count} assembly mode(s) (numbered from 1, nearest first)")
+            }
             Error::ModesOutOfTime { mode, starts, of } => {
                 write!(f, "mode {mode}: out of time after {starts} of {of} starts of the search for the start's modes")
             }
-            Error::NotCarriedBack { message, .. } => write!(f, "the way back to the start's design did not close: {message}"),
+            Error::NotCarriedBack { message, .. } => {
+                write!(f, "the way back to the start's design did not close: {message}")
+            }
             Error::Io(m) => write!(f, "{m}"),
         }
     }

@@ -29,8 +29,9 @@ pub fn fourbars(loops: usize, kind: Kind) -> MechanismFile {
     let mut joints = Vec::new();
     // The paper's C12, printed to four digits, projected once to the nearest rotation and written
     // as exact Euler parameters (so that loading does not warn for every loop).
-    let (c12, _) = crate::rotation::rotation_from_values(&[0.9293, 0.3693, 0.0, -0.2768, 0.6967, 0.6618, 0.2444, -0.6150, 0.7497])
-        .expect("the paper's C12 is near a rotation");
+    let (c12, _) =
+        crate::rotation::rotation_from_values(&[0.9293, 0.3693, 0.0, -0.2768, 0.6967, 0.6618, 0.2444, -0.6150, 0.7497])
+            .expect("the paper's C12 is near a rotation");
     let c12 = Frame::Euler(crate::rotation::euler_from_matrix(&c12).to_vec());
     for k in 1..=loops {
         let (crank, coupler, rocker) = (format!("crank_{k}"), format!("coupler_{k}"), format!("rocker_{k}"));

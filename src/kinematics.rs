@@ -120,9 +120,28 @@ pub(crate) fn visit_skips(model: &Mechanism, design: &Design, varies: impl Fn(us
 /// an angle within [`SMALL_TURN`] of the one its sine and cosine in the workspace were taken at
 /// gets them by [`turned`] from those (a solve's evaluations after the first: its Newton steps
 /// are small), the others by `sincos`.
-pub(crate) fn forward_with(model: &Mechanism, design: &Design, ws: &mut Workspace, skips: &[u8], turning: &[bool], rotate: bool) {
+pub(crate) fn forward_with(
+    model: &Mechanism,
+    design: &Design,
+    ws: &mut Workspace,
+    skips: &[u8],
+    turning: &[bool],
+    rotate: bool,
+) {
     debug_assert_eq!(skips.len(), model.visits.len(), "a skip for every visit");
-    let Workspace { body_rot, body_pos, origin_parent, frame_parent, origin_child, frame_child, axes, turns, turned_at, residual, .. } = ws;
+    let Workspace {
+        body_rot,
+        body_pos,
+        origin_parent,
+        frame_parent,
+        origin_child,
+        frame_child,
+        axes,
+        turns,
+        turned_at,
+        residual,
+        ..
+    } = ws;
     // The vectors indexed alike cut to one length (the one they have), so that a single bounds
     // test of an index serves all of them.
     let nb = body_rot.len();
@@ -341,7 +360,6 @@ fn axis(m: &Matrix3<f64>, a: Axis) -> Vector3<f64> {
     m.column(a as usize).into_owned()
 }
 
-
 /// A global vector `v` in the frame of body `b` (`v` itself when `b` is the ground, whose
 /// rotation is the identity: the product would give the same bits).
 #[inline]
@@ -411,12 +429,8 @@ fn tree_column(model: &Mechanism, ws: &Workspace, u: &Unknown, source: Source) -
         Field::Q => unreachable!("joint coordinates have their source"),
         Field::SParent => (ws.body_rot[j.parent].column(l).into_owned(), Vector3::zeros()),
         Field::SChild => (-ws.body_rot[j.child].column(l).into_owned(), Vector3::zeros()),
-        Field::FrameParent => {
-            rotation_about(ws.origin_parent[k], ws.body_rot[j.parent].column(l).into_owned())
-        }
-        Field::FrameChild => {
-            rotation_about(ws.origin_child[k], -ws.body_rot[j.child].column(l).into_owned())
-        }
+        Field::FrameParent => rotation_about(ws.origin_parent[k], ws.body_rot[j.parent].column(l).into_owned()),
+        Field::FrameChild => rotation_about(ws.origin_child[k], -ws.body_rot[j.child].column(l).into_owned()),
     };
     (lin * sign, ang * sign)
 }
@@ -437,7 +451,9 @@ impl Source {
     fn of(model: &Mechanism, u: &Unknown) -> Source {
         let j = &model.joints[u.joint];
         match u.field {
-            Field::Q if j.kind.is_angle(u.component) => Source::Rotation { axis: j.q_offset + u.component, joint: u.joint },
+            Field::Q if j.kind.is_angle(u.component) => {
+                Source::Rotation { axis: j.q_offset + u.component, joint: u.joint }
+            }
             Field::Q => Source::Translation { axis: j.q_offset + u.component },
             _ => Source::Design,
         }
@@ -624,8 +640,13 @@ pub fn jacobian_into(model: &Mechanism, ws: &Workspace, columns: &Columns, mut p
 /// that side's cut point moves, so `d = P_j - P_i` changes by `+-motion(P)`, resolved in the
 /// junction's frame (none for the ground).
 #[inline(always)]
-fn spherical_rows(ws: &Workspace, sph: &SphericalEffect, motion: impl Fn(&Vector3<f64>) -> Vector3<f64>) -> Vector3<f64> {
-    let (point, sign) = if sph.child { (&ws.origin_child[sph.joint], 1.0) } else { (&ws.origin_parent[sph.joint], -1.0) };
+fn spherical_rows(
+    ws: &Workspace,
+    sph: &SphericalEffect,
+    motion: impl Fn(&Vector3<f64>) -> Vector3<f64>,
+) -> Vector3<f64> {
+    let (point, sign) =
+        if sph.child { (&ws.origin_child[sph.joint], 1.0) } else { (&ws.origin_parent[sph.joint], -1.0) };
     let v = motion(point);
     let v = match sph.junction {
         None => v,
@@ -638,7 +659,15 @@ fn spherical_rows(ws: &Workspace, sph: &SphericalEffect, motion: impl Fn(&Vector
 /// `rows`; returns how many. Kept out of line: the common spherical cut does not need it, and
 /// inlined, its set-up would be paid by every column.
 #[inline(never)]
-fn tree_effect(model: &Mechanism, c: &Cut, ws: &Workspace, side: Side, lin: &Vector3<f64>, ang: &Vector3<f64>, rows: &mut [f64; 6]) -> usize {
+fn tree_effect(
+    model: &Mechanism,
+    c: &Cut,
+    ws: &Workspace,
+    side: Side,
+    lin: &Vector3<f64>,
+    ang: &Vector3<f64>,
+    rows: &mut [f64; 6],
+) -> usize {
     let k = c.joint;
     let mut v = Variation::default();
     match side {

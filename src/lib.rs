@@ -52,10 +52,10 @@ pub mod model;
 pub mod modes;
 pub mod paper;
 pub mod params;
+pub mod reassemble;
 pub mod render;
 pub mod report;
 pub mod ros;
-pub mod reassemble;
 pub mod rotation;
 pub mod solver;
 pub mod state;
@@ -64,7 +64,7 @@ pub use error::{Error, Result};
 pub use kinematics::Workspace;
 pub use model::{Design, Mechanism};
 pub use params::{Change, Param};
-pub use solver::{solve, Outcome, Report, SolveOptions, SolverWorkspace};
+pub use solver::{Outcome, Report, SolveOptions, SolverWorkspace, solve};
 
 /// The paper's spatial four-bar (Table 1, Eqs. 52-56), the default mechanism.
 pub const SPATIAL_FOURBAR_YAML: &str = include_str!("../config/spatial_fourbar.yaml");

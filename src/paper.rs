@@ -10,7 +10,7 @@ use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Param, Request, Value};
 use crate::rotation::euler_from_matrix;
 use crate::solver::{self, Outcome, SolveOptions};
-use crate::{kinematics, SolverWorkspace, Workspace};
+use crate::{SolverWorkspace, Workspace, kinematics};
 
 /// The paper's variables and the parameters of config/spatial_fourbar.yaml they are.
 pub const Q_NAMES: [(&str, &str, usize); 4] = [("q1", "R41", 0), ("q2", "U12", 0), ("q3", "U12", 1), ("q4", "R43", 0)];
@@ -23,7 +23,8 @@ pub const S_NAMES: [(&str, &str); 5] = [
     ("s'32", "S23.s_child"),
 ];
 /// The paper's joint frames P1-P3 and the parameters they are.
-pub const P_NAMES: [(&str, &str); 3] = [("P1", "R41.frame_parent"), ("P2", "U12.frame_parent"), ("P3", "R43.frame_parent")];
+pub const P_NAMES: [(&str, &str); 3] =
+    [("P1", "R41.frame_parent"), ("P2", "U12.frame_parent"), ("P3", "R43.frame_parent")];
 
 /// One printed column of Table 2 or 3.
 pub struct Column {
@@ -188,7 +189,14 @@ pub fn design_of(model: &Mechanism, base: &Design, c: &Column) -> Design {
 }
 
 /// Runs one column: the change from the assembled design with the column's free groups.
-pub fn run(model: &Mechanism, ws: &mut SolverWorkspace, start: &Design, change: (&str, &[f64]), c: &Column, opts: &SolveOptions) -> Outcome {
+pub fn run(
+    model: &Mechanism,
+    ws: &mut SolverWorkspace,
+    start: &Design,
+    change: (&str, &[f64]),
+    c: &Column,
+    opts: &SolveOptions,
+) -> Outcome {
     let free: Vec<String> = c.free.iter().map(|s| s.to_string()).collect();
     let req = Request::parse(model, &[(change.0.to_string(), change.1.to_vec())], &free).expect("valid request");
     solver::solve(model, ws, start, &req.changes, &req.free, opts)
@@ -200,7 +208,15 @@ pub fn residual_norm(model: &Mechanism, ws: &mut Workspace, d: &Design) -> f64 {
     ws.residual.norm()
 }
 
-fn print_column(out: &mut String, model: &Mechanism, ws: &mut Workspace, title: &str, paper: &Column, ours: &Outcome, paper_design: &Design) -> std::fmt::Result {
+fn print_column(
+    out: &mut String,
+    model: &Mechanism,
+    ws: &mut Workspace,
+    title: &str,
+    paper: &Column,
+    ours: &Outcome,
+    paper_design: &Design,
+) -> std::fmt::Result {
     let (q, s, _p) = variables(model, &ours.design);
     writeln!(out, "  {title}")?;
     writeln!(out, "    {:<6} {:>30} {:>30}", "", "paper", "here")?;
@@ -215,11 +231,7 @@ fn print_column(out: &mut String, model: &Mechanism, ws: &mut Workspace, title: 
     }
     writeln!(out, "    {:<6} {:>30.4e} {:>30.4e}", "||Phi||", paper.residual, ours.report.residual_norm)?;
     writeln!(out, "    {:<6} {:>30} {:>30}", "iter.", paper.iterations, ours.report.iterations)?;
-    writeln!(
-        out,
-        "    the paper's printed values give ||Phi|| = {:.4e} here",
-        residual_norm(model, ws, paper_design)
-    )?;
+    writeln!(out, "    the paper's printed values give ||Phi|| = {:.4e} here", residual_norm(model, ws, paper_design))?;
     Ok(())
 }
 
@@ -252,7 +264,9 @@ fn write_tables(out: &mut String, model: &Mechanism) -> std::fmt::Result {
         params::set(model, &mut pd, ch.param, &ch.value);
         print_column(out, model, &mut ws.kinematics, &format!("column {} (free {})", i + 4, c.title), c, &o, &pd)?;
     }
-    for (reading, values) in [("as the printed matrix", &TABLE3_MATRIX[..]), ("as the printed Euler parameters", &TABLE3_EULER[..])] {
+    for (reading, values) in
+        [("as the printed matrix", &TABLE3_MATRIX[..]), ("as the printed Euler parameters", &TABLE3_EULER[..])]
+    {
         writeln!(out, "\nTable 3: R43.frame_parent = {values:?} ({reading})")?;
         for (i, c) in TABLE3.iter().enumerate() {
             let o = run(model, &mut ws, &init.design, ("R43.frame_parent", values), c, &opts);

@@ -53,9 +53,7 @@ pub struct Param {
 impl Param {
     /// Parses `JOINT.FIELD`.
     pub fn parse(model: &Mechanism, s: &str) -> Result<Param> {
-        let (joint, field) = s
-            .rsplit_once('.')
-            .ok_or_else(|| Error::NotAParameter(s.to_string()))?;
+        let (joint, field) = s.rsplit_once('.').ok_or_else(|| Error::NotAParameter(s.to_string()))?;
         let j = model
             .joint_index(joint)
             .ok_or_else(|| Error::UnknownJoint { joint: joint.to_string(), text: s.to_string() })?;
@@ -246,7 +244,8 @@ impl Change {
                 Value::Vector(Vector3::new(values[0], values[1], values[2]))
             }
             Field::FrameParent | Field::FrameChild => {
-                let (r, w) = rotation_from_values(values).map_err(|error| Error::Rotation { parameter: parameter.to_string(), error })?;
+                let (r, w) = rotation_from_values(values)
+                    .map_err(|error| Error::Rotation { parameter: parameter.to_string(), error })?;
                 warning = w.map(|w| format!("{parameter}: {w}"));
                 Value::Frame(r)
             }
@@ -354,7 +353,11 @@ impl Places {
                     // The three components of one frame are consecutive (see `unknowns`).
                     let mut components = [0; 3];
                     let mut n = 0;
-                    while n < 3 && i + n < unknowns.len() && unknowns[i + n].joint == u.joint && unknowns[i + n].field == u.field {
+                    while n < 3
+                        && i + n < unknowns.len()
+                        && unknowns[i + n].joint == u.joint
+                        && unknowns[i + n].field == u.field
+                    {
                         components[n] = unknowns[i + n].component;
                         n += 1;
                     }

@@ -111,7 +111,8 @@ fn solve_and_judge(
             (o, reached, start.clone())
         }
         ModeChoice::Mode(k) => {
-            let (o, from) = modes::solve_in_mode(model, ws, start, k, changes, free, opts, &mode_opts).map_err(RequestError::Mode)?;
+            let (o, from) = modes::solve_in_mode(model, ws, start, k, changes, free, opts, &mode_opts)
+                .map_err(RequestError::Mode)?;
             (o, Reached::FromStart, from)
         }
     };
@@ -121,20 +122,24 @@ fn solve_and_judge(
     let (mode_changed, mode_note) = match &reached {
         // The nearest mode of the new design, found by the search: in the start's mode when the
         // solve from the start only ran out of iterations on its way there.
-        Reached::OtherMode { count } => match modes::changed_loops(model, ws, &from, &outcome.design, changes, free, opts) {
-            Ok(loops) if loops.is_empty() => (Some(false), None),
-            Ok(loops) => (
-                Some(true),
-                Some(format!(
-                    "no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned (the loop(s) closed by {} changed mode)",
-                    loops.iter().map(|l| l.join(", ")).collect::<Vec<_>>().join("; ")
-                )),
-            ),
-            Err(_) => (
-                Some(true),
-                Some(format!("no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned")),
-            ),
-        },
+        Reached::OtherMode { count } => {
+            match modes::changed_loops(model, ws, &from, &outcome.design, changes, free, opts) {
+                Ok(loops) if loops.is_empty() => (Some(false), None),
+                Ok(loops) => (
+                    Some(true),
+                    Some(format!(
+                        "no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned (the loop(s) closed by {} changed mode)",
+                        loops.iter().map(|l| l.join(", ")).collect::<Vec<_>>().join("; ")
+                    )),
+                ),
+                Err(_) => (
+                    Some(true),
+                    Some(format!(
+                        "no assembly in the start's mode: the new design has {count} assembly mode(s) and the nearest to the start is returned"
+                    )),
+                ),
+            }
+        }
         Reached::FromStart if outcome.report.converged => {
             let loops = modes::changed_loops(model, ws, &from, &outcome.design, changes, free, opts);
             let why = if opts.continuation {
@@ -164,11 +169,13 @@ fn nearest_feasible(
 ) -> Option<Suggestion> {
     let held: Vec<Param> = request.changes.iter().map(|c| c.param).collect();
     let mode_opts = ModeOptions::for_solve(opts);
-    let found = modes::feasible_designs(model, ws, closest, &request.free, &held, opts, &mode_opts, NEAREST_FEASIBLE_TRIES);
+    let found =
+        modes::feasible_designs(model, ws, closest, &request.free, &held, opts, &mode_opts, NEAREST_FEASIBLE_TRIES);
     for mut suggestion in found {
         let mut changes = request.changes.clone();
         changes.extend(suggestion.moved.iter().map(|(param, value)| Change { param: *param, value: *value }));
-        let free: Vec<Param> = request.free.iter().copied().filter(|p| !suggestion.moved.iter().any(|(m, _)| m == p)).collect();
+        let free: Vec<Param> =
+            request.free.iter().copied().filter(|p| !suggestion.moved.iter().any(|(m, _)| m == p)).collect();
         let Ok(taken) = solve_and_judge(model, ws, start, &changes, &free, mode, opts) else { continue };
         if taken.outcome.report.converged {
             suggestion.outcome = taken.outcome;
@@ -184,14 +191,21 @@ fn nearest_feasible(
 /// The changes that hold the coordinates `held` (joint, coordinate of the joint, value) and
 /// keep the other coordinates of each joint named as they are in `design`: one change a joint,
 /// in the order the joints first appear.
-pub fn hold_coordinates(model: &Mechanism, design: &Design, held: impl IntoIterator<Item = (usize, usize, f64)>) -> Vec<Change> {
+pub fn hold_coordinates(
+    model: &Mechanism,
+    design: &Design,
+    held: impl IntoIterator<Item = (usize, usize, f64)>,
+) -> Vec<Change> {
     let mut changes: Vec<Change> = Vec::new();
     for (joint, component, value) in held {
         let param = Param { joint, field: params::Field::Q };
         let at = match changes.iter().position(|c| c.param == param) {
             Some(at) => at,
             None => {
-                changes.push(Change { param, value: params::Value::Q(params::Coordinates::new(model.q_of(design, joint))) });
+                changes.push(Change {
+                    param,
+                    value: params::Value::Q(params::Coordinates::new(model.q_of(design, joint))),
+                });
                 changes.len() - 1
             }
         };
@@ -212,7 +226,12 @@ const INITIAL_TRIES: usize = 8;
 /// configurations within the time limit, and the one nearest the estimates that closes is
 /// returned, its message saying so; when none closes, the closest configuration found, with its
 /// residual.
-pub fn initial_assembly(model: &Mechanism, ws: &mut SolverWorkspace, estimates: &Design, opts: &SolveOptions) -> Outcome {
+pub fn initial_assembly(
+    model: &Mechanism,
+    ws: &mut SolverWorkspace,
+    estimates: &Design,
+    opts: &SolveOptions,
+) -> Outcome {
     let free = params::group(model, "q").unwrap_or_default();
     let first = solver::solve(model, ws, estimates, &[], &free, opts);
     if first.report.converged || first.report.timed_out {
@@ -230,7 +249,8 @@ pub fn initial_assembly(model: &Mechanism, ws: &mut SolverWorkspace, estimates: 
             closest = o;
         }
     }
-    let distance = |d: &Design| (0..d.q.len()).map(|q| modes::difference(model, q, d.q[q], estimates.q[q]).powi(2)).sum::<f64>();
+    let distance =
+        |d: &Design| (0..d.q.len()).map(|q| modes::difference(model, q, d.q[q], estimates.q[q]).powi(2)).sum::<f64>();
     closed.sort_by(|a, b| distance(&a.design).total_cmp(&distance(&b.design)));
     let count = closed.len();
     match closed.into_iter().next() {
@@ -259,7 +279,13 @@ pub fn initial_assembly(model: &Mechanism, ws: &mut SolverWorkspace, estimates: 
 
 /// The design checked at the start: a `resumed` design (a state file's) as it is, 0 iterations
 /// when it closes its loops, or the initial assembly from `estimates` ([`initial_assembly`]).
-pub fn start(model: &Mechanism, ws: &mut SolverWorkspace, resumed: Option<&Design>, estimates: &Design, opts: &SolveOptions) -> Outcome {
+pub fn start(
+    model: &Mechanism,
+    ws: &mut SolverWorkspace,
+    resumed: Option<&Design>,
+    estimates: &Design,
+    opts: &SolveOptions,
+) -> Outcome {
     match resumed {
         Some(d) => solver::solve(model, ws, d, &[], &[], opts),
         None => initial_assembly(model, ws, estimates, opts),

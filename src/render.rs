@@ -11,7 +11,7 @@ use std::fmt::Write;
 
 use nalgebra::Vector3;
 
-use crate::kinematics::{residual, Workspace};
+use crate::kinematics::{Workspace, residual};
 use crate::model::{Design, Mechanism};
 
 /// One design's geometry in global coordinates.
@@ -81,10 +81,8 @@ pub struct Projection {
 impl Projection {
     /// The projection that fits every layer in its panel.
     pub fn fit<'a>(layers: impl IntoIterator<Item = &'a Layer>) -> Projection {
-        let Some((lo, hi)) = layers
-            .into_iter()
-            .filter_map(Layer::bounds)
-            .reduce(|(lo, hi), (l, h)| (lo.inf(&l), hi.sup(&h)))
+        let Some((lo, hi)) =
+            layers.into_iter().filter_map(Layer::bounds).reduce(|(lo, hi), (l, h)| (lo.inf(&l), hi.sup(&h)))
         else {
             return Projection { scale: 1.0, mid: Vector3::zeros() };
         };
@@ -120,7 +118,10 @@ pub fn svg_rows(title: &str, rows: &[&[Layer]]) -> String {
     let pr = Projection::fit(rows.iter().flat_map(|r| r.iter()));
     let (w, h) = (3.0 * PANEL, row_top(rows.len()));
     let mut s = String::new();
-    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="11">"#);
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="11">"#
+    );
     let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
     let _ = writeln!(s, r#"<text x="{}" y="18" text-anchor="middle" font-size="14">{}</text>"#, w / 2.0, escape(title));
     for (row, layers) in rows.iter().enumerate() {
@@ -135,7 +136,12 @@ fn draw_row(s: &mut String, pr: &Projection, row: usize, layers: &[Layer]) {
     let top = row_top(row);
     for (v, (name, a, b)) in VIEWS.iter().enumerate() {
         let x0 = v as f64 * PANEL;
-        let _ = writeln!(s, r##"<rect x="{}" y="{top}" width="{}" height="{PANEL}" fill="none" stroke="#ccc"/>"##, x0 + 2.0, PANEL - 4.0);
+        let _ = writeln!(
+            s,
+            r##"<rect x="{}" y="{top}" width="{}" height="{PANEL}" fill="none" stroke="#ccc"/>"##,
+            x0 + 2.0,
+            PANEL - 4.0
+        );
         let _ = writeln!(
             s,
             r#"<text x="{}" y="{}" text-anchor="middle">{name} view: {} to the right, {} up</text>"#,
@@ -156,7 +162,11 @@ fn draw_row(s: &mut String, pr: &Projection, row: usize, layers: &[Layer]) {
                         format!("{x:.2},{y:.2}")
                     })
                     .collect();
-                let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="2"{dash}/>"#, pts.join(" "));
+                let _ = writeln!(
+                    s,
+                    r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="2"{dash}/>"#,
+                    pts.join(" ")
+                );
             }
             for (joint, p, q) in &layer.joints {
                 for (side, point) in [("parent", p), ("child", q)] {
@@ -172,7 +182,13 @@ fn draw_row(s: &mut String, pr: &Projection, row: usize, layers: &[Layer]) {
                 }
                 if i + 1 == layers.len() {
                     let (x, y) = pr.at(row, v, p);
-                    let _ = writeln!(s, r##"<text x="{:.2}" y="{:.2}" fill="#333">{}</text>"##, x + 6.0, y - 6.0, escape(joint));
+                    let _ = writeln!(
+                        s,
+                        r##"<text x="{:.2}" y="{:.2}" fill="#333">{}</text>"##,
+                        x + 6.0,
+                        y - 6.0,
+                        escape(joint)
+                    );
                 }
             }
             let _ = writeln!(s, "</g>");
@@ -180,7 +196,12 @@ fn draw_row(s: &mut String, pr: &Projection, row: usize, layers: &[Layer]) {
     }
     for (i, layer) in layers.iter().enumerate() {
         let colour = colour(i, layers.len());
-        let _ = writeln!(s, r#"<text x="12" y="{}" fill="{colour}">{}</text>"#, top + 16.0 + 14.0 * i as f64, escape(&layer.label));
+        let _ = writeln!(
+            s,
+            r#"<text x="12" y="{}" fill="{colour}">{}</text>"#,
+            top + 16.0 + 14.0 * i as f64,
+            escape(&layer.label)
+        );
     }
 }
 

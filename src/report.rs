@@ -1,6 +1,6 @@
 //! Results as JSON (the `reassembly solve --json` contract) and as a table for people.
 
-use serde_json::{json, Map, Value};
+use serde_json::{Map, Value, json};
 
 use std::fmt::Write;
 
@@ -185,13 +185,19 @@ pub fn modes_table(model: &Mechanism, found: &Modes) -> String {
         let _ = writeln!(s, "  {:>4} {:>10} {:>10} {header}", "mode", "distance", "||Phi||");
         for (k, q) in l.modes.iter().enumerate() {
             // Degrees for angles in a table for people.
-            let values: String = l
-                .coordinates
-                .iter()
-                .zip(q)
-                .zip(&widths)
-                .map(|((&i, v), w)| if model.angles[i] { format!(" {:>1$.4}d", v.to_degrees(), w - 1) } else { format!(" {v:>w$.6}") })
-                .collect();
+            let values: String =
+                l.coordinates
+                    .iter()
+                    .zip(q)
+                    .zip(&widths)
+                    .map(|((&i, v), w)| {
+                        if model.angles[i] {
+                            format!(" {:>1$.4}d", v.to_degrees(), w - 1)
+                        } else {
+                            format!(" {v:>w$.6}")
+                        }
+                    })
+                    .collect();
             let _ = writeln!(s, "  {:>4} {:>10.4} {:>10.2e} {values}", k + 1, l.distances[k], l.residuals[k]);
         }
     }
@@ -199,7 +205,11 @@ pub fn modes_table(model: &Mechanism, found: &Modes) -> String {
         s,
         "{} assembly mode(s) of the whole mechanism{}",
         found.count,
-        if found.modes.len() < found.count as usize { format!(", the nearest {} listed by --json", found.modes.len()) } else { String::new() }
+        if found.modes.len() < found.count as usize {
+            format!(", the nearest {} listed by --json", found.modes.len())
+        } else {
+            String::new()
+        }
     );
     s
 }
@@ -210,7 +220,8 @@ pub fn modes_table(model: &Mechanism, found: &Modes) -> String {
 pub fn suggestion_json(model: &Mechanism, found: Option<&crate::modes::Suggestion>) -> Value {
     match found {
         Some(s) => {
-            let set: Map<String, Value> = s.moved.iter().map(|(p, v)| (p.display(model).to_string(), json!(v.numbers()))).collect();
+            let set: Map<String, Value> =
+                s.moved.iter().map(|(p, v)| (p.display(model).to_string(), json!(v.numbers()))).collect();
             json!({"free": s.groups, "converged": true, "residual_norm": s.outcome.report.residual_norm, "size": s.size, "set": set})
         }
         None => json!({"free": "s,p", "converged": false, "set": {}}),
@@ -222,7 +233,13 @@ pub fn suggestion_text(model: &Mechanism, s: &crate::modes::Suggestion) -> Strin
     let sets: Vec<String> = s
         .moved
         .iter()
-        .map(|(p, v)| format!("--set {}={}", p.display(model), v.numbers().iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")))
+        .map(|(p, v)| {
+            format!(
+                "--set {}={}",
+                p.display(model),
+                v.numbers().iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")
+            )
+        })
         .collect();
     format!("nearest feasible design (a move of {:.6} of {}): {}\n", s.size, s.groups, sets.join(" "))
 }

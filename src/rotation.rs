@@ -104,7 +104,10 @@ impl std::fmt::Display for RotationError {
             RotationError::NoSvd => write!(f, "SVD of the matrix failed"),
             RotationError::Reflection => write!(f, "matrix is a reflection, not a rotation"),
             RotationError::EulerNorm(n) => write!(f, "Euler parameters must have unit norm, these have norm {n:.6}"),
-            RotationError::TooFar(d) => write!(f, "matrix is {d:.3e} away from the nearest rotation (at most {MAX_ROTATION_DISTANCE:e} is projected)"),
+            RotationError::TooFar(d) => write!(
+                f,
+                "matrix is {d:.3e} away from the nearest rotation (at most {MAX_ROTATION_DISTANCE:e} is projected)"
+            ),
             RotationError::Count(n) => write!(f, "a rotation takes 4 Euler parameters or 9 matrix entries, not {n}"),
         }
     }
@@ -146,8 +149,7 @@ pub fn rotation_from_values(values: &[f64]) -> Result<(Matrix3<f64>, Option<Stri
                 return Err(RotationError::EulerNorm(n));
             }
             let p = [values[0] / n, values[1] / n, values[2] / n, values[3] / n];
-            let warning = ((n - 1.0).abs() > 1e-12)
-                .then(|| format!("Euler parameters of norm {n:.8} normalised"));
+            let warning = ((n - 1.0).abs() > 1e-12).then(|| format!("Euler parameters of norm {n:.8} normalised"));
             Ok((matrix_from_euler(&p), warning))
         }
         9 => {

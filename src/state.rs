@@ -173,7 +173,8 @@ pub fn remove_stale_temporaries(path: &Path) {
 /// state file's own folder, so that the rename is atomic (same file system) and the folder's
 /// fsync is the one that makes it durable.
 fn temporary_beside(path: &Path) -> Result<(PathBuf, PathBuf)> {
-    let (dir, prefix) = temporaries(path).ok_or_else(|| Error::Io(format!("state file {}: not a file name", path.display())))?;
+    let (dir, prefix) =
+        temporaries(path).ok_or_else(|| Error::Io(format!("state file {}: not a file name", path.display())))?;
     let tmp = dir.join(format!("{prefix}{}", std::process::id()));
     Ok((dir, tmp))
 }

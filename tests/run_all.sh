@@ -7,6 +7,9 @@ cd "$(dirname "$0")/.."
 # The robot files of the import tests, from the package that ships them (example-robot-data).
 REASSEMBLY_ROBOTS=$(bash tests/robots/setup.sh)
 export REASSEMBLY_ROBOTS
+# The code's form: rustfmt (rustfmt.toml) and clippy without a warning, every target.
+cargo fmt --check
+cargo clippy --locked --all-targets -- -D warnings
 cargo test --locked
 # The library alone (default-features = false: no DDS, no command line), and its API
 # documentation without a warning (the crate example runs as a doctest above).

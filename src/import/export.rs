@@ -66,7 +66,13 @@ fn splice(text: &str, mut edits: Vec<(std::ops::Range<usize>, String)>) -> Strin
 
 /// The design in `format` (the model's own format, or YAML from any), its SDFormat link poses at
 /// `placement`.
-pub fn export(model: &Mechanism, source: &Source, design: &Design, format: Format, placement: Placement) -> crate::Result<Exported> {
+pub fn export(
+    model: &Mechanism,
+    source: &Source,
+    design: &Design,
+    format: Format,
+    placement: Placement,
+) -> crate::Result<Exported> {
     let refuse = |m: String| crate::Error::Request(m);
     match (format, source) {
         (Format::Yaml, _) => {
@@ -109,7 +115,13 @@ fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement:
     file_pose.q.iter_mut().for_each(|q| *q = 0.0);
     let mut ws0 = Workspace::new(model);
     kinematics::residual(model, &file_pose, &mut ws0);
-    let index = |name: &str| model.bodies.iter().position(|b| b == name).ok_or_else(|| crate::Error::Request(format!("export: link '{name}' is not in the model")));
+    let index = |name: &str| {
+        model
+            .bodies
+            .iter()
+            .position(|b| b == name)
+            .ok_or_else(|| crate::Error::Request(format!("export: link '{name}' is not in the model")))
+    };
     let body = |name: &str| -> crate::Result<Pose> {
         let b = index(name)?;
         Ok(s.ground_in_model * iso(&ws.body_pos[b], &ws.body_rot[b]))
@@ -118,7 +130,8 @@ fn sdf(model: &Mechanism, s: &super::sdf::SdfSource, design: &Design, placement:
     let unmoved = |name: &str| -> crate::Result<bool> {
         let b = index(name)?;
         let scale = ws0.body_pos[b].amax().max(1.0);
-        Ok((ws.body_pos[b] - ws0.body_pos[b]).amax() <= UNMOVED * scale && (ws.body_rot[b] - ws0.body_rot[b]).amax() <= UNMOVED)
+        Ok((ws.body_pos[b] - ws0.body_pos[b]).amax() <= UNMOVED * scale
+            && (ws.body_rot[b] - ws0.body_rot[b]).amax() <= UNMOVED)
     };
     let new = s.version >= (1, 7);
     let pose_element = |relative_to: &str, p: &Pose| {
@@ -174,7 +187,11 @@ fn urdf(model: &Mechanism, u: &super::urdf::UrdfSource, design: &Design) -> crat
         let p = &design.joints[k];
         // An origin the design did not change keeps its text.
         let f = &model.nominal.joints[k];
-        if p.s_parent == f.s_parent && p.frame_parent == f.frame_parent && p.s_child == f.s_child && p.frame_child == f.frame_child {
+        if p.s_parent == f.s_parent
+            && p.frame_parent == f.frame_parent
+            && p.s_child == f.s_child
+            && p.frame_child == f.frame_child
+        {
             continue;
         }
         if p.s_child.norm() > 1e-12 || (p.frame_child - j.axes_frame).norm() > 1e-12 {
@@ -207,7 +224,10 @@ fn urdf(model: &Mechanism, u: &super::urdf::UrdfSource, design: &Design) -> crat
             .filter(|(k, j)| !j.cut && model.q_of(design, *k).iter().any(|&q| q != 0.0))
             .map(|(k, j)| (j.name.clone(), model.q_of(design, k).to_vec()))
             .collect();
-        Some(serde_saphyr::to_string(&LoopsFile { joints, initial }).map_err(|e| crate::Error::Request(format!("export: {e}")))?)
+        Some(
+            serde_saphyr::to_string(&LoopsFile { joints, initial })
+                .map_err(|e| crate::Error::Request(format!("export: {e}")))?,
+        )
     };
     Ok(Exported { text: splice(&u.text, edits), loops })
 }

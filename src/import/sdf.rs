@@ -101,11 +101,19 @@ impl<'a, 'i> Reader<'a, 'i> {
     fn pose_of(&self, owner: Node, what: &str) -> Result<(Pose, Option<String>), String> {
         let Some(p) = child(owner, "pose") else { return Ok((Pose::identity(), None)) };
         if let Some(f) = p.attribute("frame").filter(|f| !f.is_empty()) {
-            return Err(self.err(p, format!("{what}: pose frame=\"{f}\" is not supported (SDFormat 1.7's relative_to is)")));
+            return Err(
+                self.err(p, format!("{what}: pose frame=\"{f}\" is not supported (SDFormat 1.7's relative_to is)"))
+            );
         }
         let rel = p.attribute("relative_to").filter(|r| !r.is_empty()).map(str::to_string);
         if rel.is_some() && self.version < (1, 7) {
-            return Err(self.err(p, format!("{what}: relative_to needs SDFormat 1.7 or later (this file is {}.{})", self.version.0, self.version.1)));
+            return Err(self.err(
+                p,
+                format!(
+                    "{what}: relative_to needs SDFormat 1.7 or later (this file is {}.{})",
+                    self.version.0, self.version.1
+                ),
+            ));
         }
         let value = pose::parse(text(p), p.attribute("rotation_format"), p.attribute("degrees"))
             .map_err(|e| self.err(p, format!("{what}: {e}")))?;
@@ -155,7 +163,10 @@ impl Graph<'_, '_, '_> {
         if name == MODEL_FRAME {
             return Ok(Named::Model);
         }
-        self.names.get(name).copied().ok_or_else(|| self.reader.err(by, format!("no link, joint or frame named '{name}'")))
+        self.names
+            .get(name)
+            .copied()
+            .ok_or_else(|| self.reader.err(by, format!("no link, joint or frame named '{name}'")))
     }
 
     /// The pose in the model frame of the frame `name`.
@@ -165,7 +176,10 @@ impl Graph<'_, '_, '_> {
         }
         let named = self.named(name, by)?;
         if self.visiting.iter().any(|v| v == name) {
-            return Err(self.reader.err(by, format!("the poses of {} are relative to each other in a cycle", self.visiting.join(" -> "))));
+            return Err(self.reader.err(
+                by,
+                format!("the poses of {} are relative to each other in a cycle", self.visiting.join(" -> ")),
+            ));
         }
         self.visiting.push(name.to_string());
         let pose = match named {
@@ -185,7 +199,8 @@ impl Graph<'_, '_, '_> {
             Named::Frame(k) => {
                 let f = &self.frames[k];
                 let (node, p) = (f.node, f.pose);
-                let base = f.relative_to.clone().or_else(|| f.attached_to.clone()).unwrap_or_else(|| MODEL_FRAME.into());
+                let base =
+                    f.relative_to.clone().or_else(|| f.attached_to.clone()).unwrap_or_else(|| MODEL_FRAME.into());
                 self.in_model(&base, node)? * p
             }
         };
@@ -216,13 +231,20 @@ pub(crate) fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSour
     if !root.has_tag_name("sdf") {
         return Err(format!("{name}: the root element is <{}>, not <sdf>", root.tag_name().name()));
     }
-    let version = parse_version(root.attribute("version"))
-        .ok_or_else(|| format!("{}: <sdf version=\"{}\"> is not SDFormat 1.4 to 1.11", at(name, &doc, root), root.attribute("version").unwrap_or("")))?;
+    let version = parse_version(root.attribute("version")).ok_or_else(|| {
+        format!(
+            "{}: <sdf version=\"{}\"> is not SDFormat 1.4 to 1.11",
+            at(name, &doc, root),
+            root.attribute("version").unwrap_or("")
+        )
+    })?;
     let reader = Reader { name, doc: &doc, version };
     let model = find_model(&reader, root)?;
     for tag in ["include", "model"] {
         if let Some(n) = child(model, tag) {
-            return Err(reader.err(n, format!("<{tag}> inside a model is not supported (write the model out in one file)")));
+            return Err(
+                reader.err(n, format!("<{tag}> inside a model is not supported (write the model out in one file)"))
+            );
         }
     }
     let model_name = model.attribute("name").unwrap_or("model").to_string();
@@ -281,8 +303,15 @@ pub(crate) fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSour
             _ => None,
         })
         .unwrap_or(0);
-    let mut graph =
-        Graph { reader: &reader, names, links, joints: &joints, frames, resolved: HashMap::new(), visiting: Vec::new() };
+    let mut graph = Graph {
+        reader: &reader,
+        names,
+        links,
+        joints: &joints,
+        frames,
+        resolved: HashMap::new(),
+        visiting: Vec::new(),
+    };
 
     // Every joint's ends as links (or the world) and its pose in the model frame.
     let link_name = |k: usize, g: &Graph| g.links[k].0.attribute("name").unwrap_or("").to_string();
@@ -299,12 +328,17 @@ pub(crate) fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSour
         ends.push((parent, child_link));
     }
     let uses_world = ends.iter().any(|(p, _)| p.is_none());
-    let model_pose = if uses_world { reader.pose_of(model, &format!("model '{model_name}'"))?.0 } else { Pose::identity() };
+    let model_pose =
+        if uses_world { reader.pose_of(model, &format!("model '{model_name}'"))?.0 } else { Pose::identity() };
     let ground_link = if uses_world {
         None
     } else {
         let is_child: Vec<bool> = (0..graph.links.len()).map(|k| ends.iter().any(|&(_, c)| c == k)).collect();
-        Some(if is_child[canonical] { (0..graph.links.len()).find(|&k| !is_child[k]).unwrap_or(canonical) } else { canonical })
+        Some(if is_child[canonical] {
+            (0..graph.links.len()).find(|&k| !is_child[k]).unwrap_or(canonical)
+        } else {
+            canonical
+        })
     };
     let ground_in_model = match ground_link {
         None => model_pose.inverse(),
@@ -332,7 +366,9 @@ pub(crate) fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSour
             "fixed" => "fixed",
             other => {
                 let why = match other {
-                    "gearbox" => ": a gearbox couples the motions of two joints and is no kinematic joint of its own (remove it, or use a model without gearboxes)",
+                    "gearbox" => {
+                        ": a gearbox couples the motions of two joints and is no kinematic joint of its own (remove it, or use a model without gearboxes)"
+                    }
                     "screw" => ": a screw joint couples a rotation and a translation, which no joint kind here does",
                     "" => ": the joint has no type",
                     _ => "",
@@ -353,7 +389,14 @@ pub(crate) fn import(name: &str, source: &str) -> Result<(MechanismFile, SdfSour
             "universal" => {
                 let (a, b) = (directions[0], directions[1]);
                 if a.dot(&b).abs() > 1e-9 {
-                    return Err(reader.err(j.node, format!("joint '{}': a universal joint's axes must be perpendicular (their cosine is {:.3e})", j.name, a.dot(&b))));
+                    return Err(reader.err(
+                        j.node,
+                        format!(
+                            "joint '{}': a universal joint's axes must be perpendicular (their cosine is {:.3e})",
+                            j.name,
+                            a.dot(&b)
+                        ),
+                    ));
                 }
                 axis_frame(&a, Some(&(b - a * a.dot(&b)).normalize()))
             }
@@ -412,13 +455,23 @@ fn find_model<'a, 'i>(reader: &Reader<'a, 'i>, root: Node<'a, 'i>) -> Result<Nod
     }
     match models.len() {
         1 => Ok(models[0]),
-        0 => Err(format!("{}: no model (a model that is not static, in <sdf> or in a <world>)", at(reader.name, reader.doc, root))),
+        0 => Err(format!(
+            "{}: no model (a model that is not static, in <sdf> or in a <world>)",
+            at(reader.name, reader.doc, root)
+        )),
         _ => Err(reader.err(models[1], format!("{} models that are not static: one mechanism a file", models.len()))),
     }
 }
 
 /// A joint's axes (`axis`, and `axis2` for a universal joint), each in the joint frame.
-fn read_axes(reader: &Reader, graph: &mut Graph, j: &JointIn, kind: &str, joint_in_model: &Pose, source: &str) -> Result<Vec<AxisRecord>, String> {
+fn read_axes(
+    reader: &Reader,
+    graph: &mut Graph,
+    j: &JointIn,
+    kind: &str,
+    joint_in_model: &Pose,
+    source: &str,
+) -> Result<Vec<AxisRecord>, String> {
     let tags: &[&str] = match kind {
         "revolute" | "prismatic" => &["axis"],
         "universal" => &["axis", "axis2"],
@@ -432,7 +485,9 @@ fn read_axes(reader: &Reader, graph: &mut Graph, j: &JointIn, kind: &str, joint_
         let xyz = child(a, "xyz");
         let value = match xyz {
             None => Vector3::z(),
-            Some(x) => pose::vector(text(x)).map_err(|e| reader.err(x, format!("joint '{}': <{tag}><xyz>: {e}", j.name)))?,
+            Some(x) => {
+                pose::vector(text(x)).map_err(|e| reader.err(x, format!("joint '{}': <{tag}><xyz>: {e}", j.name)))?
+            }
         };
         let value = unit_axis(value).map_err(|e| reader.err(a, format!("joint '{}': <{tag}>: {e}", j.name)))?;
         let to_joint = joint_in_model.rotation.inverse();

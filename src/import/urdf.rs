@@ -54,7 +54,9 @@ pub struct LoopsFile {
 fn attr_vector(reader: &(&str, &Document), n: Node, key: &str, default: Vector3<f64>) -> Result<Vector3<f64>, String> {
     match n.attribute(key) {
         None => Ok(default),
-        Some(t) => pose::vector(t).map_err(|e| format!("{}: <{} {key}>: {e}", at(reader.0, reader.1, n), n.tag_name().name())),
+        Some(t) => {
+            pose::vector(t).map_err(|e| format!("{}: <{} {key}>: {e}", at(reader.0, reader.1, n), n.tag_name().name()))
+        }
     }
 }
 
@@ -87,13 +89,19 @@ pub(crate) fn import(name: &str, source: &str, loops: Option<&str>) -> Result<(M
             "prismatic" => "prismatic",
             "fixed" => "fixed",
             _ => {
-                return Err(err(j, format!(
-                    "joint '{n}': type '{t}' is not supported (revolute, continuous, prismatic, fixed; a floating or planar joint has no fixed axis to re-assemble about)"
-                )));
+                return Err(err(
+                    j,
+                    format!(
+                        "joint '{n}': type '{t}' is not supported (revolute, continuous, prismatic, fixed; a floating or planar joint has no fixed axis to re-assemble about)"
+                    ),
+                ));
             }
         };
         let end = |tag: &str| -> Result<String, String> {
-            let e = j.children().find(|c| c.has_tag_name(tag)).ok_or_else(|| err(j, format!("joint '{n}' has no <{tag}>")))?;
+            let e = j
+                .children()
+                .find(|c| c.has_tag_name(tag))
+                .ok_or_else(|| err(j, format!("joint '{n}' has no <{tag}>")))?;
             let l = e.attribute("link").ok_or_else(|| err(e, format!("joint '{n}': <{tag}> has no link")))?;
             if !links.contains_key(l) {
                 return Err(err(e, format!("joint '{n}': no link named '{l}'")));
@@ -102,15 +110,21 @@ pub(crate) fn import(name: &str, source: &str, loops: Option<&str>) -> Result<(M
         };
         let (parent, child) = (end("parent")?, end("child")?);
         if let Some((other, _)) = parent_joint.get(&child) {
-            return Err(err(j, format!(
-                "link '{child}' is the child of two joints, '{other}' and '{n}' (a URDF is a tree: state the loop in a loop-closure file, --loops)"
-            )));
+            return Err(err(
+                j,
+                format!(
+                    "link '{child}' is the child of two joints, '{other}' and '{n}' (a URDF is a tree: state the loop in a loop-closure file, --loops)"
+                ),
+            ));
         }
         parent_joint.insert(child.clone(), (n.to_string(), j));
         let origin = j.children().find(|c| c.has_tag_name("origin"));
         let in_parent = match origin {
             None => Pose::identity(),
-            Some(o) => pose::from_xyz_rpy(&attr_vector(&reader, o, "xyz", Vector3::zeros())?, &attr_vector(&reader, o, "rpy", Vector3::zeros())?),
+            Some(o) => pose::from_xyz_rpy(
+                &attr_vector(&reader, o, "xyz", Vector3::zeros())?,
+                &attr_vector(&reader, o, "rpy", Vector3::zeros())?,
+            ),
         };
         let axes_frame = match kind {
             "fixed" => Matrix3::identity(),
@@ -124,13 +138,20 @@ pub(crate) fn import(name: &str, source: &str, loops: Option<&str>) -> Result<(M
             }
         };
         joints.push(joint_file(n, kind, &parent, &child, &in_parent, &Pose::identity(), &axes_frame));
-        records.push(JointRecord { name: n.to_string(), origin: origin.map(|o| o.range()), insert_at: after_start_tag(source, j), axes_frame });
+        records.push(JointRecord {
+            name: n.to_string(),
+            origin: origin.map(|o| o.range()),
+            insert_at: after_start_tag(source, j),
+            axes_frame,
+        });
     }
     let roots: Vec<&String> = bodies.iter().filter(|b| !parent_joint.contains_key(*b)).collect();
     let ground = match roots.as_slice() {
         [] => return Err(format!("{name}: no root link (every link is some joint's child)")),
         [r] => (*r).clone(),
-        [a, b, ..] => return Err(format!("{name}: links '{a}' and '{b}' are both roots (no joint's child): a URDF has one")),
+        [a, b, ..] => {
+            return Err(format!("{name}: links '{a}' and '{b}' are both roots (no joint's child): a URDF has one"));
+        }
     };
     let mut loop_names = Vec::new();
     if let Some(text) = loops {

@@ -10,7 +10,7 @@ use std::collections::{BinaryHeap, HashMap};
 use nalgebra::{Matrix3, Vector3};
 
 use super::{Cut, Design, Joint, JointFile, JointKind, JointParams, Mechanism, MechanismFile, Side, Visit};
-use crate::rotation::{rotation_from_values, RotationError};
+use crate::rotation::{RotationError, rotation_from_values};
 
 /// Bounds on the size of a mechanism, so that a hostile file cannot exhaust memory.
 pub const MAX_BODIES: usize = 200_000;
@@ -140,7 +140,10 @@ impl std::fmt::Display for ModelError {
         match self {
             NoName => write!(f, "name must not be empty"),
             TooLarge { bodies, joints } => {
-                write!(f, "{bodies} bodies and {joints} joints exceed the limits ({MAX_BODIES} bodies, {MAX_JOINTS} joints)")
+                write!(
+                    f,
+                    "{bodies} bodies and {joints} joints exceed the limits ({MAX_BODIES} bodies, {MAX_JOINTS} joints)"
+                )
             }
             EmptyBodyName => write!(f, "body names must not be empty"),
             DuplicateBody { body } => write!(f, "duplicate body name '{body}'"),
@@ -148,13 +151,18 @@ impl std::fmt::Display for ModelError {
             JointName { joint } => write!(f, "joint name '{joint}' must be non-empty without '.', ',' or '='"),
             DuplicateJoint { joint } => write!(f, "duplicate joint name '{joint}'"),
             UnknownType { joint, kind } => {
-                write!(f, "joint {joint}: unknown type '{kind}' (fixed, revolute, prismatic, cylindrical, universal or spherical)")
+                write!(
+                    f,
+                    "joint {joint}: unknown type '{kind}' (fixed, revolute, prismatic, cylindrical, universal or spherical)"
+                )
             }
             UnknownBody { joint, body } => write!(f, "joint {joint}: unknown body '{body}'"),
             SameBody { joint } => write!(f, "joint {joint}: parent and child are the same body"),
             Values { joint, field, given } => write!(f, "joint {joint}: {field} needs 3 values, not {given}"),
             NotFinite { joint, field } => write!(f, "joint {joint}: {field} has a non-finite value"),
-            FrameShape { joint, field } => write!(f, "joint {joint}: {field}: a frame matrix must have 3 rows of 3 entries"),
+            FrameShape { joint, field } => {
+                write!(f, "joint {joint}: {field}: a frame matrix must have 3 rows of 3 entries")
+            }
             Rotation { joint, field, error } => write!(f, "joint {joint}: {field}: {error}"),
             QAndQDeg { joint } => write!(f, "joint {joint}: give q or q_deg, not both"),
             Coordinates { joint, kind, given } => {
@@ -256,13 +264,20 @@ struct ParsedJoint {
     q: Vec<f64>,
 }
 
-fn parse_joint(jf: &JointFile, body_index: &HashMap<&str, usize>, warnings: &mut Vec<String>) -> Result<ParsedJoint, ModelError> {
+fn parse_joint(
+    jf: &JointFile,
+    body_index: &HashMap<&str, usize>,
+    warnings: &mut Vec<String>,
+) -> Result<ParsedJoint, ModelError> {
     let n = &jf.name;
     if n.trim().is_empty() || n.contains('.') || n.contains(',') || n.contains('=') {
         return Err(ModelError::JointName { joint: n.clone() });
     }
-    let kind = JointKind::parse(&jf.kind).ok_or_else(|| ModelError::UnknownType { joint: n.clone(), kind: jf.kind.clone() })?;
-    let body = |b: &str| body_index.get(b).copied().ok_or_else(|| ModelError::UnknownBody { joint: n.clone(), body: b.to_string() });
+    let kind = JointKind::parse(&jf.kind)
+        .ok_or_else(|| ModelError::UnknownType { joint: n.clone(), kind: jf.kind.clone() })?;
+    let body = |b: &str| {
+        body_index.get(b).copied().ok_or_else(|| ModelError::UnknownBody { joint: n.clone(), body: b.to_string() })
+    };
     let (parent, child) = (body(&jf.parent)?, body(&jf.child)?);
     if parent == child {
         return Err(ModelError::SameBody { joint: n.clone() });
@@ -278,7 +293,8 @@ fn parse_joint(jf: &JointFile, body_index: &HashMap<&str, usize>, warnings: &mut
     let mut frame = |f: &Option<super::Frame>, field: &'static str| -> Result<Matrix3<f64>, ModelError> {
         let Some(f) = f else { return Ok(Matrix3::identity()) };
         let values = f.values().map_err(|_| ModelError::FrameShape { joint: n.clone(), field })?;
-        let (r, warning) = rotation_from_values(&values).map_err(|error| ModelError::Rotation { joint: n.clone(), field, error })?;
+        let (r, warning) =
+            rotation_from_values(&values).map_err(|error| ModelError::Rotation { joint: n.clone(), field, error })?;
         if let Some(w) = warning {
             warnings.push(format!("joint {n}: {field}: {w}"));
         }
@@ -319,11 +335,9 @@ fn estimates(jf: &JointFile, kind: JointKind) -> Result<Vec<f64>, ModelError> {
     let q = match (&jf.q, &jf.q_deg) {
         (Some(_), Some(_)) => return Err(ModelError::QAndQDeg { joint: n.clone() }),
         (Some(q), None) => q.clone(),
-        (None, Some(qd)) => qd
-            .iter()
-            .enumerate()
-            .map(|(k, v)| if kind.is_angle(k) { v.to_radians() } else { *v })
-            .collect(),
+        (None, Some(qd)) => {
+            qd.iter().enumerate().map(|(k, v)| if kind.is_angle(k) { v.to_radians() } else { *v }).collect()
+        }
         (None, None) => return Ok(vec![0.0; kind.nq()]),
     };
     if q.len() != kind.nq() {
@@ -385,7 +399,8 @@ impl SpanningTree {
         };
         push(&mut heap, ground);
         while let Some(Reverse((reversed, _, k))) = heap.pop() {
-            let (from, to) = if reversed { (joints[k].child, joints[k].parent) } else { (joints[k].parent, joints[k].child) };
+            let (from, to) =
+                if reversed { (joints[k].child, joints[k].parent) } else { (joints[k].parent, joints[k].child) };
             if t.reached[to] {
                 continue;
             }
@@ -448,7 +463,12 @@ fn close_loops(joints: &[Joint], tree: &SpanningTree) -> Loops {
     for &to in &tree.placed {
         depth[to] = depth[tree.tree_parent[to]] + 1;
     }
-    let mut loops = Loops { cuts: Vec::new(), cut_of_joint: vec![None; joints.len()], effects: vec![Vec::new(); joints.len()], rows: 0 };
+    let mut loops = Loops {
+        cuts: Vec::new(),
+        cut_of_joint: vec![None; joints.len()],
+        effects: vec![Vec::new(); joints.len()],
+        rows: 0,
+    };
     for (k, j) in joints.iter().enumerate() {
         if !j.cut {
             continue;
@@ -497,7 +517,14 @@ fn visits(joints: &[Joint], order: &[usize], ground: usize) -> Vec<Visit> {
         .map(|&k| {
             let j = &joints[k];
             let (from, to) = if j.reversed { (j.child, j.parent) } else { (j.parent, j.child) };
-            Visit { joint: k, parent: (from != ground).then_some(from), child: to, q: j.q_offset, kind: j.kind, reversed: j.reversed }
+            Visit {
+                joint: k,
+                parent: (from != ground).then_some(from),
+                child: to,
+                q: j.q_offset,
+                kind: j.kind,
+                reversed: j.reversed,
+            }
         })
         .collect()
 }

@@ -113,7 +113,8 @@ pub const MAX_FILE_BYTES: usize = 64 << 20;
 pub fn read_bounded(path: &std::path::Path) -> std::io::Result<String> {
     use std::io::Read;
     let file = std::fs::File::open(path)?;
-    let too_large = || std::io::Error::new(std::io::ErrorKind::InvalidData, format!("file is larger than {MAX_FILE_BYTES} bytes"));
+    let too_large =
+        || std::io::Error::new(std::io::ErrorKind::InvalidData, format!("file is larger than {MAX_FILE_BYTES} bytes"));
     let known = file.metadata().map(|m| m.is_file().then_some(m.len())).unwrap_or(None);
     if known.is_some_and(|n| n > MAX_FILE_BYTES as u64) {
         return Err(too_large());
@@ -123,7 +124,12 @@ pub fn read_bounded(path: &std::path::Path) -> std::io::Result<String> {
     if bytes.len() > MAX_FILE_BYTES {
         return Err(too_large());
     }
-    String::from_utf8(bytes).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
+    String::from_utf8(bytes).map_err(|e| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+        )
+    })
 }
 
 /// A mechanism file's text read into the schema.

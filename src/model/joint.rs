@@ -130,7 +130,14 @@ impl JointKind {
     /// cosine of coordinate `k` when it is an angle (the caller's: forward kinematics takes them
     /// first, from the `libm` crate, see Cargo.toml).
     #[inline]
-    pub fn pose_in(self, f: &Matrix3<f64>, q: &[f64], turns: &[(f64, f64)], axes: &mut [Vector3<f64>], at: usize) -> (Matrix3<f64>, Vector3<f64>) {
+    pub fn pose_in(
+        self,
+        f: &Matrix3<f64>,
+        q: &[f64],
+        turns: &[(f64, f64)],
+        axes: &mut [Vector3<f64>],
+        at: usize,
+    ) -> (Matrix3<f64>, Vector3<f64>) {
         let mut m = *f;
         let mut d = Vector3::zeros();
         // Turning by Rz, Ry, Rx on the right: two columns mix.
@@ -183,9 +190,7 @@ impl JointKind {
             JointKind::Universal => &[Point(0), Point(1), Point(2), Dot(Z, Y)],
             JointKind::Revolute => &[Point(0), Point(1), Point(2), Dot(X, Z), Dot(Y, Z)],
             JointKind::Cylindrical => &[AxisPoint(X), AxisPoint(Y), Dot(X, Z), Dot(Y, Z)],
-            JointKind::Prismatic => {
-                &[AxisPoint(X), AxisPoint(Y), Dot(X, Z), Dot(Y, Z), Dot(X, Y)]
-            }
+            JointKind::Prismatic => &[AxisPoint(X), AxisPoint(Y), Dot(X, Z), Dot(Y, Z), Dot(X, Y)],
             JointKind::Fixed => &[Point(0), Point(1), Point(2), Dot(X, Z), Dot(Y, Z), Dot(X, Y)],
         }
     }

@@ -19,7 +19,7 @@ mod build;
 pub mod file;
 pub mod joint;
 
-pub use build::{ModelError, MAX_BODIES, MAX_JOINTS};
+pub use build::{MAX_BODIES, MAX_JOINTS, ModelError};
 pub use file::{Frame, JointFile, MechanismFile};
 pub use joint::{Axis, Equation, JointKind};
 
@@ -213,7 +213,11 @@ impl Mechanism {
     /// The name of joint coordinate `q` (an index into [`Design::q`]), as on joint_states.
     /// Panics if no tree joint has it.
     pub fn coordinate_name(&self, q: usize) -> &str {
-        let j = self.joints.iter().find(|j| !j.cut && (j.q_offset..j.q_offset + j.nq()).contains(&q)).expect("a tree joint's coordinate");
+        let j = self
+            .joints
+            .iter()
+            .find(|j| !j.cut && (j.q_offset..j.q_offset + j.nq()).contains(&q))
+            .expect("a tree joint's coordinate");
         &j.coordinate_names[q - j.q_offset]
     }
 

@@ -2,7 +2,7 @@
 //! the design, and from each the smallest move of the parameters a request did not set that
 //! closes it.
 
-use super::{extent, Block, ModeOptions, Uniform};
+use super::{Block, ModeOptions, Uniform, extent};
 use crate::kinematics::Workspace;
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Field, Param};
@@ -10,7 +10,13 @@ use crate::params::{self, Field, Param};
 /// The smallest change of the design parameters `free` (usually the attachment vectors) that
 /// makes `closest` assemble: the minimum-norm Newton iteration on them alone, from the closest
 /// configuration a failed solve returned. The outcome's design is the suggested design.
-pub fn nearest_feasible(model: &Mechanism, ws: &mut crate::SolverWorkspace, closest: &Design, free: &[Param], opts: &crate::SolveOptions) -> crate::Outcome {
+pub fn nearest_feasible(
+    model: &Mechanism,
+    ws: &mut crate::SolverWorkspace,
+    closest: &Design,
+    free: &[Param],
+    opts: &crate::SolveOptions,
+) -> crate::Outcome {
     crate::solver::solve(model, ws, closest, &[], free, opts)
 }
 
@@ -47,7 +53,13 @@ pub fn nearest_feasible_in(
 /// `free`), one per distinct configuration the multi-start search of [`modes`](super::modes()) ends at, each
 /// start that Newton does not close carried on to a minimum by Levenberg-Marquardt; smallest
 /// residual first.
-pub fn closest_configurations(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], opts: &ModeOptions) -> Vec<(Design, f64)> {
+pub fn closest_configurations(
+    model: &Mechanism,
+    ws: &mut Workspace,
+    design: &Design,
+    free: &[Param],
+    opts: &ModeOptions,
+) -> Vec<(Design, f64)> {
     if free.iter().any(|p| p.field != Field::Q) {
         return Vec::new();
     }
@@ -130,7 +142,12 @@ pub fn feasible_designs(
 ) -> Vec<Suggestion> {
     let coordinates: Vec<Param> = free.iter().copied().filter(|p| p.field == Field::Q).collect();
     let mut candidates = vec![closest.clone()];
-    candidates.extend(closest_configurations(model, &mut ws.kinematics, closest, &coordinates, mode_opts).into_iter().take(tries).map(|c| c.0));
+    candidates.extend(
+        closest_configurations(model, &mut ws.kinematics, closest, &coordinates, mode_opts)
+            .into_iter()
+            .take(tries)
+            .map(|c| c.0),
+    );
     for groups in [&["s"][..], &["s", "p"][..]] {
         let mut found: Vec<Suggestion> = Vec::new();
         for c in &candidates {
@@ -142,7 +159,9 @@ pub fn feasible_designs(
                 .iter()
                 .map(|(p, v)| match (params::get(model, closest, *p), v) {
                     (params::Value::Vector(a), params::Value::Vector(b)) => (b - a).norm_squared(),
-                    (params::Value::Frame(a), params::Value::Frame(b)) => nalgebra::Rotation3::from_matrix_unchecked(a.transpose() * b).angle().powi(2),
+                    (params::Value::Frame(a), params::Value::Frame(b)) => {
+                        nalgebra::Rotation3::from_matrix_unchecked(a.transpose() * b).angle().powi(2)
+                    }
                     _ => 0.0,
                 })
                 .sum::<f64>()
@@ -157,4 +176,3 @@ pub fn feasible_designs(
     }
     Vec::new()
 }
-

@@ -3,8 +3,8 @@
 
 use std::collections::BTreeSet;
 
-use super::{difference, extent, Block};
-use crate::kinematics::{residual, Workspace};
+use super::{Block, difference, extent};
+use crate::kinematics::{Workspace, residual};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Field, Param, Unknown};
 use crate::solver::Blocks;
@@ -75,9 +75,14 @@ fn walk(
     let plain = crate::SolveOptions { continuation: false, max_iterations: 30, ..opts.clone() };
     let extent = extent(start);
     let scale = |q: usize| if model.angles[q] { 1.0 } else { extent };
-    let blocks: Vec<Vec<usize>> = Blocks::new(model, unknowns).iter().map(|(_, u)| u.iter().map(|&k| params::coordinate_index(model, &unknowns[k])).collect()).collect();
+    let blocks: Vec<Vec<usize>> = Blocks::new(model, unknowns)
+        .iter()
+        .map(|(_, u)| u.iter().map(|&k| params::coordinate_index(model, &unknowns[k])).collect())
+        .collect();
     // The largest move of one block's coordinates between two configurations (scaled).
-    let apart = |a: &Design, b: &Design, qs: &[usize]| qs.iter().map(|&q| (difference(model, q, a.q[q], b.q[q]) / scale(q)).powi(2)).sum::<f64>().sqrt();
+    let apart = |a: &Design, b: &Design, qs: &[usize]| {
+        qs.iter().map(|&q| (difference(model, q, a.q[q], b.q[q]) / scale(q)).powi(2)).sum::<f64>().sqrt()
+    };
     let held: Vec<&params::Change> = changes.iter().filter(|c| !free.contains(&c.param)).collect();
     let from: Vec<params::Value> = held.iter().map(|c| params::get(model, start, c.param)).collect();
     // The design from `start`'s to `result`'s.
@@ -148,7 +153,11 @@ fn walk(
     }
     // Reached: the same closure as `result`'s (idle spins apart), as the modes tell them.
     let cuts = Blocks::new(model, unknowns).iter().map(|(cuts, _)| cuts).collect::<Vec<_>>();
-    Some((0..cuts.len()).filter(|&b| !closes_otherwise(model, &mut ws.kinematics, &cuts[b], &x, result, extent)).collect())
+    Some(
+        (0..cuts.len())
+            .filter(|&b| !closes_otherwise(model, &mut ws.kinematics, &cuts[b], &x, result, extent))
+            .collect(),
+    )
 }
 
 /// The blocks (indices into [`Blocks::new`]'s of `free`) in which `result`, carried back to
@@ -165,23 +174,39 @@ fn carried_back(
     free: &[Param],
     opts: &crate::SolveOptions,
 ) -> crate::Result<Vec<usize>> {
-    let back: Vec<params::Change> =
-        changes.iter().filter(|c| !free.contains(&c.param)).map(|c| params::Change { param: c.param, value: params::get(model, start, c.param) }).collect();
+    let back: Vec<params::Change> = changes
+        .iter()
+        .filter(|c| !free.contains(&c.param))
+        .map(|c| params::Change { param: c.param, value: params::get(model, start, c.param) })
+        .collect();
     let home = crate::solver::solve(model, ws, result, &back, free, opts);
     if !home.report.converged {
         let r = home.report;
-        return Err(crate::Error::NotCarriedBack { iterations: r.iterations, residual_norm: r.residual_norm, message: r.message });
+        return Err(crate::Error::NotCarriedBack {
+            iterations: r.iterations,
+            residual_norm: r.residual_norm,
+            message: r.message,
+        });
     }
     let unknowns = params::unknowns(model, free);
     let extent = extent(start);
     let cuts = Blocks::new(model, &unknowns).iter().map(|(cuts, _)| cuts).collect::<Vec<_>>();
-    Ok((0..cuts.len()).filter(|&b| closes_otherwise(model, &mut ws.kinematics, &cuts[b], start, &home.design, extent)).collect())
+    Ok((0..cuts.len())
+        .filter(|&b| closes_otherwise(model, &mut ws.kinematics, &cuts[b], start, &home.design, extent))
+        .collect())
 }
 
 /// Whether the loops of `cuts` close otherwise in `a` than in `b`: their signatures
 /// ([`LoopModes`]'s identity: joint points over `extent` and axes, idle spins apart) differ by
 /// more than 1e-6.
-fn closes_otherwise(model: &Mechanism, ws: &mut Workspace, cuts: &[usize], a: &Design, b: &Design, extent: f64) -> bool {
+fn closes_otherwise(
+    model: &Mechanism,
+    ws: &mut Workspace,
+    cuts: &[usize],
+    a: &Design,
+    b: &Design,
+    extent: f64,
+) -> bool {
     let block = Block::of_loops(model, cuts, Vec::new());
     residual(model, a, ws);
     let x = block.identity(ws, extent);
@@ -198,7 +223,10 @@ pub fn mode_note(loops: &crate::Result<Vec<Vec<String>>>, after: &str) -> (Optio
         Ok(loops) if loops.is_empty() => (Some(false), None),
         Ok(loops) => {
             let names: Vec<String> = loops.iter().map(|l| l.join(", ")).collect();
-            (Some(true), Some(format!("the loop(s) closed by {} are in another assembly mode{after}", names.join("; "))))
+            (
+                Some(true),
+                Some(format!("the loop(s) closed by {} are in another assembly mode{after}", names.join("; "))),
+            )
         }
         Err(why) => (None, Some(format!("the assembly mode could not be compared: {why}"))),
     }
@@ -214,4 +242,3 @@ pub fn design_changes(model: &Mechanism, from: &Design, to: &Design) -> Vec<para
         .map(|p| params::Change { param: p, value: params::get(model, to, p) })
         .collect()
 }
-

@@ -20,18 +20,21 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::kinematics::{jacobian, residual, Workspace};
+use crate::kinematics::{Workspace, jacobian, residual};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Field, Param, Unknown};
-use crate::solver::{min_norm_step, Blocks};
+use crate::solver::{Blocks, min_norm_step};
 
 mod feasible;
 mod judge;
 mod strategies;
 
-pub use feasible::{closest_configurations, feasible_designs, nearest_feasible, nearest_feasible_in, nearest_feasible_over_modes, Suggestion};
-pub use judge::{changed_loops, design_changes, mode_note, WALK_STEP};
-pub use strategies::{solve_in_any_mode, solve_in_mode, Reached};
+pub use feasible::{
+    Suggestion, closest_configurations, feasible_designs, nearest_feasible, nearest_feasible_in,
+    nearest_feasible_over_modes,
+};
+pub use judge::{WALK_STEP, changed_loops, design_changes, mode_note};
+pub use strategies::{Reached, solve_in_any_mode, solve_in_mode};
 
 /// How the modes are searched for.
 #[derive(Clone, Debug, PartialEq)]
@@ -74,7 +77,15 @@ impl ModeOptions {
 
 impl Default for ModeOptions {
     fn default() -> Self {
-        ModeOptions { starts: 64, max_iterations: 100, tolerance: 1e-10, rank_tolerance: 1e-9, seed: 0x5eed_1e55_ba5e_ba11, limit: 64, deadline: None }
+        ModeOptions {
+            starts: 64,
+            max_iterations: 100,
+            tolerance: 1e-10,
+            rank_tolerance: 1e-9,
+            seed: 0x5eed_1e55_ba5e_ba11,
+            limit: 64,
+            deadline: None,
+        }
     }
 }
 
@@ -145,7 +156,9 @@ pub enum ModeError {
 impl std::fmt::Display for ModeError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            ModeError::NotCoordinates(p) => write!(f, "assembly modes are counted over joint coordinates only, and {p} is not one"),
+            ModeError::NotCoordinates(p) => {
+                write!(f, "assembly modes are counted over joint coordinates only, and {p} is not one")
+            }
             ModeError::Mobile { cuts, dof } => write!(
                 f,
                 "the loop(s) closed by {} move with these coordinates free ({dof} degree(s) of freedom besides idle spins): \
@@ -195,13 +208,16 @@ fn extent(design: &Design) -> f64 {
 impl<'a> Block<'a> {
     /// The block of the loops closed by `cuts`, moved by `unknowns` (joint coordinates).
     fn of_loops(model: &'a Mechanism, cuts: &[usize], unknowns: Vec<Unknown>) -> Block<'a> {
-        let rows = cuts.iter().flat_map(|&c| model.cuts[c].row..model.cuts[c].row + model.cuts[c].equations.len()).collect();
+        let rows =
+            cuts.iter().flat_map(|&c| model.cuts[c].row..model.cuts[c].row + model.cuts[c].equations.len()).collect();
         let coordinates = unknowns.iter().map(|u| params::coordinate_index(model, u)).collect();
         let mut joints: Vec<usize> = cuts
             .iter()
             .flat_map(|&c| {
                 let cut = &model.cuts[c];
-                std::iter::once(cut.joint).chain(cut.parent_chain.iter().copied()).chain(cut.child_chain.iter().copied())
+                std::iter::once(cut.joint)
+                    .chain(cut.parent_chain.iter().copied())
+                    .chain(cut.child_chain.iter().copied())
             })
             .collect();
         joints.sort_unstable();
@@ -213,7 +229,11 @@ impl<'a> Block<'a> {
     /// of `design`'s.
     fn scatter(&self, x: &mut Design, design: &Design, extent: f64, random: &mut Uniform) {
         for &q in &self.coordinates {
-            x.q[q] = if self.model.angles[q] { PI * (2.0 * random.next() - 1.0) } else { design.q[q] + extent * (2.0 * random.next() - 1.0) };
+            x.q[q] = if self.model.angles[q] {
+                PI * (2.0 * random.next() - 1.0)
+            } else {
+                design.q[q] + extent * (2.0 * random.next() - 1.0)
+            };
         }
     }
 
@@ -340,7 +360,13 @@ impl<'a> Block<'a> {
 /// Every assembly mode of `design` over the joint coordinates `free` (the others held): per
 /// block of loops and for the whole mechanism. `Err` when `free` has other parameters or a
 /// block still moves (its modes are not isolated; hold more coordinates).
-pub fn modes(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Param], opts: &ModeOptions) -> Result<Modes, ModeError> {
+pub fn modes(
+    model: &Mechanism,
+    ws: &mut Workspace,
+    design: &Design,
+    free: &[Param],
+    opts: &ModeOptions,
+) -> Result<Modes, ModeError> {
     if let Some(p) = free.iter().find(|p| p.field != Field::Q) {
         return Err(ModeError::NotCoordinates(format!("{}.{}", model.joints[p.joint].name, p.field.name())));
     }
@@ -377,7 +403,15 @@ pub fn modes(model: &Mechanism, ws: &mut Workspace, design: &Design, free: &[Par
 }
 
 /// The modes of one block, by multi-start Newton.
-fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, extent: f64, random: &mut Uniform, opts: &ModeOptions) -> Result<LoopModes, ModeError> {
+fn search(
+    block: &Block,
+    cuts: Vec<usize>,
+    ws: &mut Workspace,
+    design: &Design,
+    extent: f64,
+    random: &mut Uniform,
+    opts: &ModeOptions,
+) -> Result<LoopModes, ModeError> {
     let model = block.model;
     let n = block.coordinates.len();
     struct Found {
@@ -387,7 +421,14 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
     }
     // The norm of the change from the design over the coordinates not idle.
     let distance = |v: &[f64], idle: &BTreeSet<usize>| -> f64 {
-        block.coordinates.iter().enumerate().filter(|(_, q)| !idle.contains(q)).map(|(k, &q)| difference(model, q, v[k], design.q[q]).powi(2)).sum::<f64>().sqrt()
+        block
+            .coordinates
+            .iter()
+            .enumerate()
+            .filter(|(_, q)| !idle.contains(q))
+            .map(|(k, &q)| difference(model, q, v[k], design.q[q]).powi(2))
+            .sum::<f64>()
+            .sqrt()
     };
     let mut found: Vec<Found> = Vec::new();
     let mut idle: BTreeSet<usize> = BTreeSet::new();
@@ -413,13 +454,15 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
         let sv = j.clone().svd(false, false).singular_values;
         let smax = sv.iter().copied().fold(0.0, f64::max);
         let rank = sv.iter().filter(|s| **s > opts.rank_tolerance * smax).count();
-        let zero: Vec<usize> = (0..n).filter(|&c| j.column(c).norm() <= opts.rank_tolerance * smax.max(1e-300)).collect();
+        let zero: Vec<usize> =
+            (0..n).filter(|&c| j.column(c).norm() <= opts.rank_tolerance * smax.max(1e-300)).collect();
         let dof = n - rank;
         if dof > zero.len() {
             return Err(ModeError::Mobile { cuts: model.cut_names(&cuts), dof: dof - zero.len() });
         }
         idle.extend(zero.iter().map(|&c| block.coordinates[c]));
-        let values: Vec<f64> = block.coordinates.iter().map(|&q| if model.angles[q] { wrap(x.q[q]) } else { x.q[q] }).collect();
+        let values: Vec<f64> =
+            block.coordinates.iter().map(|&q| if model.angles[q] { wrap(x.q[q]) } else { x.q[q] }).collect();
         block.evaluate(&x, ws);
         let identity = block.identity(ws, extent);
         match found.iter_mut().find(|f| f.identity.iter().zip(&identity).all(|(a, b)| (a - b).abs() <= 1e-6)) {
@@ -444,7 +487,13 @@ fn search(block: &Block, cuts: Vec<usize>, ws: &mut Workspace, design: &Design, 
             }
         }
     }
-    let mut ranked: Vec<(Vec<f64>, f64, f64)> = found.into_iter().map(|f| { let d = distance(&f.values, &idle); (f.values, d, f.residual) }).collect();
+    let mut ranked: Vec<(Vec<f64>, f64, f64)> = found
+        .into_iter()
+        .map(|f| {
+            let d = distance(&f.values, &idle);
+            (f.values, d, f.residual)
+        })
+        .collect();
     ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
     Ok(LoopModes {
         cuts,

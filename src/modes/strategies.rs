@@ -1,7 +1,7 @@
 //! How a request is solved over the assembly modes: in the start's mode, and when that reaches no
 //! assembly of the new design, in the nearest mode that has one; or in mode K of the start.
 
-use super::{modes, ModeOptions};
+use super::{ModeOptions, modes};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Param};
 
@@ -33,7 +33,10 @@ impl Reached {
     /// What to add to the solve's message: why no other mode was returned, if none was.
     pub fn note(&self) -> Option<String> {
         match self {
-            Reached::Nowhere { open, starts } => Some(format!("no assembly mode of the new design closes the loop(s) of {} ({starts} starts)", open.join(", "))),
+            Reached::Nowhere { open, starts } => Some(format!(
+                "no assembly mode of the new design closes the loop(s) of {} ({starts} starts)",
+                open.join(", ")
+            )),
             Reached::NotSearched(why) => Some(format!("its other assembly modes were not searched: {why}")),
             Reached::FromStart | Reached::OtherMode { .. } => None,
         }
@@ -69,7 +72,10 @@ pub fn solve_in_any_mode(
     };
     let Some(nearest) = found.modes.first() else {
         if let Some(l) = found.loops.iter().find(|l| l.timed_out) {
-            return (first, Reached::NotSearched(format!("out of time after {} of {} starts", l.starts, mode_opts.starts.max(1))));
+            return (
+                first,
+                Reached::NotSearched(format!("out of time after {} of {} starts", l.starts, mode_opts.starts.max(1))),
+            );
         }
         let open = found.loops.iter().filter(|l| l.modes.is_empty()).flat_map(|l| model.cut_names(&l.cuts)).collect();
         return (first, Reached::Nowhere { open, starts: mode_opts.starts });
@@ -77,7 +83,10 @@ pub fn solve_in_any_mode(
     // Newton from the mode to the solver's own tolerances (it is closed already: a step or none).
     let mut out = crate::solver::solve(model, ws, &nearest.design, &[], free, opts);
     if !out.report.converged {
-        return (first, Reached::NotSearched(format!("the nearest mode did not converge again: {}", out.report.message)));
+        return (
+            first,
+            Reached::NotSearched(format!("the nearest mode did not converge again: {}", out.report.message)),
+        );
     }
     out.report.iterations += first.report.iterations;
     out.report.message = format!(
@@ -116,4 +125,3 @@ pub fn solve_in_mode(
     let from = mode.design.clone();
     Ok((crate::solver::solve(model, ws, &from, changes, free, opts), from))
 }
-

@@ -46,7 +46,8 @@ impl RosArgs {
                 "--ros-args" => {}
                 "-r" | "--remap" => {
                     let rule = value("FROM:=TO")?;
-                    let (from, to) = rule.split_once(":=").ok_or_else(|| format!("--ros-args: remap '{rule}' is not FROM:=TO"))?;
+                    let (from, to) =
+                        rule.split_once(":=").ok_or_else(|| format!("--ros-args: remap '{rule}' is not FROM:=TO"))?;
                     match from {
                         "__ns" => r.namespace = normalise_namespace(to)?,
                         "__node" | "__name" => {
@@ -58,7 +59,8 @@ impl RosArgs {
                 }
                 "-p" | "--param" => {
                     let p = value("NAME:=VALUE")?;
-                    let (name, v) = p.split_once(":=").ok_or_else(|| format!("--ros-args: parameter '{p}' is not NAME:=VALUE"))?;
+                    let (name, v) =
+                        p.split_once(":=").ok_or_else(|| format!("--ros-args: parameter '{p}' is not NAME:=VALUE"))?;
                     r.params.push((name.into(), scalar(v)));
                 }
                 "--params-file" => r.params_files.push(PathBuf::from(value("a file")?)),
@@ -66,7 +68,10 @@ impl RosArgs {
                 "-e" | "--enclave" => {
                     value("an enclave")?;
                 }
-                "--disable-rosout-logs" | "--enable-rosout-logs" | "--disable-stdout-logs" | "--enable-stdout-logs"
+                "--disable-rosout-logs"
+                | "--enable-rosout-logs"
+                | "--disable-stdout-logs"
+                | "--enable-stdout-logs"
                 | "--disable-external-lib-logs" => {}
                 other => return Err(format!("--ros-args: unknown argument '{other}'")),
             }
@@ -79,7 +84,10 @@ impl RosArgs {
         let mut from_files = Vec::new();
         for f in &self.params_files {
             let text = crate::model::file::read_bounded(f).map_err(|e| format!("params file {}: {e}", f.display()))?;
-            from_files.extend(params_from_yaml(&text, &self.fully_qualified_node()).map_err(|e| format!("params file {}: {e}", f.display()))?);
+            from_files.extend(
+                params_from_yaml(&text, &self.fully_qualified_node())
+                    .map_err(|e| format!("params file {}: {e}", f.display()))?,
+            );
         }
         from_files.append(&mut self.params);
         self.params = from_files;
@@ -157,20 +165,29 @@ pub fn scalar(v: &str) -> ParamValue {
     if let Ok(f) = t.parse::<f64>() {
         return ParamValue::Double(f);
     }
-    let unquoted = t.strip_prefix('"').and_then(|s| s.strip_suffix('"')).or_else(|| t.strip_prefix('\'').and_then(|s| s.strip_suffix('\'')));
+    let unquoted = t
+        .strip_prefix('"')
+        .and_then(|s| s.strip_suffix('"'))
+        .or_else(|| t.strip_prefix('\'').and_then(|s| s.strip_suffix('\'')));
     ParamValue::String(unquoted.unwrap_or(t).to_string())
 }
 
 /// The parameters a ROS 2 params file gives the node `fq_node` (`/**`, `/ns/node` or `node`
 /// sections, `ros__parameters` below, nested keys joined with dots).
 pub fn params_from_yaml(text: &str, fq_node: &str) -> Result<Vec<(String, ParamValue)>, String> {
-    let doc: serde_json::Value = serde_saphyr::from_str(text).map_err(|e| crate::model::file::one_line(&e.to_string()))?;
+    let doc: serde_json::Value =
+        serde_saphyr::from_str(text).map_err(|e| crate::model::file::one_line(&e.to_string()))?;
     let serde_json::Value::Object(top) = doc else { return Err("expected a map of node names".into()) };
     let base = fq_node.rsplit('/').next().unwrap_or(fq_node);
     let mut out = Vec::new();
     for (selector, section) in &top {
         let s = selector.as_str();
-        let matches = s == "/**" || s == "**" || s == fq_node || s == base || s == format!("/**/{base}") || s.trim_start_matches('/') == fq_node.trim_start_matches('/');
+        let matches = s == "/**"
+            || s == "**"
+            || s == fq_node
+            || s == base
+            || s == format!("/**/{base}")
+            || s.trim_start_matches('/') == fq_node.trim_start_matches('/');
         if !matches {
             continue;
         }
@@ -223,11 +240,13 @@ pub fn localhost_only(env: impl Fn(&str) -> Option<String>) -> Result<bool, Stri
     let set = |k: &str| set_var(&env, k);
     match set("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
         Some("LOCALHOST") => Ok(true),
-        Some("OFF") => Err("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF (static peers only) is not supported: use LOCALHOST".into()),
+        Some("OFF") => {
+            Err("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF (static peers only) is not supported: use LOCALHOST".into())
+        }
         Some("SUBNET") | Some("SYSTEM_DEFAULT") => Ok(false),
-        Some(other) => Err(format!(
-            "ROS_AUTOMATIC_DISCOVERY_RANGE '{other}' is not one of LOCALHOST, SUBNET, SYSTEM_DEFAULT"
-        )),
+        Some(other) => {
+            Err(format!("ROS_AUTOMATIC_DISCOVERY_RANGE '{other}' is not one of LOCALHOST, SUBNET, SYSTEM_DEFAULT"))
+        }
         None => Ok(set("ROS_LOCALHOST_ONLY").as_deref() == Some("1")),
     }
 }
@@ -259,7 +278,9 @@ mod tests {
 
     #[test]
     fn namespace_node_and_names() {
-        let r = RosArgs::parse("reassembly", &s(&["-r", "__ns:=/robot", "-r", "__node:=asm", "-r", "joint_states:=/js"])).unwrap();
+        let r =
+            RosArgs::parse("reassembly", &s(&["-r", "__ns:=/robot", "-r", "__node:=asm", "-r", "joint_states:=/js"]))
+                .unwrap();
         assert_eq!(r.fully_qualified_node(), "/robot/asm");
         assert_eq!(r.resolve("~/reassemble"), "/robot/asm/reassemble");
         assert_eq!(r.resolve("joint_states"), "/js");
@@ -280,18 +301,30 @@ mod tests {
 
     #[test]
     fn parameters_and_params_files() {
-        let r = RosArgs::parse("n", &s(&["-p", "publish_rate:=5", "-p", "solver.tolerance:=1e-8", "-p", "frame_prefix:=r1/"])).unwrap();
+        let r = RosArgs::parse(
+            "n",
+            &s(&["-p", "publish_rate:=5", "-p", "solver.tolerance:=1e-8", "-p", "frame_prefix:=r1/"]),
+        )
+        .unwrap();
         assert_eq!(r.params[0], ("publish_rate".into(), ParamValue::Integer(5)));
         assert_eq!(r.params[1], ("solver.tolerance".into(), ParamValue::Double(1e-8)));
         assert_eq!(r.params[2], ("frame_prefix".into(), ParamValue::String("r1/".into())));
         // Booleans as ROS 2 spells them on the command line.
-        for (t, b) in [("true", true), ("True", true), ("TRUE", true), ("false", false), ("False", false), ("FALSE", false)] {
+        for (t, b) in
+            [("true", true), ("True", true), ("TRUE", true), ("false", false), ("False", false), ("FALSE", false)]
+        {
             assert_eq!(scalar(t), ParamValue::Bool(b), "{t}");
         }
         assert_eq!(scalar("yes"), ParamValue::String("yes".into()));
         let yaml = "/**:\n  ros__parameters:\n    publish_rate: 2.5\n    solver:\n      max_iterations: 7\nother:\n  ros__parameters:\n    publish_rate: 99.0\n";
         let p = params_from_yaml(yaml, "/reassembly").unwrap();
-        assert_eq!(p, vec![("publish_rate".into(), ParamValue::Double(2.5)), ("solver.max_iterations".into(), ParamValue::Integer(7))]);
+        assert_eq!(
+            p,
+            vec![
+                ("publish_rate".into(), ParamValue::Double(2.5)),
+                ("solver.max_iterations".into(), ParamValue::Integer(7))
+            ]
+        );
         assert!(params_from_yaml("[1, 2", "/n").is_err());
     }
 
@@ -303,7 +336,8 @@ mod tests {
         let (a, b) = (dir.path().join("a.yaml"), dir.path().join("b.yaml"));
         std::fs::write(&a, "/**:\n  ros__parameters:\n    publish_rate: 2.5\n").unwrap();
         std::fs::write(&b, "/reassembly:\n  ros__parameters:\n    solver:\n      max_iterations: 7\n").unwrap();
-        let args = s(&["--params-file", a.to_str().unwrap(), "-p", "publish_rate:=5", "--params-file", b.to_str().unwrap()]);
+        let args =
+            s(&["--params-file", a.to_str().unwrap(), "-p", "publish_rate:=5", "--params-file", b.to_str().unwrap()]);
         let mut r = RosArgs::parse("reassembly", &args).unwrap();
         r.load_params_files().unwrap();
         let want = vec![
@@ -349,12 +383,20 @@ mod tests {
         let vars = |pairs: &'static [(&'static str, &'static str)]| {
             move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
         };
-        for off in [&[][..], &[("ROS_SECURITY_ENABLE", "false")], &[("ROS_SECURITY_ENABLE", "1"), ("ROS_SECURITY_STRATEGY", "Enforce")]] {
+        for off in [
+            &[][..],
+            &[("ROS_SECURITY_ENABLE", "false")],
+            &[("ROS_SECURITY_ENABLE", "1"), ("ROS_SECURITY_STRATEGY", "Enforce")],
+        ] {
             assert_eq!(security(vars(off)), Ok(None));
         }
-        let enforce = security(vars(&[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Enforce")])).unwrap_err();
+        let enforce =
+            security(vars(&[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Enforce")])).unwrap_err();
         assert!(enforce.contains("Enforce: this node has no DDS Security, so it does not start"), "{enforce}");
-        for permissive in [&[("ROS_SECURITY_ENABLE", " true ")][..], &[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Permissive")]] {
+        for permissive in [
+            &[("ROS_SECURITY_ENABLE", " true ")][..],
+            &[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Permissive")],
+        ] {
             let warning = security(vars(permissive)).unwrap().expect("a warning");
             assert!(warning.contains("runs without it"), "{warning}");
         }

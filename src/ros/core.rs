@@ -11,12 +11,13 @@ use crate::rotation::euler_from_matrix;
 use crate::solver::{self, SolveOptions, SolverWorkspace};
 
 use super::msg::{
-    level, marker, status, AnalyzeRequest, DiagnosticArray, DiagnosticStatus, KeyValue, AnalyzeResponse, ColorRgba, DesignChange, GetDesignResponse, Header, JointDesign, JointState, MechanismDesign, Quaternion,
-    Marker, MarkerArray, Point, Pose, ReassembleRequest, ReassembleResponse, Sensitivity, StringMsg, TfMessage, Time, Transform, TransformStamped,
-    TriggerResponse, Vector3,
+    AnalyzeRequest, AnalyzeResponse, ColorRgba, DesignChange, DiagnosticArray, DiagnosticStatus, GetDesignResponse,
+    Header, JointDesign, JointState, KeyValue, Marker, MarkerArray, MechanismDesign, Point, Pose, Quaternion,
+    ReassembleRequest, ReassembleResponse, Sensitivity, StringMsg, TfMessage, Time, Transform, TransformStamped,
+    TriggerResponse, Vector3, level, marker, status,
 };
-use crate::import::export::{export, Placement};
 use crate::import::Source;
+use crate::import::export::{Placement, export};
 
 /// A parameter value as ROS carries it (the subset the node's parameters use).
 #[derive(Clone, Debug, PartialEq)]
@@ -90,7 +91,8 @@ impl Default for Settings {
 }
 
 /// Why a change is refused by a node started with `read_only`.
-pub const READ_ONLY_REFUSAL: &str = "the node is read-only (parameter read_only): only dry runs, analyses and reads are served";
+pub const READ_ONLY_REFUSAL: &str =
+    "the node is read-only (parameter read_only): only dry runs, analyses and reads are served";
 
 /// `joint_states_in.qos` values.
 pub const QOS_SENSOR_DATA: &str = "sensor_data";
@@ -151,7 +153,9 @@ impl Settings {
             "solver.tolerance" | "solver.timeout" | "solver.max_iterations" => {
                 let mut s = self.clone();
                 match name {
-                    "solver.tolerance" => s.tolerance = value.as_f64().ok_or_else(|| format!("{name} must be a number"))?,
+                    "solver.tolerance" => {
+                        s.tolerance = value.as_f64().ok_or_else(|| format!("{name} must be a number"))?
+                    }
                     "solver.timeout" => s.timeout = value.as_f64().ok_or_else(|| format!("{name} must be a number"))?,
                     _ => {
                         let ParamValue::Integer(n) = value else { return Err(format!("{name} must be an integer")) };
@@ -178,7 +182,9 @@ impl Settings {
                 self.publish_tf = *b;
             }
             "actuated" => {
-                let ParamValue::StringArray(names) = value else { return Err(format!("{name} must be a list of strings")) };
+                let ParamValue::StringArray(names) = value else {
+                    return Err(format!("{name} must be a list of strings"));
+                };
                 for (k, n) in names.iter().enumerate() {
                     if n.trim().is_empty() {
                         return Err(format!("{name} must not contain an empty name"));
@@ -307,7 +313,12 @@ impl NodeCore {
     /// As [`NodeCore::new`], with a state file: resumes from it if it exists (refusing one that
     /// is corrupt, of another mechanism, or whose loops do not close), else writes the start-up
     /// design to it.
-    pub fn open(model: Mechanism, settings: Settings, stamp: Time, state_file: Option<PathBuf>) -> Result<NodeCore, String> {
+    pub fn open(
+        model: Mechanism,
+        settings: Settings,
+        stamp: Time,
+        state_file: Option<PathBuf>,
+    ) -> Result<NodeCore, String> {
         let mut ws = SolverWorkspace::new(&model);
         let opts = settings.solve_options().map_err(|e| format!("parameter solver.{e}"))?;
         let a = crate::reassemble::initial_assembly(&model, &mut ws, &model.nominal, &opts);
@@ -340,7 +351,10 @@ impl NodeCore {
         };
         for name in &settings.actuated {
             if coordinate(&model, name).is_none() {
-                return Err(format!("parameter actuated: '{name}' is not a joint coordinate of {} (names as on joint_states)", model.name));
+                return Err(format!(
+                    "parameter actuated: '{name}' is not a joint coordinate of {} (names as on joint_states)",
+                    model.name
+                ));
             }
         }
         Ok(NodeCore {
@@ -409,16 +423,30 @@ impl NodeCore {
             Err(e) => return (self.refusal(&e, stamp), Outputs::default()),
         };
         let (request, opts) = parsed;
-        self.answer(&request, &opts, crate::reassemble::ModeChoice::from_number(Some(req.mode as usize)), req.dry_run, stamp)
+        self.answer(
+            &request,
+            &opts,
+            crate::reassemble::ModeChoice::from_number(Some(req.mode as usize)),
+            req.dry_run,
+            stamp,
+        )
     }
 
     /// A validated request through the library's pipeline ([`crate::reassemble::reassemble`]),
     /// its answer applied unless it is a dry run or did not converge.
-    fn answer(&mut self, request: &Request, opts: &SolveOptions, choice: crate::reassemble::ModeChoice, dry_run: bool, stamp: Time) -> (ReassembleResponse, Outputs) {
+    fn answer(
+        &mut self,
+        request: &Request,
+        opts: &SolveOptions,
+        choice: crate::reassemble::ModeChoice,
+        dry_run: bool,
+        stamp: Time,
+    ) -> (ReassembleResponse, Outputs) {
         if self.settings.read_only && !dry_run {
             return (self.refusal(READ_ONLY_REFUSAL, stamp), Outputs::default());
         }
-        let answer = match crate::reassemble::reassemble(&self.model, &mut self.ws, &self.design, request, choice, opts) {
+        let answer = match crate::reassemble::reassemble(&self.model, &mut self.ws, &self.design, request, choice, opts)
+        {
             Ok(a) => a,
             Err(e) => return (self.refusal(&e.to_string(), stamp), Outputs::default()),
         };
@@ -426,7 +454,11 @@ impl NodeCore {
         let mode_changed = answer.mode_changed == Some(true);
         let mode_note = answer.mode_note.clone().unwrap_or_default();
         let nearest_feasible = match &answer.nearest_feasible {
-            Some(s) => s.moved.iter().map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() }).collect(),
+            Some(s) => s
+                .moved
+                .iter()
+                .map(|(p, v)| DesignChange { parameter: p.display(&self.model).to_string(), value: v.numbers() })
+                .collect(),
             None => Vec::new(),
         };
         let r = &o.report;
@@ -446,12 +478,14 @@ impl NodeCore {
                 message = format!("{message}; not applied: {e}");
             }
         }
-        if success && !dry_run
-            && let Err(e) = self.persist(&o.design) {
-                success = false;
-                code = status::STORAGE_ERROR;
-                message = format!("{message}; not applied: {e}");
-            }
+        if success
+            && !dry_run
+            && let Err(e) = self.persist(&o.design)
+        {
+            success = false;
+            code = status::STORAGE_ERROR;
+            message = format!("{message}; not applied: {e}");
+        }
         if code == status::STORAGE_ERROR {
             // Refused above: the held design stays.
         } else if success && dry_run {
@@ -525,7 +559,9 @@ impl NodeCore {
     /// request with free q. A joint given only in part keeps its other coordinates as they are.
     pub fn drive(&mut self, input: &JointState, stamp: Time) -> (ReassembleResponse, Outputs) {
         match self.drive_request(input) {
-            Ok(request) => self.answer(&request, &options(&self.settings), crate::reassemble::ModeChoice::Any, false, stamp),
+            Ok(request) => {
+                self.answer(&request, &options(&self.settings), crate::reassemble::ModeChoice::Any, false, stamp)
+            }
             Err(e) => (self.refusal(&format!("drive: {e}"), stamp), Outputs::default()),
         }
     }
@@ -539,7 +575,9 @@ impl NodeCore {
         for (name, &value) in input.name.iter().zip(&input.position) {
             let (k, i) = coordinate(&self.model, name).ok_or_else(|| format!("unknown coordinate '{name}'"))?;
             if !value.is_finite() {
-                return Err(crate::Error::NotFinite { parameter: format!("{}.q", self.model.joints[k].name) }.to_string());
+                return Err(
+                    crate::Error::NotFinite { parameter: format!("{}.q", self.model.joints[k].name) }.to_string()
+                );
             }
             held.push((k, i, value));
         }
@@ -564,7 +602,8 @@ impl NodeCore {
             }
         }
         let n: usize = free.iter().map(|p| p.dim(&self.model)).sum();
-        if n > crate::analysis::MOBILITY_MAX_UNKNOWNS || req.sensitivity.len() > crate::analysis::MOBILITY_MAX_UNKNOWNS {
+        if n > crate::analysis::MOBILITY_MAX_UNKNOWNS || req.sensitivity.len() > crate::analysis::MOBILITY_MAX_UNKNOWNS
+        {
             return refuse(format!(
                 "refused: the analysis is dense, for at most {} unknowns and parameters ({n} unknowns asked)",
                 crate::analysis::MOBILITY_MAX_UNKNOWNS
@@ -575,7 +614,8 @@ impl NodeCore {
         let sensitivities = of
             .iter()
             .map(|(name, p)| {
-                let (rows, d) = crate::analysis::sensitivity(&self.model, &mut self.ws.kinematics, &self.design, &free, *p, tol);
+                let (rows, d) =
+                    crate::analysis::sensitivity(&self.model, &mut self.ws.kinematics, &self.design, &free, *p, tol);
                 Sensitivity {
                     parameter: name.clone(),
                     columns: d.ncols() as u32,
@@ -588,7 +628,15 @@ impl NodeCore {
         // between them, or none.
         let q = crate::params::group(&self.model, "q").unwrap_or_default();
         let back = crate::modes::design_changes(&self.model, &self.assembled, &self.design);
-        let loops = crate::modes::changed_loops(&self.model, &mut self.ws, &self.assembled, &self.design, &back, &q, &SolveOptions::default());
+        let loops = crate::modes::changed_loops(
+            &self.model,
+            &mut self.ws,
+            &self.assembled,
+            &self.design,
+            &back,
+            &q,
+            &SolveOptions::default(),
+        );
         let (mode_changed, mode_note) = start_up_mode(loops);
         AnalyzeResponse {
             mode_changed,
@@ -617,7 +665,10 @@ impl NodeCore {
     /// The ~/reset service (std_srvs/Trigger): back to the file's design as assembled at start.
     pub fn reset(&mut self, stamp: Time) -> (TriggerResponse, Outputs) {
         if self.settings.read_only {
-            return (TriggerResponse { success: false, message: format!("not reset: {READ_ONLY_REFUSAL}") }, Outputs::default());
+            return (
+                TriggerResponse { success: false, message: format!("not reset: {READ_ONLY_REFUSAL}") },
+                Outputs::default(),
+            );
         }
         if let Err(e) = self.persist(&self.assembled) {
             return (TriggerResponse { success: false, message: format!("not reset: {e}") }, Outputs::default());
@@ -625,10 +676,7 @@ impl NodeCore {
         self.set_design(self.assembled.clone());
         self.residual_norm = self.assembled_residual;
         self.accepted_at = stamp;
-        (
-            TriggerResponse { success: true, message: "design reset to the mechanism file's".into() },
-            self.outputs(stamp),
-        )
+        (TriggerResponse { success: true, message: "design reset to the mechanism file's".into() }, self.outputs(stamp))
     }
 
     /// Everything to publish for the held design.
@@ -664,17 +712,25 @@ impl NodeCore {
             color,
             ..Default::default()
         };
-        let mut lines = base("links", 0, marker::LINE_LIST, extent / 120.0, ColorRgba { r: 0.75, g: 0.22, b: 0.17, a: 1.0 });
+        let mut lines =
+            base("links", 0, marker::LINE_LIST, extent / 120.0, ColorRgba { r: 0.75, g: 0.22, b: 0.17, a: 1.0 });
         for outline in layer.outlines() {
             for segment in outline.windows(2) {
                 lines.points.extend([point(segment[0]), point(segment[1])]);
             }
         }
-        let mut spheres = base("joints", 0, marker::SPHERE_LIST, extent / 25.0, ColorRgba { r: 0.14, g: 0.44, b: 0.64, a: 1.0 });
+        let mut spheres =
+            base("joints", 0, marker::SPHERE_LIST, extent / 25.0, ColorRgba { r: 0.14, g: 0.44, b: 0.64, a: 1.0 });
         spheres.points = layer.joints.iter().map(|(_, p, _)| point(p)).collect();
         let mut markers = vec![lines, spheres];
         for (k, (name, p, _)) in layer.joints.iter().enumerate() {
-            let mut label = base("labels", k as i32, marker::TEXT_VIEW_FACING, extent / 20.0, ColorRgba { r: 0.1, g: 0.1, b: 0.1, a: 1.0 });
+            let mut label = base(
+                "labels",
+                k as i32,
+                marker::TEXT_VIEW_FACING,
+                extent / 20.0,
+                ColorRgba { r: 0.1, g: 0.1, b: 0.1, a: 1.0 },
+            );
             label.pose.position = point(p);
             label.text = name.clone();
             markers.push(label);
@@ -726,7 +782,11 @@ impl NodeCore {
             }
         } else {
             for name in &self.settings.actuated {
-                let i = input.name.iter().position(|x| x == name).ok_or_else(|| format!("the input has no actuated coordinate '{name}'"))?;
+                let i = input
+                    .name
+                    .iter()
+                    .position(|x| x == name)
+                    .ok_or_else(|| format!("the input has no actuated coordinate '{name}'"))?;
                 let (k, c) = coordinate(&self.model, name).ok_or_else(|| format!("unknown coordinate '{name}'"))?;
                 measured.push((i, k, c));
             }
@@ -740,7 +800,11 @@ impl NodeCore {
                 return Err(format!("coordinate '{}': not a finite value", input.name[i]));
             }
         }
-        let changes = crate::reassemble::hold_coordinates(&self.model, &self.tracked, measured.iter().map(|&(i, k, c)| (k, c, input.position[i])));
+        let changes = crate::reassemble::hold_coordinates(
+            &self.model,
+            &self.tracked,
+            measured.iter().map(|&(i, k, c)| (k, c, input.position[i])),
+        );
         let held: Vec<crate::params::Param> = changes.iter().map(|c| c.param).collect();
         let free = crate::params::free_params(&self.model, &[], &held).map_err(|e| e.to_string())?;
         let opts = options(&self.settings);
@@ -766,9 +830,16 @@ impl NodeCore {
 
     /// Every coordinate's velocity at the tracked configuration (joint_states order): the
     /// measured ones from `qdot`, the `free` ones `-J_p+ J_a qdot_a`, the others 0.
-    fn velocities(&mut self, measured: &[(usize, usize, usize)], qdot: &[f64], free: &[crate::params::Param], opts: &SolveOptions) -> Vec<f64> {
+    fn velocities(
+        &mut self,
+        measured: &[(usize, usize, usize)],
+        qdot: &[f64],
+        free: &[crate::params::Param],
+        opts: &SolveOptions,
+    ) -> Vec<f64> {
         use crate::params::{Field, Unknown};
-        let actuated: Vec<Unknown> = measured.iter().map(|&(_, joint, component)| Unknown { joint, field: Field::Q, component }).collect();
+        let actuated: Vec<Unknown> =
+            measured.iter().map(|&(_, joint, component)| Unknown { joint, field: Field::Q, component }).collect();
         let passive = crate::params::unknowns(&self.model, free);
         crate::kinematics::residual(&self.model, &self.tracked, &mut self.ws.kinematics);
         crate::kinematics::jacobian(&self.model, &mut self.ws.kinematics, &actuated);
@@ -798,7 +869,13 @@ impl NodeCore {
         if self.held_mobility.is_none() {
             let free = crate::params::group(&self.model, "q").unwrap_or_default();
             let m = (self.model.nq <= crate::analysis::MOBILITY_MAX_UNKNOWNS).then(|| {
-                let m = crate::analysis::mobility(&self.model, &mut self.ws.kinematics, &self.design, &free, SolveOptions::default().rank_tolerance);
+                let m = crate::analysis::mobility(
+                    &self.model,
+                    &mut self.ws.kinematics,
+                    &self.design,
+                    &free,
+                    SolveOptions::default().rank_tolerance,
+                );
                 (m.dof, m.redundant)
             });
             self.held_mobility = Some(m);
@@ -847,10 +924,8 @@ impl NodeCore {
     /// Every tree joint coordinate: the joint name for one coordinate, `<joint>_1`, ... for more
     /// (or the file's coordinate_names).
     pub fn joint_state_of(&self, design: &Design, stamp: Time) -> JointState {
-        let mut js = JointState {
-            header: Header { stamp, frame_id: self.frame(self.model.ground) },
-            ..Default::default()
-        };
+        let mut js =
+            JointState { header: Header { stamp, frame_id: self.frame(self.model.ground) }, ..Default::default() };
         for (k, j) in self.model.joints.iter().enumerate() {
             if j.cut {
                 continue;
@@ -921,7 +996,9 @@ impl NodeCore {
 
 /// The tree joint and component of a coordinate named as on joint_states.
 fn coordinate(model: &Mechanism, name: &str) -> Option<(usize, usize)> {
-    model.joints.iter().enumerate().find_map(|(k, j)| (!j.cut).then(|| j.coordinate_names.iter().position(|n| n == name).map(|i| (k, i))).flatten())
+    model.joints.iter().enumerate().find_map(|(k, j)| {
+        (!j.cut).then(|| j.coordinate_names.iter().position(|n| n == name).map(|i| (k, i))).flatten()
+    })
 }
 
 /// The solver options of settings that reached the core through [`Settings::set`] (or were

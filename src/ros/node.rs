@@ -15,15 +15,15 @@ use std::time::{Duration, Instant};
 use futures::{FutureExt, StreamExt};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
-    Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    Publisher, QosProfile, RmwRequestId, Server, ServiceMapping, ServiceTypeName, Subscription,
+    Context, Message, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, QosProfile,
+    RmwRequestId, Server, ServiceMapping, ServiceTypeName, Subscription,
 };
 
 use super::args::RosArgs;
-use super::core::{NodeCore, Outputs, ParamValue, Settings, QOS_RELIABLE};
+use super::core::{NodeCore, Outputs, ParamValue, QOS_RELIABLE, Settings};
 use super::msg::*;
-use crate::import::Source;
 use crate::Mechanism;
+use crate::import::Source;
 
 impl Message for JointState {}
 impl Message for TfMessage {}
@@ -111,7 +111,10 @@ impl NodeClock {
         match &self.sim {
             Some(t) => t.get(),
             None => Time::from_nanos(
-                std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0),
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map(|d| d.as_nanos() as i64)
+                    .unwrap_or(0),
             ),
         }
     }
@@ -125,15 +128,28 @@ const REPLY_MATCH_WAIT: Duration = Duration::from_secs(1);
 /// written before that match is never sent to the reader, and an rclpy client calls as soon as
 /// its own endpoints have matched the node's, which can be before the node has matched its
 /// (rmw_fastrtps's servers wait likewise, up to 100 ms).
-async fn reply<Q: Message + 'static, P: Message + 'static>(server: &Server<Q, P>, id: RmwRequestId, resp: P, service: &str) {
+async fn reply<Q: Message + 'static, P: Message + 'static>(
+    server: &Server<Q, P>,
+    id: RmwRequestId,
+    resp: P,
+    service: &str,
+) {
     let matched = server.client_reader_matched(id);
-    let in_time = smol::future::or(async { matched.await; true }, async {
-        smol::Timer::after(REPLY_MATCH_WAIT).await;
-        false
-    })
+    let in_time = smol::future::or(
+        async {
+            matched.await;
+            true
+        },
+        async {
+            smol::Timer::after(REPLY_MATCH_WAIT).await;
+            false
+        },
+    )
     .await;
     if !in_time {
-        log::warn!("{service}: the client's response reader is not matched after {REPLY_MATCH_WAIT:?}; replying anyway");
+        log::warn!(
+            "{service}: the client's response reader is not matched after {REPLY_MATCH_WAIT:?}; replying anyway"
+        );
     }
     if let Err(e) = server.async_send_response(id, resp).await {
         log::warn!("{service}: sending the response: {e:?}");
@@ -216,8 +232,12 @@ fn node_options(start: &Startup, shared: &Arc<Mutex<Settings>>) -> NodeOptions {
     };
     // So are read_only (a node started read-only cannot be opened by a parameter client), the
     // actuated coordinates and the input's QoS (its subscription is made at start-up).
-    let started: Vec<(&'static str, ParameterValue)> =
-        settings.values().into_iter().filter(|(n, _)| Settings::FIXED.contains(n)).map(|(n, v)| (n, to_ros(&v))).collect();
+    let started: Vec<(&'static str, ParameterValue)> = settings
+        .values()
+        .into_iter()
+        .filter(|(n, _)| Settings::FIXED.contains(n))
+        .map(|(n, v)| (n, to_ros(&v)))
+        .collect();
     let fixed = move |n: &str, v: &ParameterValue| match n {
         STATE_FILE => Some(state_file_fixed(v)),
         _ => started
@@ -274,7 +294,13 @@ struct Endpoints {
 }
 
 impl Endpoints {
-    fn create(node: &mut Node, ros: &RosArgs, described: bool, settings: &Settings, use_sim_time: bool) -> Result<Endpoints, String> {
+    fn create(
+        node: &mut Node,
+        ros: &RosArgs,
+        described: bool,
+        settings: &Settings,
+        use_sim_time: bool,
+    ) -> Result<Endpoints, String> {
         let service_qos = reliable(10, Durability::Volatile);
         let service = |n: &str, pkg: &str, ty: &str| {
             let full = ros.resolve(n);
@@ -296,7 +322,8 @@ impl Endpoints {
         let topic = |node: &mut Node, n: &str, pkg: &str, ty: &str, qos: &QosProfile| {
             let full = ros.resolve(n);
             log::info!("topic {full} ({pkg}/{ty})");
-            node.create_topic(&name(&full)?, MessageTypeName::new(pkg, ty), qos).map_err(|e| format!("topic {full}: {e:?}"))
+            node.create_topic(&name(&full)?, MessageTypeName::new(pkg, ty), qos)
+                .map_err(|e| format!("topic {full}: {e:?}"))
         };
         macro_rules! publisher {
             ($n:expr, $pkg:expr, $ty:expr, $qos:expr) => {{
@@ -317,7 +344,8 @@ impl Endpoints {
         let markers = publisher!("~/markers", "visualization_msgs", "MarkerArray", &latched);
         // robot_description as robot_state_publisher, RViz and MoveIt read it (relative: in the
         // node's namespace), for a model read from SDFormat or URDF.
-        let robot_description = if described { Some(publisher!("robot_description", "std_msgs", "String", &latched)) } else { None };
+        let robot_description =
+            if described { Some(publisher!("robot_description", "std_msgs", "String", &latched)) } else { None };
         let tf = publisher!("/tf", "tf2_msgs", "TFMessage", &reliable(100, Durability::Volatile));
         let result = publisher!("~/result", "reassembly_interfaces", "ReassembleResult", &volatile);
         let changes = subscription!("~/design_change", "reassembly_interfaces", "DesignRequest", &volatile);
@@ -327,13 +355,20 @@ impl Endpoints {
         let input_qos = if settings.joint_states_in_qos == QOS_RELIABLE {
             volatile.clone()
         } else {
-            QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 5 })
+            QosProfile::publisher_default()
+                .reliability_best_effort()
+                .durability(Durability::Volatile)
+                .history(History::KeepLast { depth: 5 })
         };
         let measured = subscription!("joint_states_in", "sensor_msgs", "JointState", &input_qos);
         let diagnostics = publisher!("/diagnostics", "diagnostic_msgs", "DiagnosticArray", &volatile);
         // /clock as rclcpp publishes it (best effort, depth 1), read only with use_sim_time.
-        let clock_qos = QosProfile::publisher_default().reliability_best_effort().durability(Durability::Volatile).history(History::KeepLast { depth: 1 });
-        let sim_clock = if use_sim_time { Some(subscription!("/clock", "rosgraph_msgs", "Clock", &clock_qos)) } else { None };
+        let clock_qos = QosProfile::publisher_default()
+            .reliability_best_effort()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: 1 });
+        let sim_clock =
+            if use_sim_time { Some(subscription!("/clock", "rosgraph_msgs", "Clock", &clock_qos)) } else { None };
         Ok(Endpoints {
             reassemble,
             get_design,
@@ -361,29 +396,39 @@ impl Endpoints {
     /// their subscribers.
     fn publish(&self, node: &Node, out: &Outputs) {
         if let Some(m) = &out.design
-            && let Err(e) = self.design.publish(m.clone()) {
-                log::warn!("publishing the design: {e:?}");
-            }
+            && let Err(e) = self.design.publish(m.clone())
+        {
+            log::warn!("publishing the design: {e:?}");
+        }
         if let Some(m) = &out.joint_state
-            && subscribed(&self.joint_states, node, &self.joint_states_seen) {
-                let _ = self.joint_states.publish(m.clone());
-            }
+            && subscribed(&self.joint_states, node, &self.joint_states_seen)
+        {
+            let _ = self.joint_states.publish(m.clone());
+        }
         if let Some(m) = &out.tf
-            && subscribed(&self.tf, node, &self.tf_seen) {
-                let _ = self.tf.publish(m.clone());
-            }
+            && subscribed(&self.tf, node, &self.tf_seen)
+        {
+            let _ = self.tf.publish(m.clone());
+        }
         if let Some(m) = &out.markers {
             let _ = self.markers.publish(m.clone());
         }
         if let (Some(p), Some(m)) = (&self.robot_description, &out.robot_description)
-            && let Err(e) = p.publish(m.clone()) {
-                log::warn!("publishing robot_description: {e:?}");
-            }
+            && let Err(e) = p.publish(m.clone())
+        {
+            log::warn!("publishing robot_description: {e:?}");
+        }
     }
 
     /// The joint state (made only if someone subscribes) and with `publish_tf` the transforms
     /// at `stamp`, to their subscribers.
-    fn publish_state(&self, node: &Node, core: &mut NodeCore, stamp: Time, state: impl FnOnce(&mut NodeCore) -> JointState) {
+    fn publish_state(
+        &self,
+        node: &Node,
+        core: &mut NodeCore,
+        stamp: Time,
+        state: impl FnOnce(&mut NodeCore) -> JointState,
+    ) {
         if subscribed(&self.joint_states, node, &self.joint_states_seen) {
             let _ = self.joint_states.publish(state(core));
         }
@@ -394,7 +439,12 @@ impl Endpoints {
 }
 
 /// Starts the node and serves until SIGINT or SIGTERM.
-pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, state_file: Option<std::path::PathBuf>) -> Result<(), String> {
+pub fn run(
+    model: Mechanism,
+    source: Source,
+    mut ros: RosArgs,
+    state_file: Option<std::path::PathBuf>,
+) -> Result<(), String> {
     ros.load_params_files()?;
     let start = Startup::read(&ros, state_file)?;
     let domain = domain_id()?;
@@ -441,7 +491,14 @@ pub fn run(model: Mechanism, source: Source, mut ros: RosArgs, state_file: Optio
 
 /// The main loop until `stop`: each request, message and tick handed to the core, its answer
 /// replied and published; the diagnostics once a second and the state at `publish_rate`.
-async fn serve(core: &mut NodeCore, node: &Node, ends: &Endpoints, clock: &NodeClock, shared: &Mutex<Settings>, stop: &AtomicBool) {
+async fn serve(
+    core: &mut NodeCore,
+    node: &Node,
+    ends: &Endpoints,
+    clock: &NodeClock,
+    shared: &Mutex<Settings>,
+    stop: &AtomicBool,
+) {
     let mut reassemble_requests = ends.reassemble.receive_request_stream();
     let mut get_requests = ends.get_design.receive_request_stream();
     let mut reset_requests = ends.reset.receive_request_stream();
@@ -464,16 +521,29 @@ async fn serve(core: &mut NodeCore, node: &Node, ends: &Endpoints, clock: &NodeC
     // request arriving together are taken in that order.
     let first_matches = async {
         futures::join!(
-            async { ends.joint_states.wait_for_subscription(node).await; ends.joint_states_seen.set(true) },
-            async { ends.tf.wait_for_subscription(node).await; ends.tf_seen.set(true) },
-            async { ends.result.wait_for_subscription(node).await; ends.result_seen.set(true) },
-            async { ends.diagnostics.wait_for_subscription(node).await; ends.diagnostics_seen.set(true) },
+            async {
+                ends.joint_states.wait_for_subscription(node).await;
+                ends.joint_states_seen.set(true)
+            },
+            async {
+                ends.tf.wait_for_subscription(node).await;
+                ends.tf_seen.set(true)
+            },
+            async {
+                ends.result.wait_for_subscription(node).await;
+                ends.result_seen.set(true)
+            },
+            async {
+                ends.diagnostics.wait_for_subscription(node).await;
+                ends.diagnostics_seen.set(true)
+            },
         )
     };
     let mut first_matches = Box::pin(first_matches.fuse());
     // Replies on their way (see `reply`): one waiting for a new client's match holds up
     // nothing else.
-    let mut replies = futures::stream::FuturesUnordered::<std::pin::Pin<Box<dyn std::future::Future<Output = ()> + '_>>>::new();
+    let mut replies =
+        futures::stream::FuturesUnordered::<std::pin::Pin<Box<dyn std::future::Future<Output = ()> + '_>>>::new();
     loop {
         let _ = (&mut first_matches).now_or_never();
         if stop.load(Ordering::Relaxed) {

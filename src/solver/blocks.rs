@@ -2,8 +2,11 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::linalg::{damped_step, min_norm_step, normal_solve, small_factor, small_factored_step, transpose_times, inverse_trace, ldl, FACTOR_CONDITION};
-use crate::kinematics::{jacobian_into, Columns, Workspace};
+use super::linalg::{
+    FACTOR_CONDITION, damped_step, inverse_trace, ldl, min_norm_step, normal_solve, small_factor, small_factored_step,
+    transpose_times,
+};
+use crate::kinematics::{Columns, Workspace, jacobian_into};
 use crate::model::Mechanism;
 use crate::params::{self, Field, Unknown};
 
@@ -277,7 +280,11 @@ impl Blocks {
                 let own: Vec<Unknown> = cols.iter().map(|&i| unknowns[i]).collect();
                 let first_row = |c: usize| (place[c].0 == b).then_some(place[c].1);
                 let columns = Columns::new(model, &own, first_row);
-                let q_at = if coordinates { own.iter().map(|u| params::coordinate_index(model, u)).collect() } else { Vec::new() };
+                let q_at = if coordinates {
+                    own.iter().map(|u| params::coordinate_index(model, u)).collect()
+                } else {
+                    Vec::new()
+                };
                 Block {
                     cuts,
                     rows,
@@ -374,7 +381,6 @@ mod tests {
             step: DVector::zeros(n),
         }
     }
-
 
     /// The factored steps (the fixed-size one up to six rows, the general one at every size)
     /// against the SVD's minimum-norm step, on pseudo-random full-rank blocks; and both refuse a

@@ -6,7 +6,7 @@ use std::time::Instant;
 use super::blocks::Method;
 use super::workspace::Scratch;
 use super::{Failure, SolveOptions};
-use crate::kinematics::{forward_with, residual, visit_skips, Workspace};
+use crate::kinematics::{Workspace, forward_with, residual, visit_skips};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change};
 
@@ -58,7 +58,13 @@ enum StageEnd {
 }
 
 impl<'a> Solver<'a> {
-    pub(super) fn new(model: &'a Mechanism, ws: &'a mut Workspace, sc: &'a mut Scratch, changes: &'a [Change], opts: &'a SolveOptions) -> Solver<'a> {
+    pub(super) fn new(
+        model: &'a Mechanism,
+        ws: &'a mut Workspace,
+        sc: &'a mut Scratch,
+        changes: &'a [Change],
+        opts: &'a SolveOptions,
+    ) -> Solver<'a> {
         Solver {
             model,
             ws,
@@ -221,9 +227,10 @@ impl<'a> Solver<'a> {
 
     fn out_of_budget(&mut self) -> bool {
         if let (Some(limit), Some(started)) = (self.opts.timeout, self.started)
-            && started.elapsed() > limit {
-                self.timed_out = true;
-            }
+            && started.elapsed() > limit
+        {
+            self.timed_out = true;
+        }
         self.timed_out || self.iterations >= self.opts.max_iterations
     }
 
@@ -369,7 +376,7 @@ impl<'a> Solver<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solver::{assemble, SolverWorkspace};
+    use crate::solver::{SolverWorkspace, assemble};
 
     fn fourbar() -> Mechanism {
         Mechanism::from_yaml(crate::SPATIAL_FOURBAR_YAML).expect("the four-bar")
@@ -390,7 +397,13 @@ mod tests {
 
     /// The least-squares iteration alone from `x0` with the change at the new design: where it
     /// ended, its iterations and the residual there.
-    fn least_squares_from(model: &Mechanism, sws: &mut SolverWorkspace, x0: &Design, changes: &[Change], opts: &SolveOptions) -> (Design, usize, f64) {
+    fn least_squares_from(
+        model: &Mechanism,
+        sws: &mut SolverWorkspace,
+        x0: &Design,
+        changes: &[Change],
+        opts: &SolveOptions,
+    ) -> (Design, usize, f64) {
         let SolverWorkspace { kinematics: ws, scratch: sc } = sws;
         let mut s = Solver::new(model, ws, sc, changes, opts);
         let mut x = x0.clone();

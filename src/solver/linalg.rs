@@ -33,7 +33,10 @@ pub(super) fn damped_step(j: &DMatrix<f64>, r: &DVector<f64>, mu: f64) -> DVecto
     }
     let damping = mu * smax * smax;
     let utr = u.transpose() * r;
-    let scaled = DVector::from_iterator(utr.len(), utr.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + damping)));
+    let scaled = DVector::from_iterator(
+        utr.len(),
+        utr.iter().zip(svd.singular_values.iter()).map(|(c, s)| -c * s / (s * s + damping)),
+    );
     vt.transpose() * scaled
 }
 
@@ -284,7 +287,11 @@ pub(super) mod tests {
     /// would be accurate to only about 1e-5 of itself there.
     #[test]
     fn min_norm_solve_takes_the_svd_beyond_the_bound() {
-        let j = DMatrix::from_row_slice(3, 4, &[1e3, 0.0, 0.0, 1.0, 0.0, 10f64.powf(-2.5), 0.0, 0.0, 0.0, 0.0, 10f64.powf(-2.5), 0.0]);
+        let j = DMatrix::from_row_slice(
+            3,
+            4,
+            &[1e3, 0.0, 0.0, 1.0, 0.0, 10f64.powf(-2.5), 0.0, 0.0, 0.0, 0.0, 10f64.powf(-2.5), 0.0],
+        );
         let r = DVector::from_vec(vec![1.0, 2.0, 3.0]);
         assert_eq!(min_norm_solve(&j, &r, 1e-14), min_norm_step(&j, &r, 1e-14));
     }

@@ -17,13 +17,13 @@ mod workspace;
 pub use blocks::Blocks;
 pub use continuation::{MAX_ROTATIONS, REUSE_CONTRACTION};
 pub use linalg::{min_norm_solve, min_norm_step};
-pub use options::{OptionError, SolveOptions, MAX_ITERATIONS, MAX_TIMEOUT};
+pub use options::{MAX_ITERATIONS, MAX_TIMEOUT, OptionError, SolveOptions};
 pub use workspace::SolverWorkspace;
 
 use blocks::Method;
 use continuation::Solver;
 
-use crate::kinematics::{residual, Workspace};
+use crate::kinematics::{Workspace, residual};
 use crate::model::{Design, Mechanism};
 use crate::params::{self, Change, Param};
 
@@ -130,17 +130,17 @@ fn worst_cut(model: &Mechanism, cut_residuals: &[f64]) -> String {
 
 /// The report of a solve, from its summary and the residual it left in the workspace.
 fn report(model: &Mechanism, ws: &Workspace, s: &Summary) -> Report {
-    let cut_residuals: Vec<f64> = model
-        .cuts
-        .iter()
-        .map(|c| ws.residual.rows(c.row, c.equations.len()).norm())
-        .collect();
+    let cut_residuals: Vec<f64> =
+        model.cuts.iter().map(|c| ws.residual.rows(c.row, c.equations.len()).norm()).collect();
     let (iterations, residual_norm) = (s.iterations, s.residual_norm);
     let message = match s.failure {
         None => format!("assembled in {iterations} iterations (||Phi|| = {residual_norm:.3e})"),
         Some(Failure::NothingFree) => {
             let worst = worst_cut(model, &cut_residuals);
-            format!("not assembled: {}; the changed design has ||Phi|| = {residual_norm:.3e}{worst}", Failure::NothingFree.describe())
+            format!(
+                "not assembled: {}; the changed design has ||Phi|| = {residual_norm:.3e}{worst}",
+                Failure::NothingFree.describe()
+            )
         }
         Some(why) => {
             let worst = worst_cut(model, &cut_residuals);
@@ -202,7 +202,13 @@ pub fn solve_in_place(
 /// `design` before the step and the largest change of an unknown; no continuation, no
 /// convergence test. Allocates nothing once the workspace has solved or stepped for `free`
 /// (with the exceptions of [`solve_in_place`]).
-pub fn newton_step(model: &Mechanism, ws: &mut SolverWorkspace, design: &mut Design, free: &[Param], opts: &SolveOptions) -> (f64, f64) {
+pub fn newton_step(
+    model: &Mechanism,
+    ws: &mut SolverWorkspace,
+    design: &mut Design,
+    free: &[Param],
+    opts: &SolveOptions,
+) -> (f64, f64) {
     let SolverWorkspace { kinematics: ws, scratch: sc } = ws;
     sc.prepare(model, free);
     residual(model, design, ws);

@@ -84,9 +84,10 @@ impl SolveOptions {
             return bad("rank_tolerance", self.rank_tolerance, "(0, 1)");
         }
         if let Some(t) = self.timeout
-            && (t.is_zero() || t > MAX_TIMEOUT) {
-                return bad("timeout", t.as_secs_f64(), &format!("(0, {}] seconds", MAX_TIMEOUT.as_secs()));
-            }
+            && (t.is_zero() || t > MAX_TIMEOUT)
+        {
+            return bad("timeout", t.as_secs_f64(), &format!("(0, {}] seconds", MAX_TIMEOUT.as_secs()));
+        }
         Ok(self)
     }
 }
@@ -126,7 +127,11 @@ mod tests {
             (SolveOptions { rank_tolerance: 0.0, ..o() }, "rank_tolerance", "(0, 1)"),
             (SolveOptions { rank_tolerance: 1.0, ..o() }, "rank_tolerance", "(0, 1)"),
             (SolveOptions { timeout: Some(Duration::ZERO), ..o() }, "timeout", "(0, 3600] seconds"),
-            (SolveOptions { timeout: Some(MAX_TIMEOUT + Duration::from_nanos(1)), ..o() }, "timeout", "(0, 3600] seconds"),
+            (
+                SolveOptions { timeout: Some(MAX_TIMEOUT + Duration::from_nanos(1)), ..o() },
+                "timeout",
+                "(0, 3600] seconds",
+            ),
         ];
         for (opts, option, range) in bad {
             let e = opts.validated().expect_err(option);

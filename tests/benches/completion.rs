@@ -18,7 +18,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures::{FutureExt, StreamExt};
-use node_common::{percentile, Stop};
+use node_common::{Stop, percentile};
 use reassembly::ros::msg::{Header, JointState, Time};
 use reassembly::ros::{NodeCore, ParamValue, Settings};
 use ros2_client::qos::{Durability, History, WhenFull};
@@ -36,7 +36,13 @@ struct Args {
 }
 
 fn args() -> Result<Args, String> {
-    let mut a = Args { node: String::new(), robots: std::env::var("REASSEMBLY_ROBOTS").unwrap_or_default(), seconds: 5.0, domain: 43, no_dds: false };
+    let mut a = Args {
+        node: String::new(),
+        robots: std::env::var("REASSEMBLY_ROBOTS").unwrap_or_default(),
+        seconds: 5.0,
+        domain: 43,
+        no_dds: false,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let mut v = || it.next().ok_or_else(|| format!("{k} needs a value"));
@@ -78,7 +84,9 @@ fn cases(robots: &str) -> Vec<Case> {
         Case {
             name: "Cassie, both knees",
             file: format!("{robots}/cassie_description/robots/cassie_simple.sdf"),
-            actuated: ["left-knee-op", "left-knee-shin-joint", "right-knee-op", "right-knee-shin-joint"].map(String::from).to_vec(),
+            actuated: ["left-knee-op", "left-knee-shin-joint", "right-knee-op", "right-knee-shin-joint"]
+                .map(String::from)
+                .to_vec(),
             motion: |t| {
                 let w = 2.0 * std::f64::consts::PI;
                 let (l, r) = (-0.25 + 0.25 * (w * t).cos(), -0.25 + 0.25 * (w * t + 1.0).cos());
@@ -93,7 +101,10 @@ fn cases(robots: &str) -> Vec<Case> {
 fn input(case: &Case, k: usize) -> JointState {
     let (position, velocity) = (case.motion)(k as f64 / RATE);
     JointState {
-        header: Header { stamp: Time { sec: (k / 1000) as i32, nanosec: (k % 1000) as u32 * 1_000_000 }, frame_id: String::new() },
+        header: Header {
+            stamp: Time { sec: (k / 1000) as i32, nanosec: (k % 1000) as u32 * 1_000_000 },
+            frame_id: String::new(),
+        },
         name: case.actuated.clone(),
         position,
         velocity,
@@ -139,7 +150,8 @@ fn qos() -> QosProfile {
 
 /// Over DDS: latencies in nanoseconds of the inputs that got a completion, and how many did not.
 fn over_dds(a: &Args, case: &Case, n: usize, ns: &str) -> Result<(Vec<u64>, usize), String> {
-    let context = Context::with_options(ContextOptions::new().domain_id(a.domain)).map_err(|e| format!("DDS: {e:?}"))?;
+    let context =
+        Context::with_options(ContextOptions::new().domain_id(a.domain)).map_err(|e| format!("DDS: {e:?}"))?;
     let mut node = context
         .new_node(NodeName::new("/", "completion_bench").map_err(|e| format!("{e:?}"))?, NodeOptions::new())
         .map_err(|e| format!("{e:?}"))?;
@@ -205,8 +217,10 @@ fn over_dds(a: &Args, case: &Case, n: usize, ns: &str) -> Result<(Vec<u64>, usiz
             }
         };
         futures::join!(publishing, receiving);
-        let mut out: Vec<u64> =
-            latencies.iter().filter_map(|(k, at)| sent.get(k).map(|s| at.duration_since(*s).as_nanos() as u64)).collect();
+        let mut out: Vec<u64> = latencies
+            .iter()
+            .filter_map(|(k, at)| sent.get(k).map(|s| at.duration_since(*s).as_nanos() as u64))
+            .collect();
         out.sort_unstable();
         let lost = n - out.len();
         Ok((out, lost))
@@ -216,7 +230,10 @@ fn over_dds(a: &Args, case: &Case, n: usize, ns: &str) -> Result<(Vec<u64>, usiz
 fn run(a: Args) -> Result<(), String> {
     let n = (a.seconds * RATE) as usize;
     println!("completing joint states at {RATE:.0} Hz, {n} inputs ({:.0} s) each:", a.seconds);
-    println!("  {:<22} {:>16} {:>16} {:>16} {:>16} {:>6}", "", "solve p50 µs", "solve p99 µs", "DDS p50 µs", "DDS p99 µs", "lost");
+    println!(
+        "  {:<22} {:>16} {:>16} {:>16} {:>16} {:>6}",
+        "", "solve p50 µs", "solve p99 µs", "DDS p50 µs", "DDS p99 µs", "lost"
+    );
     for (i, case) in cases(&a.robots).iter().enumerate() {
         let solve = solve_alone(case, n)?;
         let (dds, lost) = if a.no_dds { (vec![0], 0) } else { over_dds(&a, case, n, &format!("/completion{i}"))? };

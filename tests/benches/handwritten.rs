@@ -54,7 +54,9 @@ impl FourBar {
             && model.ground == 0;
         let p = &design.joints;
         let simple = p[r41].s_parent == Vector3::zeros()
-            && [r41, u12, r43].iter().all(|&k| p[k].s_child == Vector3::zeros() && p[k].frame_child == Matrix3::identity());
+            && [r41, u12, r43]
+                .iter()
+                .all(|&k| p[k].s_child == Vector3::zeros() && p[k].frame_child == Matrix3::identity());
         (layout && simple).then(|| FourBar {
             c41: p[r41].frame_parent,
             c12: p[u12].frame_parent,

@@ -19,10 +19,12 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures::FutureExt;
-use node_common::{percentile, Stop};
+use node_common::{Stop, percentile};
 use reassembly::ros::msg::{DesignChange, ReassembleRequest, ReassembleResponse};
 use ros2_client::qos::{Durability, History, WhenFull};
-use ros2_client::{Client, Context, ContextOptions, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName};
+use ros2_client::{
+    Client, Context, ContextOptions, Name, Node, NodeName, NodeOptions, QosProfile, ServiceMapping, ServiceTypeName,
+};
 
 struct Args {
     node: String,
@@ -38,7 +40,15 @@ struct Args {
 }
 
 fn args() -> Result<Args, String> {
-    let mut a = Args { node: String::new(), trivial: "/trivial/reassemble".into(), domain: 42, calls: 1000, requests: 10_000, dry: false, rate: 0.0 };
+    let mut a = Args {
+        node: String::new(),
+        trivial: "/trivial/reassemble".into(),
+        domain: 42,
+        calls: 1000,
+        requests: 10_000,
+        dry: false,
+        rate: 0.0,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let mut v = || it.next().ok_or_else(|| format!("{k} needs a value"));
@@ -69,8 +79,14 @@ fn client(node: &mut Node, full: &str) -> Result<ReassembleClient, String> {
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth: 10 });
-    node.create_client(ServiceMapping::Enhanced, &name, &ServiceTypeName::new("reassembly_interfaces", "Reassemble"), qos.clone(), qos)
-        .map_err(|e| format!("client {full}: {e:?}"))
+    node.create_client(
+        ServiceMapping::Enhanced,
+        &name,
+        &ServiceTypeName::new("reassembly_interfaces", "Reassemble"),
+        qos.clone(),
+        qos,
+    )
+    .map_err(|e| format!("client {full}: {e:?}"))
 }
 
 fn change(y: f64, dry_run: bool) -> ReassembleRequest {
@@ -102,11 +118,10 @@ fn rss_kb(pid: u32) -> Option<u64> {
     s.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
 }
 
-
 /// The same committed requests through `NodeCore` alone, in this process, before any DDS: the
 /// resident memory of the core without the transport (kB before, after).
 fn core_alone(requests: usize) -> Result<(u64, u64), String> {
-    use reassembly::ros::{msg::Time, NodeCore, Settings};
+    use reassembly::ros::{NodeCore, Settings, msg::Time};
     let own = std::process::id();
     let model = reassembly::Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).map_err(|e| e.to_string())?;
     let mut core = NodeCore::new(model, Settings::default(), Time::default())?;
@@ -122,7 +137,8 @@ fn core_alone(requests: usize) -> Result<(u64, u64), String> {
 
 fn run(a: Args) -> Result<(), String> {
     let (core_before, core_after) = core_alone(a.requests)?;
-    let context = Context::with_options(ContextOptions::new().domain_id(a.domain)).map_err(|e| format!("DDS: {e:?}"))?;
+    let context =
+        Context::with_options(ContextOptions::new().domain_id(a.domain)).map_err(|e| format!("DDS: {e:?}"))?;
     let mut node = context
         .new_node(NodeName::new("/", "load_generator").map_err(|e| format!("{e:?}"))?, NodeOptions::new())
         .map_err(|e| format!("{e:?}"))?;
@@ -194,11 +210,20 @@ fn run(a: Args) -> Result<(), String> {
         println!("round trip of ~/reassemble, Table 2 change (dry run), {} calls each, interleaved:", a.calls);
         println!("  {:<34} {:>9} {:>9} {:>9}", "", "p50 µs", "p90 µs", "p99 µs");
         for (label, t) in [("reassembly node (ros2-client)", &t_ours), ("trivial rclpy service", &t_trivial)] {
-            println!("  {label:<34} {:>9.1} {:>9.1} {:>9.1}", percentile(t, 0.5), percentile(t, 0.9), percentile(t, 0.99));
+            println!(
+                "  {label:<34} {:>9.1} {:>9.1} {:>9.1}",
+                percentile(t, 0.5),
+                percentile(t, 0.9),
+                percentile(t, 0.99)
+            );
         }
         let ratio = |p| percentile(&t_ours, p) / percentile(&t_trivial, p);
         println!("  {:<34} {:>9.2} {:>9.2} {:>9.2}", "ratio node / trivial", ratio(0.5), ratio(0.9), ratio(0.99));
-        println!("start-up: service discovered {:.0} ms, first answer {:.0} ms after spawn", discovered.as_secs_f64() * 1e3, first.as_secs_f64() * 1e3);
+        println!(
+            "start-up: service discovered {:.0} ms, first answer {:.0} ms after spawn",
+            discovered.as_secs_f64() * 1e3,
+            first.as_secs_f64() * 1e3
+        );
         println!(
             "resident memory: idle {idle} kB, after {} committed requests {after} kB ({:+} kB; {:.0} requests/s)",
             a.requests,

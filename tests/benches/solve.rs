@@ -6,11 +6,11 @@
 
 mod handwritten;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use reassembly::generate::{design_change, fourbars, Kind};
-use reassembly::kinematics::{jacobian_into, Columns};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use reassembly::generate::{Kind, design_change, fourbars};
+use reassembly::kinematics::{Columns, jacobian_into};
 use reassembly::params::Request;
-use reassembly::solver::{assemble, newton_step, solve, solve_in_place, SolveOptions};
+use reassembly::solver::{SolveOptions, assemble, newton_step, solve, solve_in_place};
 use reassembly::{Mechanism, SolverWorkspace};
 
 fn request(m: &Mechanism, sets: &[(String, Vec<f64>)], free: &[&str]) -> Request {
@@ -70,10 +70,16 @@ fn paper(c: &mut Criterion) {
     // The two primitives of a Newton step (the Jacobian's columns prepared once, as the solver
     // prepares them for a free list).
     let q = reassembly::params::unknowns(&m, &r.free);
-    c.bench_function("residual/four-bar", |b| b.iter(|| reassembly::kinematics::residual(&m, &start, &mut ws.kinematics)));
+    c.bench_function("residual/four-bar", |b| {
+        b.iter(|| reassembly::kinematics::residual(&m, &start, &mut ws.kinematics))
+    });
     let columns = Columns::new(&m, &q, |cut| Some(m.cuts[cut].row));
     let mut j = nalgebra::DMatrix::zeros(m.nrows, q.len());
-    c.bench_function("jacobian/four-bar q", |b| b.iter(|| jacobian_into(&m, &ws.kinematics, &columns, |r, c, v| j.view_mut((r, c), (v.len(), 1)).copy_from_slice(v))));
+    c.bench_function("jacobian/four-bar q", |b| {
+        b.iter(|| {
+            jacobian_into(&m, &ws.kinematics, &columns, |r, c, v| j.view_mut((r, c), (v.len(), 1)).copy_from_slice(v))
+        })
+    });
     c.bench_function("initial_assembly", |b| b.iter(|| assemble(&m, &mut ws, &opts)));
     c.bench_function("workspace_new", |b| b.iter(|| SolverWorkspace::new(&m)));
 }
@@ -110,10 +116,12 @@ fn scale(c: &mut Criterion) {
 /// Cassie's model (example-robot-data's cassie_simple.sdf).
 fn cassie_model() -> Mechanism {
     let dir = std::env::var_os("REASSEMBLY_ROBOTS").map(std::path::PathBuf::from).unwrap_or_else(|| {
-        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/robots/example-robot-data-6.0.0/cmeel.prefix/share/example-robot-data/robots")
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("target/robots/example-robot-data-6.0.0/cmeel.prefix/share/example-robot-data/robots")
     });
     let path = dir.join("cassie_description/robots/cassie_simple.sdf");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (run bash tests/robots/setup.sh)", path.display()));
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (run bash tests/robots/setup.sh)", path.display()));
     Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap()
 }
 
@@ -123,21 +131,27 @@ fn cassie_model() -> Mechanism {
 /// heel spring and achilles rod, 2 modes). The throughput is in modes found: its inverse is
 /// the time per mode.
 fn modes(c: &mut Criterion) {
-    use reassembly::modes::{modes, ModeOptions};
+    use reassembly::modes::{ModeOptions, modes};
     let fourbar = Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).unwrap();
     let cassie = cassie_model();
     let foot = ["left-foot-op.q", "left-crank-rod-joint.q", "left-tarsus-crank-joint.q"];
     let knee = ["left-shin-tarsus-joint.q", "left-achilles-spring-joint.q", "left-tarsus-spring-joint.q"];
     let mut group = c.benchmark_group("modes");
     group.sample_size(20);
-    for (name, m, free) in [("four-bar, q", &fourbar, &["q"][..]), ("cassie foot loop", &cassie, &foot), ("cassie knee loop", &cassie, &knee)] {
+    for (name, m, free) in [
+        ("four-bar, q", &fourbar, &["q"][..]),
+        ("cassie foot loop", &cassie, &foot),
+        ("cassie knee loop", &cassie, &knee),
+    ] {
         let mut ws = SolverWorkspace::new(m);
         let start = assemble(m, &mut ws, &SolveOptions::default()).design;
         let r = request(m, &[], free);
         let opts = ModeOptions::default();
         let count = modes(m, &mut ws.kinematics, &start, &r.free, &opts).expect("isolated modes").modes.len();
         group.throughput(criterion::Throughput::Elements(count as u64));
-        group.bench_function(format!("{name} ({count} modes)"), |b| b.iter(|| modes(m, &mut ws.kinematics, &start, &r.free, &opts)));
+        group.bench_function(format!("{name} ({count} modes)"), |b| {
+            b.iter(|| modes(m, &mut ws.kinematics, &start, &r.free, &opts))
+        });
     }
     group.finish();
 }

@@ -5,9 +5,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use reassembly::generate::{design_change, fourbars, Kind};
+use reassembly::generate::{Kind, design_change, fourbars};
 use reassembly::params::Request;
-use reassembly::solver::{assemble, newton_step, solve, solve_in_place, SolveOptions};
+use reassembly::solver::{SolveOptions, assemble, newton_step, solve, solve_in_place};
 use reassembly::{Mechanism, SolverWorkspace};
 
 use super::common::fourbar;
@@ -87,7 +87,9 @@ fn every_method_allocates_nothing_after_its_first_solve() {
     let start = assemble(&m, &mut ws, &opts).design;
     let t2 = ("S23.s_parent", vec![0.0, -10.0, 0.0]);
     let t3 = ("R43.frame_parent", vec![0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0]);
-    for (set, free) in [(&t2, &["s"][..]), (&t2, &["q", "s"]), (&t3, &["q"]), (&t3, &["q", "s"]), (&t3, &["q", "s", "p"])] {
+    for (set, free) in
+        [(&t2, &["s"][..]), (&t2, &["q", "s"]), (&t3, &["q"]), (&t3, &["q", "s"]), (&t3, &["q", "s", "p"])]
+    {
         let r = request(&m, std::slice::from_ref(set), free);
         let mut design = start.clone();
         let first = solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts);

@@ -1,11 +1,11 @@
 //! Mobility, sensitivity (against finite differences of full re-solves) and driving.
 
 use reassembly::analysis::{mobility, sensitivity};
-use reassembly::params::{group, Request};
-use reassembly::solver::{assemble, solve, SolveOptions};
+use reassembly::params::{Request, group};
+use reassembly::solver::{SolveOptions, assemble, solve};
 use reassembly::{Mechanism, Param, SolverWorkspace};
 
-use super::common::{assembled, bennett, fourbar, independent_violation, two_loop, Scratch};
+use super::common::{Scratch, assembled, bennett, fourbar, independent_violation, two_loop};
 
 #[test]
 fn fourbar_mobility_is_one_idle_coordinate_so_it_is_a_structure() {
@@ -55,17 +55,24 @@ fn check_sensitivity(m: &Mechanism, free: &[&str], of: &str) {
             let change = reassembly::Change { param: p, value: reassembly::params::get(m, &d, p) };
             let o = solve(m, &mut ws, &a.design, &[change], &fp, &opts);
             assert!(o.report.converged);
-            let x: Vec<f64> = us.iter().map(|u| match u.field {
-                reassembly::params::Field::Q => o.design.q[m.joints[u.joint].q_offset + u.component],
-                reassembly::params::Field::SParent => o.design.joints[u.joint].s_parent[u.component],
-                reassembly::params::Field::SChild => o.design.joints[u.joint].s_child[u.component],
-                _ => panic!("frames as free unknowns are not compared here"),
-            }).collect();
+            let x: Vec<f64> = us
+                .iter()
+                .map(|u| match u.field {
+                    reassembly::params::Field::Q => o.design.q[m.joints[u.joint].q_offset + u.component],
+                    reassembly::params::Field::SParent => o.design.joints[u.joint].s_parent[u.component],
+                    reassembly::params::Field::SChild => o.design.joints[u.joint].s_child[u.component],
+                    _ => panic!("frames as free unknowns are not compared here"),
+                })
+                .collect();
             sides.push(x);
         }
         for r in 0..s.nrows() {
             let fd = (sides[0][r] - sides[1][r]) / (2.0 * h);
-            assert!((fd - s[(r, c)]).abs() <= 1e-5 * (1.0 + fd.abs()), "{of}[{c}] row {r}: analytic {} vs re-solves {fd}", s[(r, c)]);
+            assert!(
+                (fd - s[(r, c)]).abs() <= 1e-5 * (1.0 + fd.abs()),
+                "{of}[{c}] row {r}: analytic {} vs re-solves {fd}",
+                s[(r, c)]
+            );
         }
     }
 }
@@ -88,7 +95,19 @@ fn driving_the_bennett_linkage_solves_the_passive_joints() {
     let dir = Scratch::new();
     let path = dir.file("bennett.yaml", &reassembly::model::file::to_yaml(&m.source).unwrap());
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_reassembly"))
-        .args(["sweep", "--config", path.to_str().unwrap(), "--drive", "R1", "--from", "0.2", "--to", "1.2", "--steps", "10"])
+        .args([
+            "sweep",
+            "--config",
+            path.to_str().unwrap(),
+            "--drive",
+            "R1",
+            "--from",
+            "0.2",
+            "--to",
+            "1.2",
+            "--steps",
+            "10",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -141,7 +160,10 @@ fn nearest_feasible_design_for_the_impossible_change() {
     // Smallest: moving one attachment by the gap alone would close it, so the change is at most
     // the gap ||Phi|| of the closest configuration.
     let change: f64 = (0..m.joints.len())
-        .map(|k| (nf.design.joints[k].s_parent - o.design.joints[k].s_parent).norm_squared() + (nf.design.joints[k].s_child - o.design.joints[k].s_child).norm_squared())
+        .map(|k| {
+            (nf.design.joints[k].s_parent - o.design.joints[k].s_parent).norm_squared()
+                + (nf.design.joints[k].s_child - o.design.joints[k].s_child).norm_squared()
+        })
         .sum::<f64>()
         .sqrt();
     assert!(change <= o.report.residual_norm + 1e-9, "change {change} vs gap {}", o.report.residual_norm);
@@ -162,7 +184,8 @@ fn the_nearest_feasible_design_lists_the_parameters_it_moves_and_only_those() {
     let m = Mechanism::from_file(f).unwrap();
     let opts = SolveOptions::default();
     let (mut ws, o, held) = shortened_to_impossible(&m, &opts);
-    let (nf, moved) = reassembly::modes::nearest_feasible_in(&m, &mut ws, &o.design, &["s", "p"], &held, &opts).unwrap();
+    let (nf, moved) =
+        reassembly::modes::nearest_feasible_in(&m, &mut ws, &o.design, &["s", "p"], &held, &opts).unwrap();
     assert!(nf.report.converged, "{}", nf.report.message);
     assert!(independent_violation(&m, &nf.design) < 1e-9);
     let listed = |joint: usize, field: Field| moved.iter().any(|(p, _)| p.joint == joint && p.field == field);
@@ -193,7 +216,10 @@ fn the_groups_are_the_joints_with_coordinates_and_every_attachment() {
     let names = |g: &str| -> Vec<Param> { g.split(' ').map(|n| Param::parse(&m, n).unwrap()).collect() };
     assert_eq!(group(&m, "q").unwrap(), names("R41.q U12.q R43.q"));
     assert_eq!(group(&m, "s").unwrap(), names("R41.s_parent U12.s_parent R43.s_parent S23.s_parent S23.s_child"));
-    assert_eq!(group(&m, "p").unwrap(), names("R41.frame_parent U12.frame_parent R43.frame_parent S23.frame_parent S23.frame_child"));
+    assert_eq!(
+        group(&m, "p").unwrap(),
+        names("R41.frame_parent U12.frame_parent R43.frame_parent S23.frame_parent S23.frame_child")
+    );
     assert_eq!(group(&m, "x"), None);
 }
 
@@ -204,14 +230,24 @@ fn unknowns_are_named_by_joint_field_and_component() {
     let m = fourbar();
     let mut ws = SolverWorkspace::new(&m);
     let a = assemble(&m, &mut ws, &SolveOptions::default());
-    let free = [Param::parse(&m, "R41.q").unwrap(), Param::parse(&m, "U12.q").unwrap(), Param::parse(&m, "R43.s_parent").unwrap()];
-    let (names, _) = sensitivity(&m, &mut ws.kinematics, &a.design, &free, Param::parse(&m, "S23.s_parent").unwrap(), 1e-9);
+    let free = [
+        Param::parse(&m, "R41.q").unwrap(),
+        Param::parse(&m, "U12.q").unwrap(),
+        Param::parse(&m, "R43.s_parent").unwrap(),
+    ];
+    let (names, _) =
+        sensitivity(&m, &mut ws.kinematics, &a.design, &free, Param::parse(&m, "S23.s_parent").unwrap(), 1e-9);
     assert_eq!(names, ["R41.q", "U12.q[0]", "U12.q[1]", "R43.s_parent[0]", "R43.s_parent[1]", "R43.s_parent[2]"]);
 }
 
 /// The singular values of the Jacobian of `free` at `design` taken by central differences
 /// of the residual (not the analytic Jacobian), largest first.
-fn central_difference_singular_values(m: &Mechanism, ws: &mut SolverWorkspace, design: &reassembly::Design, free: &[Param]) -> nalgebra::DVector<f64> {
+fn central_difference_singular_values(
+    m: &Mechanism,
+    ws: &mut SolverWorkspace,
+    design: &reassembly::Design,
+    free: &[Param],
+) -> nalgebra::DVector<f64> {
     use reassembly::kinematics::residual;
     use reassembly::params::{apply_step, unknowns};
     let us = unknowns(m, free);
@@ -253,7 +289,12 @@ fn the_rank_cut_is_relative_to_the_largest_singular_value() {
     assert_eq!((mo.rank, mo.dof, mo.redundant), (2, 2, 1));
     assert_eq!(mo.smallest_singular_value, 0.0);
     assert!((mo.largest_singular_value - sv[0]).abs() < 1e-6 * sv[0], "{} {}", mo.largest_singular_value, sv[0]);
-    assert!((mo.smallest_nonzero_singular_value - sv[1]).abs() < 1e-6 * sv[0], "{} {}", mo.smallest_nonzero_singular_value, sv[1]);
+    assert!(
+        (mo.smallest_nonzero_singular_value - sv[1]).abs() < 1e-6 * sv[0],
+        "{} {}",
+        mo.smallest_nonzero_singular_value,
+        sv[1]
+    );
 
     let mut tree = m.source.clone();
     tree.joints.retain(|j| !j.cut);
@@ -277,7 +318,11 @@ fn mobility_reports_the_smallest_nonzero_singular_value() {
         let sv = central_difference_singular_values(&m, &mut ws, &a.design, &fp);
         let smax = sv.max();
         let nonzero = sv.iter().copied().filter(|s| *s > 1e-6 * smax).fold(f64::INFINITY, f64::min);
-        assert!((mo.smallest_nonzero_singular_value - nonzero).abs() < 1e-6 * smax, "{} {nonzero}", mo.smallest_nonzero_singular_value);
+        assert!(
+            (mo.smallest_nonzero_singular_value - nonzero).abs() < 1e-6 * smax,
+            "{} {nonzero}",
+            mo.smallest_nonzero_singular_value
+        );
         assert!(mo.smallest_nonzero_singular_value > 0.1, "{}", mo.smallest_nonzero_singular_value);
         if mo.rank == mo.equations.min(mo.unknowns) {
             assert_eq!(mo.smallest_nonzero_singular_value, mo.smallest_singular_value, "full rank: the same");
@@ -299,10 +344,19 @@ fn a_solve_with_nothing_free_says_so() {
     assert!(!o.report.converged);
     assert_eq!(o.report.iterations, 0);
     assert!(o.report.message.starts_with("not assembled: nothing is free to move (the request sets every unknown of the free list); the changed design has ||Phi|| = "), "{}", o.report.message);
-    assert!(!o.report.message.contains("iterations") && o.report.message.ends_with(&format!("largest at cut joint S23 ({:.3e})", o.report.residual_norm)), "{}", o.report.message);
+    assert!(
+        !o.report.message.contains("iterations")
+            && o.report.message.ends_with(&format!("largest at cut joint S23 ({:.3e})", o.report.residual_norm)),
+        "{}",
+        o.report.message
+    );
     assert_eq!(o.design.joints[3].s_parent, nalgebra::Vector3::new(0.0, -10.0, 0.0), "the change is applied");
     let violation = independent_violation(&m, &o.design);
-    assert!((o.report.residual_norm - violation).abs() < 1e-12 && violation > 1.0, "{} {violation}", o.report.residual_norm);
+    assert!(
+        (o.report.residual_norm - violation).abs() < 1e-12 && violation > 1.0,
+        "{} {violation}",
+        o.report.residual_norm
+    );
     let o = solve(&m, &mut ws, &a.design, &[], &[], &SolveOptions::default());
     assert!(o.report.converged && o.report.iterations == 0, "{}", o.report.message);
 }

@@ -6,7 +6,11 @@ use super::common::Scratch;
 
 fn run(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
 }
 
 /// The JSON of a run that exits 0.
@@ -49,11 +53,18 @@ fn exit_codes() {
     // Nor is a mode compared (or a comparison attempted and warned about) for a failed change,
     // in any mode or in the mode asked for.
     assert!(!err.contains("assembly mode"), "{err}");
-    for args in [&["--mode", "1", "--set", "S23.s_parent=0,-6,0"][..], &["--mode", "1", "--max-iterations", "3", "--set", "S23.s_parent=0,-10,0"]] {
+    for args in [
+        &["--mode", "1", "--set", "S23.s_parent=0,-6,0"][..],
+        &["--mode", "1", "--max-iterations", "3", "--set", "S23.s_parent=0,-10,0"],
+    ] {
         let (code, out, err) = run(&[&["solve", "--json"][..], args].concat());
         assert_eq!(code, 1, "{args:?}");
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-        assert!(v["result"].get("mode_changed").is_none() && !err.contains("assembly mode"), "{args:?}: {err} {}", v["result"]);
+        assert!(
+            v["result"].get("mode_changed").is_none() && !err.contains("assembly mode"),
+            "{args:?}: {err} {}",
+            v["result"]
+        );
     }
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["result"]["converged"], false);
@@ -112,7 +123,8 @@ fn solver_options_have_one_range_at_every_entrance() {
 
     let mut core = NodeCore::new(super::common::fourbar(), Settings::default(), Time::default()).unwrap();
     let ask = |core: &mut NodeCore, tolerance: f64, timeout: f64| {
-        core.reassemble(&ReassembleRequest { tolerance, timeout, dry_run: true, ..Default::default() }, Time::default()).0
+        core.reassemble(&ReassembleRequest { tolerance, timeout, dry_run: true, ..Default::default() }, Time::default())
+            .0
     };
     let r = ask(&mut core, 1.5, 0.0);
     assert_eq!(r.message, "invalid request: tolerance must be in (0, 1], not 1.5 (0: the node's setting)");
@@ -164,7 +176,10 @@ fn enforced_security_stops_the_node() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     let errors: Vec<&str> = stderr.lines().filter(|l| l.contains("DDS Security")).collect();
     assert_eq!(errors.len(), 1, "{stderr}");
-    assert!(errors[0].contains("ROS_SECURITY_STRATEGY=Enforce: this node has no DDS Security, so it does not start"), "{stderr}");
+    assert!(
+        errors[0].contains("ROS_SECURITY_STRATEGY=Enforce: this node has no DDS Security, so it does not start"),
+        "{stderr}"
+    );
     assert!(out.stdout.is_empty());
 }
 
@@ -173,7 +188,10 @@ fn a_file_that_does_not_assemble_exits_1_before_any_change() {
     // The paper's four-bar with link 2 too short in the file itself (no assembly exists, as for
     // the change to -6 above): the initial assembly fails and no change is tried on it.
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/spatial_fourbar.yaml")).unwrap();
-    let short = text.replace("s_parent: [0, -12.2, 0], s_child: [0, -7.4, 0], cut: true", "s_parent: [0, -6, 0], s_child: [0, -7.4, 0], cut: true");
+    let short = text.replace(
+        "s_parent: [0, -12.2, 0], s_child: [0, -7.4, 0], cut: true",
+        "s_parent: [0, -6, 0], s_child: [0, -7.4, 0], cut: true",
+    );
     assert_ne!(short, text);
     let dir = Scratch::new();
     let path = dir.file("short.yaml", &short);
@@ -236,7 +254,10 @@ fn the_table_gives_every_joint_in_degrees() {
     let (initial, result) = out.split_once("result: ").expect("a result section");
     assert!(initial.starts_with("initial assembly: "), "{out}");
     let row = |section: &str, joint: &str| -> Vec<String> {
-        let line = section.lines().find(|l| l.split_whitespace().next() == Some(joint)).unwrap_or_else(|| panic!("no row {joint}: {section}"));
+        let line = section
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(joint))
+            .unwrap_or_else(|| panic!("no row {joint}: {section}"));
         line.split_whitespace().map(str::to_string).collect()
     };
     for joint in ["R41", "U12", "R43", "S23"] {
@@ -261,21 +282,30 @@ fn the_table_gives_every_joint_in_degrees() {
 fn the_json_gives_the_mobility_up_to_its_size_limit() {
     let v = json(&["solve", "--set", "S23.s_parent=0,-10,0", "--json"]);
     let m = &v["result"]["mobility"];
-    let fields: Vec<&serde_json::Value> = ["rank", "equations", "coordinates", "dof", "redundant", "dof_without_idle"].iter().map(|k| &m[*k]).collect();
+    let fields: Vec<&serde_json::Value> =
+        ["rank", "equations", "coordinates", "dof", "redundant", "dof_without_idle"].iter().map(|k| &m[*k]).collect();
     assert_eq!(fields, [3, 3, 4, 1, 0, 0].map(serde_json::Value::from).iter().collect::<Vec<_>>(), "{m}");
     assert_eq!(m["idle"], serde_json::json!(["U12.q[1]"]));
     assert!(m["smallest_singular_value"].as_f64().unwrap() > 0.1);
     let dir = Scratch::new();
     for (n, given) in [(400, true), (401, false)] {
         let bodies: Vec<String> = (0..=n).map(|k| format!("b{k}")).collect();
-        let joints: Vec<String> = (1..=n).map(|k| format!("  - {{name: R{k}, type: revolute, parent: b{}, child: b{k}, s_parent: [1, 0, 0]}}", k - 1)).collect();
-        let text = format!("name: chain\nground: b0\nbodies: [{}]\njoints:\n{}\n", bodies.join(", "), joints.join("\n"));
+        let joints: Vec<String> = (1..=n)
+            .map(|k| {
+                format!("  - {{name: R{k}, type: revolute, parent: b{}, child: b{k}, s_parent: [1, 0, 0]}}", k - 1)
+            })
+            .collect();
+        let text =
+            format!("name: chain\nground: b0\nbodies: [{}]\njoints:\n{}\n", bodies.join(", "), joints.join("\n"));
         let path = dir.file(&format!("chain{n}.yaml"), &text);
         let v = json(&["solve", "--config", path.to_str().unwrap(), "--json"]);
         let m = &v["result"]["mobility"];
         assert_eq!(!m.is_null(), given, "{n} coordinates: {m}");
         if given {
-            assert_eq!((m["coordinates"].as_u64(), m["equations"].as_u64(), m["dof"].as_u64()), (Some(400), Some(0), Some(400)));
+            assert_eq!(
+                (m["coordinates"].as_u64(), m["equations"].as_u64(), m["dof"].as_u64()),
+                (Some(400), Some(0), Some(400))
+            );
         }
     }
 }
@@ -317,7 +347,10 @@ fn the_command_line_and_the_node_answer_a_request_alike() {
     use reassembly::ros::msg::{DesignChange, ReassembleRequest, Time};
     use reassembly::ros::{NodeCore, Settings};
     let dir = Scratch::new();
-    let other = reassembly::SPATIAL_FOURBAR_YAML.replace("q_deg: [0]", "q_deg: [-128.73]").replace("q_deg: [180, 227.6]", "q_deg: [-62.37, 227.6]").replace("q_deg: [208.3]", "q_deg: [139.17]");
+    let other = reassembly::SPATIAL_FOURBAR_YAML
+        .replace("q_deg: [0]", "q_deg: [-128.73]")
+        .replace("q_deg: [180, 227.6]", "q_deg: [-62.37, 227.6]")
+        .replace("q_deg: [208.3]", "q_deg: [139.17]");
     let other = dir.file("other-mode.yaml", &other);
     let cases: [(Option<&std::path::Path>, &[f64], u32); 4] = [
         (None, &[0.0, -10.0, 0.0], 0),
@@ -339,7 +372,9 @@ fn the_command_line_and_the_node_answer_a_request_alike() {
         let (_, out, err) = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
         let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {err}"));
         let r = &v["result"];
-        let mut core = NodeCore::new(reassembly::Mechanism::from_yaml(&text).unwrap(), Settings::default(), Time::default()).unwrap();
+        let mut core =
+            NodeCore::new(reassembly::Mechanism::from_yaml(&text).unwrap(), Settings::default(), Time::default())
+                .unwrap();
         let request = ReassembleRequest {
             changes: vec![DesignChange { parameter: "S23.s_parent".into(), value: s.to_vec() }],
             free: vec!["q".into()],
@@ -351,7 +386,12 @@ fn the_command_line_and_the_node_answer_a_request_alike() {
         assert_eq!(r["converged"], resp.success, "{case}");
         assert_eq!(r["iterations"].as_u64().unwrap(), u64::from(resp.iterations), "{case}");
         assert_eq!(r["residual_norm"].as_f64().unwrap(), resp.residual_norm, "{case}");
-        assert!(resp.message.starts_with(r["message"].as_str().unwrap()), "{case}: {} against {}", resp.message, r["message"]);
+        assert!(
+            resp.message.starts_with(r["message"].as_str().unwrap()),
+            "{case}: {} against {}",
+            resp.message,
+            r["message"]
+        );
         for (name, q) in resp.joint_state.name.iter().zip(&resp.joint_state.position) {
             let (joint, k) = match name.rsplit_once('_') {
                 Some((j, k)) if r["joints"].get(j).is_some() => (j, k.parse::<usize>().unwrap() - 1),
@@ -401,7 +441,10 @@ fn an_initial_assembly_stuck_at_a_stationary_point_searches() {
     assert!(!init["message"].as_str().unwrap().contains("search"), "{}", init["message"]);
     // No closed configuration at all (the point out of reach): the closest one found, with its
     // residual, and exit 1.
-    let far = dir.file("far.yaml", &std::fs::read_to_string(&file).unwrap().replace("s_child: [-1, 0, 0]", "s_child: [-3, 0, 0]"));
+    let far = dir.file(
+        "far.yaml",
+        &std::fs::read_to_string(&file).unwrap().replace("s_child: [-1, 0, 0]", "s_child: [-3, 0, 0]"),
+    );
     let (code, out, _) = run(&["solve", "--config", far.to_str().unwrap(), "--json"]);
     assert_eq!(code, 1);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
@@ -409,7 +452,11 @@ fn an_initial_assembly_stuck_at_a_stationary_point_searches() {
     assert_eq!(init["converged"], false);
     // The closest configuration: the arm pointing at the point, 2 away from it.
     assert!((init["residual_norm"].as_f64().unwrap() - 2.0).abs() < 1e-6, "{}", init["residual_norm"]);
-    assert!(init["message"].as_str().unwrap().contains("found no closed configuration: the closest has ||Phi|| = 2.000e0"), "{}", init["message"]);
+    assert!(
+        init["message"].as_str().unwrap().contains("found no closed configuration: the closest has ||Phi|| = 2.000e0"),
+        "{}",
+        init["message"]
+    );
 }
 
 /// A reader that closes the pipe (`| head -2`) ends the command quietly with success, as for
@@ -420,7 +467,19 @@ fn an_initial_assembly_stuck_at_a_stationary_point_searches() {
 fn a_closed_output_ends_the_command_quietly() {
     use std::io::{BufRead, BufReader};
     for args in [
-        &["sweep", "--config", "config/bennett.yaml", "--drive", "R1", "--from", "0.2", "--to", "1.2", "--steps", "100"][..],
+        &[
+            "sweep",
+            "--config",
+            "config/bennett.yaml",
+            "--drive",
+            "R1",
+            "--from",
+            "0.2",
+            "--to",
+            "1.2",
+            "--steps",
+            "100",
+        ][..],
         &["generate", "--loops", "50", "--kind", "chain"],
         &["paper"],
         &["solve", "--set", "S23.s_parent=0,-10,0"],
@@ -444,7 +503,19 @@ fn a_closed_output_ends_the_command_quietly() {
         assert!(!err.contains("panicked") && !err.contains("error"), "{args:?}: {err}");
     }
     let mut child = Command::new(env!("CARGO_BIN_EXE_reassembly"))
-        .args(["sweep", "--config", "config/bennett.yaml", "--drive", "R1", "--from", "0.2", "--to", "1.2", "--steps", "100000"])
+        .args([
+            "sweep",
+            "--config",
+            "config/bennett.yaml",
+            "--drive",
+            "R1",
+            "--from",
+            "0.2",
+            "--to",
+            "1.2",
+            "--steps",
+            "100000",
+        ])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -474,7 +545,11 @@ fn files_over_the_size_cap_are_refused_before_they_are_read() {
         &["solve", "--config", "config/bennett.yaml", "--loops", "/dev/zero"],
     ];
     for args in cases {
-        let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_reassembly"))
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         let last = err.lines().last().unwrap_or("");

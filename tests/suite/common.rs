@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use nalgebra::{Matrix3, Matrix4, Rotation3, Unit, Vector3};
 use reassembly::model::{Frame, JointFile, MechanismFile};
-use reassembly::{kinematics, Design, Mechanism, Workspace};
+use reassembly::{Design, Mechanism, Workspace, kinematics};
 
 /// A folder of one test's own for the files it writes, removed with them when dropped: at the
 /// test's end, or as its panic unwinds. Tests run in parallel, so no two share a folder. (The

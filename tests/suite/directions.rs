@@ -1,10 +1,10 @@
 //! Joints written in either direction: a tree joint whose parent is the body farther from the
 //! ground keeps its meaning (q is the child's motion relative to the parent).
 
-use reassembly::model::{file, Frame};
+use reassembly::model::{Frame, file};
 use reassembly::paper::{TABLE2, TABLE2_CHANGE};
 use reassembly::params::Request;
-use reassembly::solver::{assemble, solve, SolveOptions};
+use reassembly::solver::{SolveOptions, assemble, solve};
 use reassembly::{Mechanism, SolverWorkspace};
 
 use super::common::independent_violation;

@@ -2,10 +2,10 @@
 //! parameter, the count expected and given, the rotation's defect, the limit), and its text is
 //! one line: what the command line prints after `error:` and the node puts in its message.
 
-use reassembly::params::{Change, Request, MAX_CHANGES};
+use reassembly::Error;
+use reassembly::params::{Change, MAX_CHANGES, Request};
 use reassembly::rotation::RotationError;
 use reassembly::solver::{OptionError, SolveOptions};
-use reassembly::Error;
 
 use super::common::fourbar;
 
@@ -32,7 +32,10 @@ fn a_bad_parameter_name_says_which_part_is_wrong() {
     let e = change("S23.q", &[0.0]);
     assert_eq!(e, Error::NoCoordinates { joint: "S23".into(), cut: true });
     one_line(&e, "request: joint S23 is cut and has no coordinates");
-    one_line(&Error::NoCoordinates { joint: "F1".into(), cut: false }, "request: joint F1 is fixed and has no coordinates");
+    one_line(
+        &Error::NoCoordinates { joint: "F1".into(), cut: false },
+        "request: joint F1 is fixed and has no coordinates",
+    );
 }
 
 #[test]
@@ -40,7 +43,11 @@ fn bad_values_say_how_many_were_expected_and_what_is_not_a_rotation() {
     let e = change("R41.q", &[f64::NAN]);
     assert_eq!(e, Error::NotFinite { parameter: "R41.q".into() });
     one_line(&e, "request: R41.q: values must be finite");
-    assert_eq!(change("U12.q", &[1.0]), Error::Count { parameter: "U12.q".into(), expected: 2, given: 1 }, "a universal joint has two");
+    assert_eq!(
+        change("U12.q", &[1.0]),
+        Error::Count { parameter: "U12.q".into(), expected: 2, given: 1 },
+        "a universal joint has two"
+    );
     let e = change("S23.s_parent", &[1.0, 2.0]);
     assert_eq!(e, Error::Count { parameter: "S23.s_parent".into(), expected: 3, given: 2 });
     one_line(&e, "request: S23.s_parent: needs 3 values, 2 given");
@@ -81,7 +88,10 @@ fn a_request_that_sets_a_parameter_twice_or_too_much_is_refused_with_the_limit()
     // The same limit on the changes: one over it refused before any is read; at it, read (and
     // here refused for the first repeated parameter).
     let many = |n: usize| vec![("R41.q".to_string(), vec![0.1]); n];
-    assert_eq!(Request::parse(&m, &many(MAX_CHANGES + 1), &[]).unwrap_err(), Error::TooManyEntries { limit: MAX_CHANGES });
+    assert_eq!(
+        Request::parse(&m, &many(MAX_CHANGES + 1), &[]).unwrap_err(),
+        Error::TooManyEntries { limit: MAX_CHANGES }
+    );
     assert_eq!(Request::parse(&m, &many(MAX_CHANGES), &[]).unwrap_err(), Error::SetTwice { parameter: "R41.q".into() });
 }
 

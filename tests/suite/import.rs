@@ -10,9 +10,12 @@ use super::common::Scratch;
 
 fn run(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
 }
-
 
 fn json(args: &[&str]) -> serde_json::Value {
     let (code, out, err) = run(args);
@@ -130,7 +133,11 @@ fn urdf_export_writes_the_design_into_the_file_and_its_loops_beside_it() {
     let (code, _, err) = run(&[&["export", "--config", u, "--loops", l, "-o", o][..], &sets[..]].concat());
     assert_eq!(code, 0, "{err}");
     let text = std::fs::read_to_string(&out).unwrap();
-    assert!(text.contains("<!-- a comment export keeps -->") && text.contains("<transmission name=\"t1\">") && text.contains("<mass value=\"1\"/>"));
+    assert!(
+        text.contains("<!-- a comment export keeps -->")
+            && text.contains("<transmission name=\"t1\">")
+            && text.contains("<mass value=\"1\"/>")
+    );
     assert!(text.contains("<origin xyz=\"1.1 0 0\""), "{text}");
     let loops_out = format!("{o}.loops.yaml");
     let back = json(&["solve", "--config", o, "--loops", &loops_out, "--json"]);
@@ -158,13 +165,20 @@ fn urdf_refusals_name_the_link_and_the_joint() {
     let (code, out, err) = run(&["solve", "--config", dir.file("two.urdf", two_parents).to_str().unwrap()]);
     assert_eq!((code, out.as_str()), (2, ""));
     assert_eq!(err.lines().count(), 1);
-    assert!(err.contains("two.urdf:3:") && err.contains("'c'") && err.contains("'j1'") && err.contains("'j2'"), "{err}");
+    assert!(
+        err.contains("two.urdf:3:") && err.contains("'c'") && err.contains("'j1'") && err.contains("'j2'"),
+        "{err}"
+    );
     let floating = r#"<robot name="r"><link name="a"/><link name="b"/>
 <joint name="free" type="floating"><parent link="a"/><child link="b"/></joint></robot>"#;
     let (code, _, err) = run(&["solve", "--config", dir.file("floating.urdf", floating).to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("floating.urdf:2:") && err.contains("'free'") && err.contains("floating"), "{err}");
-    let (code, _, err) = run(&["solve", "--config", dir.file("broken.urdf", "<robot name='r'><link name='a'></robot>").to_str().unwrap()]);
+    let (code, _, err) = run(&[
+        "solve",
+        "--config",
+        dir.file("broken.urdf", "<robot name='r'><link name='a'></robot>").to_str().unwrap(),
+    ]);
     assert_eq!(code, 2);
     assert_eq!(err.lines().count(), 1, "{err}");
 }
@@ -193,7 +207,11 @@ fn sdf_axes_are_read_in_the_frame_each_version_says() {
         ("1.6", "<axis><xyz>1 0 0</xyz></axis>", arm * Vector3::x()),
         ("1.6", "<axis><xyz>1 0 0</xyz><use_parent_model_frame>true</use_parent_model_frame></axis>", Vector3::x()),
         ("1.6", "<axis><xyz>1 0 0</xyz><use_parent_model_frame>1</use_parent_model_frame></axis>", Vector3::x()),
-        ("1.5", "<axis><xyz>1 0 0</xyz><use_parent_model_frame>false</use_parent_model_frame></axis>", arm * Vector3::x()),
+        (
+            "1.5",
+            "<axis><xyz>1 0 0</xyz><use_parent_model_frame>false</use_parent_model_frame></axis>",
+            arm * Vector3::x(),
+        ),
         ("1.7", "<axis><xyz>1 0 0</xyz></axis>", arm * Vector3::x()),
         ("1.7", "<axis><xyz expressed_in=\"__model__\">1 0 0</xyz></axis>", Vector3::x()),
         ("1.9", "<axis><xyz expressed_in=\"base\">0 1 0</xyz></axis>", Vector3::y()),
@@ -205,7 +223,9 @@ fn sdf_axes_are_read_in_the_frame_each_version_says() {
         let z = frame(&j["frame_parent"]) * Vector3::z();
         assert!((z - global).norm() < 1e-12, "{version} {axis}: {z:?}");
         // The joint origin: 0.5 along the arm's x, from the arm's origin 1 m up.
-        assert!((v3(&j["s_parent"]) - (Vector3::new(0.0, 0.0, 1.0) + arm * Vector3::new(0.5, 0.0, 0.0))).norm() < 1e-12);
+        assert!(
+            (v3(&j["s_parent"]) - (Vector3::new(0.0, 0.0, 1.0) + arm * Vector3::new(0.5, 0.0, 0.0))).norm() < 1e-12
+        );
         assert!((v3(&j["s_child"]) - Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-15);
     }
 }
@@ -222,7 +242,12 @@ fn sdf_1_7_frames_and_relative_poses_mean_what_1_6_poses_do() {
     <pose relative_to="arm">0.5 0 0 0 0 0</pose><axis><xyz>1 0 0</xyz></axis></joint>
 </model></sdf>"#;
     let a = json(&["solve", "--config", dir.file("arm17.sdf", v17).to_str().unwrap(), "--json"]);
-    let b = json(&["solve", "--config", dir.file("arm16.sdf", &arm_sdf("1.6", "<axis><xyz>1 0 0</xyz></axis>")).to_str().unwrap(), "--json"]);
+    let b = json(&[
+        "solve",
+        "--config",
+        dir.file("arm16.sdf", &arm_sdf("1.6", "<axis><xyz>1 0 0</xyz></axis>")).to_str().unwrap(),
+        "--json",
+    ]);
     let (ja, jb) = (&a["initial_assembly"]["joints"]["shoulder"], &b["initial_assembly"]["joints"]["shoulder"]);
     for f in ["s_parent", "s_child"] {
         assert!((v3(&ja[f]) - v3(&jb[f])).norm() < 1e-12, "{f}");
@@ -308,15 +333,27 @@ fn read_urdf(text: &str) -> Vec<UrdfJoint> {
         .map(|j| {
             let o = j.children().find(|c| c.has_tag_name("origin"));
             let (xyz, r) = (three(o.and_then(|o| o.attribute("xyz"))), three(o.and_then(|o| o.attribute("rpy"))));
-            let axis = three(j.children().find(|c| c.has_tag_name("axis")).and_then(|a| a.attribute("xyz")).or(Some("1 0 0")));
-            let link = |tag: &str| j.children().find(|c| c.has_tag_name(tag)).unwrap().attribute("link").unwrap().to_string();
-            UrdfJoint { name: j.attribute("name").unwrap().into(), parent: link("parent"), child: link("child"), origin: iso(rpy(r.x, r.y, r.z), xyz), axis }
+            let axis =
+                three(j.children().find(|c| c.has_tag_name("axis")).and_then(|a| a.attribute("xyz")).or(Some("1 0 0")));
+            let link =
+                |tag: &str| j.children().find(|c| c.has_tag_name(tag)).unwrap().attribute("link").unwrap().to_string();
+            UrdfJoint {
+                name: j.attribute("name").unwrap().into(),
+                parent: link("parent"),
+                child: link("child"),
+                origin: iso(rpy(r.x, r.y, r.z), xyz),
+                axis,
+            }
         })
         .collect()
 }
 
 /// Every link's pose at the joint coordinates of a `solve --json` section.
-fn urdf_world(joints: &[UrdfJoint], root: &str, section: &serde_json::Value) -> std::collections::HashMap<String, nalgebra::Matrix4<f64>> {
+fn urdf_world(
+    joints: &[UrdfJoint],
+    root: &str,
+    section: &serde_json::Value,
+) -> std::collections::HashMap<String, nalgebra::Matrix4<f64>> {
     let mut at = std::collections::HashMap::new();
     at.insert(root.to_string(), nalgebra::Matrix4::identity());
     while at.len() <= joints.len() {
@@ -414,7 +451,18 @@ fn urdf_delta_robot_keeps_its_platform_level_and_on_its_three_spheres() {
     let d = delta();
     let (u, l) = (dir.file("delta.urdf", &d.urdf), dir.file("delta.loops.yaml", &d.loops));
     let (u, l) = (u.to_str().unwrap(), l.to_str().unwrap());
-    let v = json(&["solve", "--config", u, "--loops", l, "--set", "shoulder0.q=0.2", "--set", "shoulder1.q=-0.1", "--json"]);
+    let v = json(&[
+        "solve",
+        "--config",
+        u,
+        "--loops",
+        l,
+        "--set",
+        "shoulder0.q=0.2",
+        "--set",
+        "shoulder1.q=-0.1",
+        "--json",
+    ]);
     assert_eq!(v["initial_assembly"]["iterations"], 0, "the file's pose is closed");
     assert_eq!(v["loops"].as_array().unwrap().len(), 5);
     let r = &v["result"];
@@ -423,7 +471,8 @@ fn urdf_delta_robot_keeps_its_platform_level_and_on_its_three_spheres() {
     let at = urdf_world(&joints, "base", r);
     // Every ball of the loop-closure file closed: the rod's end on the platform's point.
     for line in d.loops.lines().skip(1) {
-        let f: Vec<&str> = line.split(['{', '}', ',', ':', '[', ']']).map(str::trim).filter(|s| !s.is_empty()).collect();
+        let f: Vec<&str> =
+            line.split(['{', '}', ',', ':', '[', ']']).map(str::trim).filter(|s| !s.is_empty()).collect();
         let rod = f[f.iter().position(|s| *s == "parent").unwrap() + 1];
         let k = f.iter().position(|s| *s == "s_child").unwrap();
         let p: Vec<f64> = f[k + 1..k + 4].iter().map(|s| s.parse().unwrap()).collect();
@@ -435,7 +484,8 @@ fn urdf_delta_robot_keeps_its_platform_level_and_on_its_three_spheres() {
     let platform = at["platform"];
     assert!((platform.fixed_view::<3, 3>(0, 0) - Matrix3::identity()).norm() < 1e-9);
     // Its centre on the three spheres about the arms' ends (closed form of the arm angles).
-    let centre = platform.fixed_view::<3, 1>(0, 3).into_owned() - (radial(0).0 * PLATFORM_R + radial(0).1 * (WIDTH / 2.0));
+    let centre =
+        platform.fixed_view::<3, 1>(0, 3).into_owned() - (radial(0).0 * PLATFORM_R + radial(0).1 * (WIDTH / 2.0));
     // Two arms held where the request sets them, the third free (moved by the minimum-norm steps).
     for i in 0..3 {
         let q = r["joints"][format!("shoulder{i}")]["q"][0].as_f64().unwrap();
@@ -503,7 +553,16 @@ fn degrees_apart(a: f64, b: f64) -> f64 {
 fn the_papers_fourbar_as_urdf_gives_table2() {
     let dir = Scratch::new();
     let (u, l) = (dir.file("paper.urdf", &paper_urdf()), dir.file("paper.loops.yaml", PAPER_LOOPS));
-    let v = json(&["solve", "--config", u.to_str().unwrap(), "--loops", l.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
+    let v = json(&[
+        "solve",
+        "--config",
+        u.to_str().unwrap(),
+        "--loops",
+        l.to_str().unwrap(),
+        "--set",
+        "S23.s_parent=0,-10,0",
+        "--json",
+    ]);
     let r = &v["result"];
     assert_eq!(r["converged"], true);
     for (j, want) in TABLE2_Q {
@@ -681,7 +740,9 @@ fn urdf_slider_crank_with_prismatic_and_fixed_joints_follows_its_closed_form() {
     );
     // The slider's frame is the ground's turned and back, at x(t0) along the ground's x (the
     // rail's -y): the file's pose is closed.
-    let loops = format!("joints:\n  - {{name: pin, type: revolute, parent: rod, child: slider, s_parent: [{b}, 0, 0], s_child: [0, 0, 0]}}\n");
+    let loops = format!(
+        "joints:\n  - {{name: pin, type: revolute, parent: rod, child: slider, s_parent: [{b}, 0, 0], s_child: [0, 0, 0]}}\n"
+    );
     let (u, l) = (dir.file("slider.urdf", &urdf), dir.file("slider.loops.yaml", &loops));
     let (u, l) = (u.to_str().unwrap(), l.to_str().unwrap());
     let v = json(&["solve", "--config", u, "--loops", l, "--set", "crank_joint.q=0.4", "--json"]);
@@ -697,7 +758,10 @@ fn urdf_slider_crank_with_prismatic_and_fixed_joints_follows_its_closed_form() {
     let s = &v["result"]["joints"]["slide"];
     assert_eq!(s["type"], "prismatic");
     // The rail's x, in the rail's frame, is the slide's axis.
-    assert!((frame(&s["frame_parent"]) * Vector3::z() - rpy(0.0, 0.0, -std::f64::consts::FRAC_PI_2) * Vector3::x()).norm() < 1e-12);
+    assert!(
+        (frame(&s["frame_parent"]) * Vector3::z() - rpy(0.0, 0.0, -std::f64::consts::FRAC_PI_2) * Vector3::x()).norm()
+            < 1e-12
+    );
 }
 
 /// The format of `--config`: the extension decides (whatever the text), else the XML root
@@ -781,8 +845,14 @@ fn joint_axes_of_any_length_and_direction_are_the_frames_z_axis() {
         }
     }
     for (name, text) in [
-        ("zero.urdf", r#"<robot name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#),
-        ("zero.sdf", r#"<sdf version="1.7"><model name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>0 0 0</xyz></axis></joint></model></sdf>"#),
+        (
+            "zero.urdf",
+            r#"<robot name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#,
+        ),
+        (
+            "zero.sdf",
+            r#"<sdf version="1.7"><model name="r"><link name="base"/><link name="arm"/><joint name="j" type="revolute"><parent>base</parent><child>arm</child><axis><xyz>0 0 0</xyz></axis></joint></model></sdf>"#,
+        ),
     ] {
         let (code, _, err) = run(&["solve", "--config", dir.file(name, text).to_str().unwrap()]);
         assert_eq!(code, 2, "{name}");
@@ -884,9 +954,13 @@ fn sdf_refusals_give_their_reasons() {
         err
     };
     let joint = |ty: &str| {
-        format!(r#"<sdf version="1.6"><model name="m"><link name="a"/><link name="b"/><joint name="k"{ty}><parent>a</parent><child>b</child></joint></model></sdf>"#)
+        format!(
+            r#"<sdf version="1.6"><model name="m"><link name="a"/><link name="b"/><joint name="k"{ty}><parent>a</parent><child>b</child></joint></model></sdf>"#
+        )
     };
-    assert!(refused("gearbox.sdf", &joint(" type=\"gearbox\"")).contains("a gearbox couples the motions of two joints"));
+    assert!(
+        refused("gearbox.sdf", &joint(" type=\"gearbox\"")).contains("a gearbox couples the motions of two joints")
+    );
     assert!(refused("screw2.sdf", &joint(" type=\"screw\"")).contains("couples a rotation and a translation"));
     assert!(refused("notype.sdf", &joint(" type=\"\"")).contains("the joint has no type"));
     let e = refused("planar.sdf", &joint(" type=\"planar\""));
@@ -911,11 +985,17 @@ fn sdf_refusals_give_their_reasons() {
     assert!((f.column(1) - Vector3::y()).norm() < 1e-15, "{f}");
     // Versions 1.4 to 1.11 only.
     for version in ["1.3", "1.12", "2.0", "0.9"] {
-        let e = refused("version.sdf", &format!(r#"<sdf version="{version}"><model name="m"><link name="a"/></model></sdf>"#));
+        let e = refused(
+            "version.sdf",
+            &format!(r#"<sdf version="{version}"><model name="m"><link name="a"/></model></sdf>"#),
+        );
         assert!(e.contains("version"), "{version}: {e}");
     }
     // A world whose models are all static has none to solve.
-    let e = refused("static.world", r#"<sdf version="1.6"><world name="w"><model name="floor"><static>1</static><link name="p"/></model></world></sdf>"#);
+    let e = refused(
+        "static.world",
+        r#"<sdf version="1.6"><world name="w"><model name="floor"><static>1</static><link name="p"/></model></world></sdf>"#,
+    );
     assert!(e.contains("no model"), "{e}");
 }
 
@@ -938,21 +1018,34 @@ fn urdf_export_of_a_driven_design_solves_back_to_its_configuration() {
     assert!(written.contains("initial:") && written.contains("crank_joint:"), "{written}");
     let back = json(&["solve", "--config", o, "--loops", &loops_out, "--json"]);
     let init = &back["initial_assembly"];
-    assert_eq!((&init["converged"], &init["iterations"]), (&serde_json::json!(true), &serde_json::json!(0)), "closed where it starts");
+    assert_eq!(
+        (&init["converged"], &init["iterations"]),
+        (&serde_json::json!(true), &serde_json::json!(0)),
+        "closed where it starts"
+    );
     let q = |n: &str| init["joints"][n]["q"][0].as_f64().unwrap();
     let (t, (phi, psi), (phi0, psi0)) = (t0 + 0.3, closed(t0 + 0.3), closed(t0));
     assert!((q("crank_joint") - 0.3).abs() < 1e-12);
     assert!((t + (phi0 - t0) + q("coupler_joint") - phi).abs() < 1e-9, "coupler");
     assert!((psi0 + q("rocker_joint") - psi).abs() < 1e-9, "rocker");
     // --initial: the same starting values on the command line, for the original files.
-    let init_args: Vec<String> = ["crank_joint", "coupler_joint", "rocker_joint"].iter().map(|n| format!("--initial={n}.q={}", q(n))).collect();
+    let init_args: Vec<String> =
+        ["crank_joint", "coupler_joint", "rocker_joint"].iter().map(|n| format!("--initial={n}.q={}", q(n))).collect();
     let mut args = vec!["solve", "--config", u, "--loops", l, "--json"];
     args.extend(init_args.iter().map(String::as_str));
     let from = json(&args);
     assert_eq!(from["initial_assembly"]["iterations"], 0);
-    assert!((from["initial_assembly"]["joints"]["rocker_joint"]["q"][0].as_f64().unwrap() - q("rocker_joint")).abs() < 1e-12);
+    assert!(
+        (from["initial_assembly"]["joints"]["rocker_joint"]["q"][0].as_f64().unwrap() - q("rocker_joint")).abs()
+            < 1e-12
+    );
     // Refused in one line: a cut joint, an unknown joint, not a coordinate, a count.
-    for (bad, says) in [("pin.q=1", "loop-closure joint"), ("nobody.q=1", "no joint 'nobody'"), ("crank_joint.s_parent=1,0,0", "JOINT.q"), ("crank_joint.q=1,2", "crank_joint")] {
+    for (bad, says) in [
+        ("pin.q=1", "loop-closure joint"),
+        ("nobody.q=1", "no joint 'nobody'"),
+        ("crank_joint.s_parent=1,0,0", "JOINT.q"),
+        ("crank_joint.q=1,2", "crank_joint"),
+    ] {
         let (code, out, err) = run(&["solve", "--config", u, "--loops", l, &format!("--initial={bad}")]);
         assert_eq!((code, out.as_str(), err.lines().count()), (2, "", 1), "{bad}: {err}");
         assert!(err.starts_with("error: ") && err.contains(says), "{bad}: {err}");

@@ -73,7 +73,13 @@ impl ser::Serializer for Rec {
     fn serialize_newtype_struct<T: Serialize + ?Sized>(self, _: &'static str, v: &T) -> Result<Shape, Unsupported> {
         v.serialize(Rec)
     }
-    fn serialize_newtype_variant<T: Serialize + ?Sized>(self, _: &'static str, _: u32, _: &'static str, _: &T) -> Result<Shape, Unsupported> {
+    fn serialize_newtype_variant<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: &T,
+    ) -> Result<Shape, Unsupported> {
         Err(Unsupported("enum".into()))
     }
     fn serialize_seq(self, _: Option<usize>) -> Result<SeqRec, Unsupported> {
@@ -85,7 +91,13 @@ impl ser::Serializer for Rec {
     fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, Unsupported> {
         Err(Unsupported("tuple".into()))
     }
-    fn serialize_tuple_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeTupleVariant, Unsupported> {
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleVariant, Unsupported> {
         Err(Unsupported("tuple".into()))
     }
     fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, Unsupported> {
@@ -94,7 +106,13 @@ impl ser::Serializer for Rec {
     fn serialize_struct(self, _: &'static str, _: usize) -> Result<StructRec, Unsupported> {
         Ok(StructRec(Vec::new()))
     }
-    fn serialize_struct_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeStructVariant, Unsupported> {
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStructVariant, Unsupported> {
         Err(Unsupported("enum".into()))
     }
 }
@@ -107,7 +125,8 @@ impl ser::SerializeSeq for SeqRec {
         Ok(())
     }
     fn end(self) -> Result<Shape, Unsupported> {
-        let first = self.0.first().cloned().ok_or_else(|| Unsupported("samples need one element in every array".into()))?;
+        let first =
+            self.0.first().cloned().ok_or_else(|| Unsupported("samples need one element in every array".into()))?;
         Ok(Shape::Seq(Box::new(first)))
     }
 }
@@ -131,7 +150,10 @@ const STANDARD: &[(&str, &str)] = &[
     ("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id"),
     ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z"),
     ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1"),
-    ("sensor_msgs/JointState", "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort"),
+    (
+        "sensor_msgs/JointState",
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort",
+    ),
     // visualization_msgs/MarkerArray as Jazzy defines it, with what it contains (types within a
     // package written with their package; the DDS suite checks the real thing with rclpy).
     ("builtin_interfaces/Duration", "int32 sec\nuint32 nanosec"),
@@ -187,10 +209,11 @@ fn field_shape(ty: &str) -> Shape {
         return Shape::Seq(Box::new(field_shape(inner)));
     }
     match ty {
-        "bool" | "int8" | "int16" | "int32" | "int64" | "uint8" | "uint16" | "uint32" | "uint64" | "float32" | "float64" | "string" => {
-            Shape::Prim(Box::leak(ty.to_string().into_boxed_str()))
-        }
-        _ => parse(&definition(if ty.contains('/') { ty.to_string() } else { format!("reassembly_interfaces/{ty}") }.as_str())),
+        "bool" | "int8" | "int16" | "int32" | "int64" | "uint8" | "uint16" | "uint32" | "uint64" | "float32"
+        | "float64" | "string" => Shape::Prim(Box::leak(ty.to_string().into_boxed_str())),
+        _ => parse(&definition(
+            if ty.contains('/') { ty.to_string() } else { format!("reassembly_interfaces/{ty}") }.as_str(),
+        )),
     }
 }
 
@@ -203,7 +226,13 @@ fn srv(name: &str) -> (Shape, Shape) {
 // ---- Samples: one element in every array, so element types show. ----
 
 fn sample_joint_state() -> JointState {
-    JointState { header: Header::default(), name: vec!["a".into()], position: vec![0.0], velocity: vec![0.0], effort: vec![0.0] }
+    JointState {
+        header: Header::default(),
+        name: vec!["a".into()],
+        position: vec![0.0],
+        velocity: vec![0.0],
+        effort: vec![0.0],
+    }
 }
 fn sample_joint_design() -> JointDesign {
     JointDesign { q: vec![0.0], ..Default::default() }
@@ -267,7 +296,11 @@ fn services_match_their_srv_files() {
     assert_eq!(shape(&GetDesignResponse { design: sample_design(), joint_state: sample_joint_state() }), resp);
     let (req, resp) = srv("Analyze");
     assert_eq!(shape(&AnalyzeRequest { free: vec!["q".into()], sensitivity: vec!["S23.s_parent".into()] }), req);
-    let sample = AnalyzeResponse { idle: vec!["U12.q[1]".into()], sensitivities: vec![sample_sensitivity()], ..Default::default() };
+    let sample = AnalyzeResponse {
+        idle: vec!["U12.q[1]".into()],
+        sensitivities: vec![sample_sensitivity()],
+        ..Default::default()
+    };
     assert_eq!(shape(&sample), resp);
 }
 

@@ -4,7 +4,7 @@
 
 use nalgebra::Vector3;
 use reassembly::kinematics::{jacobian, residual};
-use reassembly::params::{apply_step, unknowns, Field, Param};
+use reassembly::params::{Field, Param, apply_step, unknowns};
 use reassembly::{Mechanism, Workspace};
 
 use super::common::{euler, joint};
@@ -20,7 +20,8 @@ fn zoo() -> Mechanism {
 /// it (each joint's parent the body farther from the ground).
 fn zoo_towards(towards: bool) -> Mechanism {
     let kinds_tree = ["spherical", "universal", "cylindrical", "prismatic", "revolute", "fixed", "revolute"];
-    let bodies: Vec<String> = (0..=kinds_tree.len()).map(|i| if i == 0 { "ground".into() } else { format!("b{i}") }).collect();
+    let bodies: Vec<String> =
+        (0..=kinds_tree.len()).map(|i| if i == 0 { "ground".into() } else { format!("b{i}") }).collect();
     let mut joints = Vec::new();
     let mut seed = 0.37_f64;
     let mut next = || {
@@ -33,7 +34,8 @@ fn zoo_towards(towards: bool) -> Mechanism {
     };
     for (k, kind) in kinds_tree.iter().enumerate() {
         let (near, far) = (&bodies[k], &bodies[k + 1]);
-        let mut j = if towards { joint(&format!("T{k}"), kind, far, near) } else { joint(&format!("T{k}"), kind, near, far) };
+        let mut j =
+            if towards { joint(&format!("T{k}"), kind, far, near) } else { joint(&format!("T{k}"), kind, near, far) };
         j.s_parent = Some(vec![next(), next(), next()]);
         j.s_child = Some(vec![next(), next(), next()]);
         j.frame_parent = Some(random_frame(&mut next));
@@ -169,7 +171,8 @@ fn places_copy_takes_a_step_back() {
         let mut x = before.clone();
         // Entries of both signs, the largest in magnitude a negative one somewhere inside.
         let n = us.len() as f64;
-        let mut step: Vec<f64> = (0..us.len()).map(|i| if i % 2 == 0 { 0.1 + 0.5 * i as f64 / n } else { -0.05 }).collect();
+        let mut step: Vec<f64> =
+            (0..us.len()).map(|i| if i % 2 == 0 { 0.1 + 0.5 * i as f64 / n } else { -0.05 }).collect();
         let k = us.len() / 2;
         step[k] = -0.9;
         assert_eq!(places.apply(&mut x, &step), 0.9, "{free:?}: the largest change of an unknown");

@@ -3,8 +3,8 @@
 
 use reassembly::model::MechanismFile;
 use reassembly::params::Request;
-use reassembly::solver::{assemble, solve, SolveOptions};
-use reassembly::{kinematics, Mechanism, SolverWorkspace};
+use reassembly::solver::{SolveOptions, assemble, solve};
+use reassembly::{Mechanism, SolverWorkspace, kinematics};
 
 use super::common::{assembled, bennett, close_at, independent_violation, joint, two_loop};
 
@@ -41,7 +41,12 @@ fn two_loops_with_prismatic_and_cylindrical_joints_universal_and_revolute_cuts()
     assert!(independent_violation(&m, &a.design) < 1e-9);
 
     for free in [&["q"][..], &["q", "s"], &["q", "s", "p"], &["s"]] {
-        let o = change(&m, &a.design, &[("Sc.s_parent", vec![0.85, 0.05, 0.4]), ("Pe.s_parent", vec![0.3, 0.45, -0.2])], free);
+        let o = change(
+            &m,
+            &a.design,
+            &[("Sc.s_parent", vec![0.85, 0.05, 0.4]), ("Pe.s_parent", vec![0.3, 0.45, -0.2])],
+            free,
+        );
         assert!(o.report.converged, "free {free:?}: {}", o.report.message);
         assert!(independent_violation(&m, &o.design) < 1e-9, "free {free:?}");
         assert_eq!(o.design.joints[2].s_parent, nalgebra::Vector3::new(0.85, 0.05, 0.4));
@@ -66,15 +71,27 @@ fn a_change_of_any_parameter_of_any_joint_closes_the_loops() {
     let mut checked = 0;
     for (k, j) in m.joints.iter().enumerate() {
         let p = &m.nominal.joints[k];
-        let vector = |v: &nalgebra::Vector3<f64>| (v + nalgebra::Vector3::new(0.01, -0.01, 0.005)).iter().copied().collect::<Vec<f64>>();
+        let vector = |v: &nalgebra::Vector3<f64>| {
+            (v + nalgebra::Vector3::new(0.01, -0.01, 0.005)).iter().copied().collect::<Vec<f64>>()
+        };
         let frame = |c: &nalgebra::Matrix3<f64>| {
             let t = turn * c;
             (0..9).map(|i| t[(i / 3, i % 3)]).collect::<Vec<f64>>()
         };
-        let changes = [("s_parent", vector(&p.s_parent)), ("s_child", vector(&p.s_child)), ("frame_parent", frame(&p.frame_parent)), ("frame_child", frame(&p.frame_child))];
+        let changes = [
+            ("s_parent", vector(&p.s_parent)),
+            ("s_child", vector(&p.s_child)),
+            ("frame_parent", frame(&p.frame_parent)),
+            ("frame_child", frame(&p.frame_child)),
+        ];
         // Every other joint's child-side vector and frame free too (groups `s` and `p` have
         // the cut joints' only).
-        let others: Vec<String> = m.joints.iter().filter(|o| o.name != j.name).flat_map(|o| [format!("{}.s_child", o.name), format!("{}.frame_child", o.name)]).collect();
+        let others: Vec<String> = m
+            .joints
+            .iter()
+            .filter(|o| o.name != j.name)
+            .flat_map(|o| [format!("{}.s_child", o.name), format!("{}.frame_child", o.name)])
+            .collect();
         let wide: Vec<&str> = ["q", "s", "p"].into_iter().chain(others.iter().map(String::as_str)).collect();
         for (field, value) in &changes {
             let name = format!("{}.{field}", j.name);
@@ -104,7 +121,11 @@ fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
     // Table 2's change, link 2 too short, Table 3's (a frame turned a quarter turn, which the
     // continuation takes in stages).
     let table3 = ("R43.frame_parent".to_string(), reassembly::paper::TABLE3_MATRIX.to_vec());
-    for (change, limits) in [(("S23.s_parent".to_string(), vec![0.0, -10.0, 0.0]), 1..13), (("S23.s_parent".to_string(), vec![0.0, -6.0, 0.0]), 100..101), (table3, 1..30)] {
+    for (change, limits) in [
+        (("S23.s_parent".to_string(), vec![0.0, -10.0, 0.0]), 1..13),
+        (("S23.s_parent".to_string(), vec![0.0, -6.0, 0.0]), 100..101),
+        (table3, 1..30),
+    ] {
         let label = format!("{change:?}");
         let r = Request::parse(&m, &[change], &["q".to_string()]).unwrap();
         for max_iterations in limits {
@@ -122,9 +143,17 @@ fn a_failed_solve_reports_the_residual_of_the_design_it_returns() {
                 // the sines and cosines they had (`kinematics::turned`), a fresh one takes them.
                 let norm = fresh.residual.norm();
                 assert!((o.report.residual_norm - norm).abs() <= 1e-12, "{what}: {} {norm}", o.report.residual_norm);
-                assert!((o.report.cut_residuals[0] - norm).abs() <= 1e-12 && o.report.cut_residuals.len() == 1, "{what}: {:?} {norm}", o.report.cut_residuals);
+                assert!(
+                    (o.report.cut_residuals[0] - norm).abs() <= 1e-12 && o.report.cut_residuals.len() == 1,
+                    "{what}: {:?} {norm}",
+                    o.report.cut_residuals
+                );
                 let said = format!("smallest ||Phi|| reached {:.3e}", o.report.residual_norm);
-                assert!(o.report.message.starts_with("not assembled: ") && o.report.message.contains(&said), "{what}: {}", o.report.message);
+                assert!(
+                    o.report.message.starts_with("not assembled: ") && o.report.message.contains(&said),
+                    "{what}: {}",
+                    o.report.message
+                );
             }
         }
     }
@@ -157,8 +186,8 @@ fn free_parameters_that_move_no_cut_keep_their_values() {
 /// four-bar alone, and the second stays as it was.
 #[test]
 fn a_loop_with_nothing_free_leaves_the_others_their_chord_steps() {
-    use reassembly::generate::{fourbars, Kind};
-    use reassembly::params::{free_params, Change};
+    use reassembly::generate::{Kind, fourbars};
+    use reassembly::params::{Change, free_params};
     let opts = SolveOptions::default();
     let solved = |m: &Mechanism, change: &str, free: &[String]| {
         let mut ws = SolverWorkspace::new(m);
@@ -196,14 +225,25 @@ fn the_iteration_budget_bounds_the_least_squares_too() {
         let o = solve(&m, &mut ws, &start, &r.changes, &r.free, &opts);
         assert!(!o.report.converged);
         assert_eq!(o.report.iterations, n, "{}", o.report.message);
-        assert!(o.report.message.starts_with(&format!("not assembled: iteration limit reached after {n} iterations")), "{}", o.report.message);
+        assert!(
+            o.report.message.starts_with(&format!("not assembled: iteration limit reached after {n} iterations")),
+            "{}",
+            o.report.message
+        );
     }
     // The plain iteration (no continuation) stops when it has not beaten its smallest residual
     // for 8 steps, well within the budget.
     let opts = SolveOptions { continuation: false, ..SolveOptions::default() };
     let o = solve(&m, &mut ws, &start, &r.changes, &r.free, &opts);
     assert!(o.report.iterations > 8 && o.report.iterations < 20, "{}", o.report.message);
-    assert!(o.report.message.starts_with(&format!("not assembled: the Newton iteration stopped contracting after {} iterations", o.report.iterations)), "{}", o.report.message);
+    assert!(
+        o.report.message.starts_with(&format!(
+            "not assembled: the Newton iteration stopped contracting after {} iterations",
+            o.report.iterations
+        )),
+        "{}",
+        o.report.message
+    );
 }
 
 #[test]
@@ -226,7 +266,8 @@ fn every_cut_kind_closes_after_a_design_change() {
     for jf in &mut j {
         seed = (seed * 3.7 + 0.31).fract();
         jf.s_parent = Some(vec![seed, 1.0 - seed, 0.5 * seed]);
-        jf.frame_parent = Some(super::common::euler(&reassembly::rotation::exp(&nalgebra::Vector3::new(seed, -seed, 0.3))));
+        jf.frame_parent =
+            Some(super::common::euler(&reassembly::rotation::exp(&nalgebra::Vector3::new(seed, -seed, 0.3))));
     }
     let f = MechanismFile {
         name: "cuts".into(),
@@ -243,7 +284,8 @@ fn every_cut_kind_closes_after_a_design_change() {
     let a = assemble(&m, &mut ws, &SolveOptions::default());
     assert!(a.report.converged, "{}", a.report.message);
     assert!(independent_violation(&m, &a.design) < 1e-9);
-    let o = change(&m, &a.design, &[("S3.s_parent", vec![0.1, 0.2, 0.3]), ("S5.s_parent", vec![0.3, 0.2, 0.1])], &["q"]);
+    let o =
+        change(&m, &a.design, &[("S3.s_parent", vec![0.1, 0.2, 0.3]), ("S5.s_parent", vec![0.3, 0.2, 0.1])], &["q"]);
     assert!(o.report.converged, "{}", o.report.message);
     assert!(independent_violation(&m, &o.design) < 1e-9);
 }
@@ -293,7 +335,7 @@ fn a_generic_four_revolute_loop_does_not_move() {
 
 #[test]
 fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
-    use reassembly::generate::{design_change, fourbars, Kind};
+    use reassembly::generate::{Kind, design_change, fourbars};
     for kind in [Kind::Chain, Kind::Independent] {
         let n = 12;
         let m = Mechanism::from_file(fourbars(n, kind)).unwrap();
@@ -303,10 +345,13 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
         let blocks = reassembly::solver::Blocks::new(&m, &q);
         assert_eq!((blocks.len(), blocks.is_empty()), (n, false), "{kind:?}");
         // Each loop a block of its own four coordinates (R41, U12, R43), none of another's.
-        let mut seen: Vec<usize> = blocks.iter().flat_map(|(cuts, cols)| {
-            assert_eq!((cuts.len(), cols.len()), (1, 4), "{kind:?}");
-            cols.to_vec()
-        }).collect();
+        let mut seen: Vec<usize> = blocks
+            .iter()
+            .flat_map(|(cuts, cols)| {
+                assert_eq!((cuts.len(), cols.len()), (1, 4), "{kind:?}");
+                cols.to_vec()
+            })
+            .collect();
         seen.sort();
         assert_eq!(seen, (0..q.len()).collect::<Vec<_>>(), "{kind:?}");
         // No cut joint, no block.
@@ -314,7 +359,10 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
         let mut tree = open.source.clone();
         tree.joints.retain(|j| !j.cut);
         let tree = Mechanism::from_file(tree).unwrap();
-        let none = reassembly::solver::Blocks::new(&tree, &reassembly::params::unknowns(&tree, &reassembly::params::group(&tree, "q").unwrap()));
+        let none = reassembly::solver::Blocks::new(
+            &tree,
+            &reassembly::params::unknowns(&tree, &reassembly::params::group(&tree, "q").unwrap()),
+        );
         assert_eq!((none.len(), none.is_empty()), (0, true), "{kind:?}");
         let mut ws = SolverWorkspace::new(&m);
         let a = assemble(&m, &mut ws, &SolveOptions::default());
@@ -325,7 +373,9 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
         assert!(o.report.converged, "{kind:?}: {}", o.report.message);
         assert!(independent_violation(&m, &o.design) < 1e-9);
         // Every loop reaches the paper's Table 2 column 4: the loops are copies.
-        let r41: Vec<f64> = (1..=n).map(|k| o.design.q[m.joints[m.joint_index(&format!("R41_{k}")).unwrap()].q_offset].to_degrees()).collect();
+        let r41: Vec<f64> = (1..=n)
+            .map(|k| o.design.q[m.joints[m.joint_index(&format!("R41_{k}")).unwrap()].q_offset].to_degrees())
+            .collect();
         for v in r41 {
             assert!((v - 28.9745).abs() < 0.005, "{kind:?}: {v}");
         }
@@ -336,7 +386,7 @@ fn generated_chains_and_independent_loops_reassemble_as_independent_blocks() {
 /// loads from its text: the YAML parser's default budget of 250 000 nodes refused it.
 #[test]
 fn generated_ten_thousand_loops_load_from_their_yaml() {
-    use reassembly::generate::{fourbars, Kind};
+    use reassembly::generate::{Kind, fourbars};
     let n = 10_000;
     let text = reassembly::model::file::to_yaml(&fourbars(n, Kind::Chain)).unwrap();
     let m = Mechanism::from_yaml(&text).unwrap_or_else(|e| panic!("{e}"));
@@ -391,7 +441,12 @@ fn a_change_of_a_free_parameter_is_a_start() {
         reassembly::params::set(&m, &mut written, r.changes[0].param, &r.changes[0].value);
         let started = solve(&m, &mut ws, &written, &[], &r.free, &opts);
         assert!(changed.report.converged, "{}: {}", set.0, changed.report.message);
-        assert_eq!((changed.report.iterations, changed.report.stages), (started.report.iterations, started.report.stages), "{}", set.0);
+        assert_eq!(
+            (changed.report.iterations, changed.report.stages),
+            (started.report.iterations, started.report.stages),
+            "{}",
+            set.0
+        );
         assert_eq!(changed.design, started.design, "{}", set.0);
     }
 }
@@ -407,7 +462,12 @@ fn a_structure_without_coordinates_is_closed_by_its_attachments() {
     cut.s_parent = Some(vec![0.5, 0.0, 0.0]);
     cut.s_child = Some(vec![2.0, 0.0, 0.0]);
     cut.cut = true;
-    let file = MechanismFile { name: "beam".into(), ground: "ground".into(), bodies: vec!["ground".into(), "beam".into()], joints: vec![base, cut] };
+    let file = MechanismFile {
+        name: "beam".into(),
+        ground: "ground".into(),
+        bodies: vec!["ground".into(), "beam".into()],
+        joints: vec![base, cut],
+    };
     let m = Mechanism::from_file(file).unwrap();
     assert_eq!(m.nq, 0);
     assert!((independent_violation(&m, &m.nominal) - 0.5).abs() < 1e-12, "the gap");

@@ -11,10 +11,10 @@ mod errors;
 #[cfg(feature = "cli")]
 mod import;
 mod interfaces;
-mod node_core;
 mod jacobian;
 mod mechanisms;
 mod modes;
+mod node_core;
 mod paper;
 mod properties;
 #[cfg(feature = "cli")]

@@ -6,7 +6,7 @@
 use std::f64::consts::PI;
 
 use nalgebra::Vector3;
-use reassembly::modes::{modes, ModeError, ModeOptions, Modes};
+use reassembly::modes::{ModeError, ModeOptions, Modes, modes};
 use reassembly::params::free_params;
 use reassembly::{Design, Mechanism, Workspace};
 
@@ -27,7 +27,8 @@ fn wrap(a: f64) -> f64 {
 /// refined by a pattern search that halves its step, kept if `g` falls below 1e-9 there.
 fn zeros_on_torus(g: impl Fn(f64, f64) -> f64, n: usize) -> Vec<(f64, f64)> {
     let h = 2.0 * PI / n as f64;
-    let grid: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| g(-PI + h * i as f64, -PI + h * j as f64)).collect()).collect();
+    let grid: Vec<Vec<f64>> =
+        (0..n).map(|i| (0..n).map(|j| g(-PI + h * i as f64, -PI + h * j as f64)).collect()).collect();
     let v = |i: isize, j: isize| grid[i.rem_euclid(n as isize) as usize][j.rem_euclid(n as isize) as usize];
     let mut zeros: Vec<(f64, f64)> = Vec::new();
     for i in 0..n as isize {
@@ -40,7 +41,16 @@ fn zeros_on_torus(g: impl Fn(f64, f64) -> f64, n: usize) -> Vec<(f64, f64)> {
             let (mut u, mut w, mut best, mut step) = (-PI + h * i as f64, -PI + h * j as f64, here, h);
             while step > 1e-12 {
                 let mut moved = false;
-                for (a, b) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0)] {
+                for (a, b) in [
+                    (1.0, 0.0),
+                    (-1.0, 0.0),
+                    (0.0, 1.0),
+                    (0.0, -1.0),
+                    (1.0, 1.0),
+                    (-1.0, -1.0),
+                    (1.0, -1.0),
+                    (-1.0, 1.0),
+                ] {
                     let t = g(u + a * step, w + b * step);
                     if t < best {
                         (u, w, best, moved) = (u + a * step, w + b * step, t, true);
@@ -96,7 +106,10 @@ fn a_planar_fourbar_with_its_crank_held_has_the_two_assemblies_of_the_closed_for
         assert!(independent_violation(&m, &mode.design) < 1e-9, "{}", independent_violation(&m, &mode.design));
         assert_eq!(mode.design.q[0], 0.7, "the crank is held");
         let c = independent_joint_points(&m, &mode.design)[r3];
-        let k = expected.iter().position(|x| (x - c).norm() < 1e-9).unwrap_or_else(|| panic!("{c} is neither of {expected:?}"));
+        let k = expected
+            .iter()
+            .position(|x| (x - c).norm() < 1e-9)
+            .unwrap_or_else(|| panic!("{c} is neither of {expected:?}"));
         matched[k] = true;
     }
     assert_eq!(matched, [true, true]);
@@ -144,7 +157,10 @@ fn a_spatial_rssr_with_its_crank_held_has_the_two_assemblies_of_the_closed_form(
     for mode in &out.modes {
         assert!(independent_violation(&m, &mode.design) < 1e-9);
         let p = independent_joint_points(&m, &mode.design)[s3];
-        let k = expected.iter().position(|x| (x - p).norm() < 1e-9).unwrap_or_else(|| panic!("{p} is neither of {expected:?}"));
+        let k = expected
+            .iter()
+            .position(|x| (x - p).norm() < 1e-9)
+            .unwrap_or_else(|| panic!("{p} is neither of {expected:?}"));
         matched[k] = true;
         // A sphere's Z-Y-X angles are one of two sets for its rotation, (a, b, c) and (a + pi,
         // pi - b, c + pi): a mode keeps the set nearer the design over the coordinates not idle
@@ -172,7 +188,12 @@ fn the_bennett_linkage_with_one_joint_held_has_the_assemblies_a_brute_force_coun
     assert_eq!(zeros.len(), 1, "{zeros:?}");
     assert_eq!(out.count, zeros.len() as f64, "modes {:?}, zeros {zeros:?}", out.loops[0].modes);
     for z in &zeros {
-        assert!(out.modes.iter().any(|mode| wrap(mode.design.q[1] - z.0).abs() < 1e-6 && wrap(mode.design.q[2] - z.1).abs() < 1e-6), "{z:?} not found");
+        assert!(
+            out.modes
+                .iter()
+                .any(|mode| wrap(mode.design.q[1] - z.0).abs() < 1e-6 && wrap(mode.design.q[2] - z.1).abs() < 1e-6),
+            "{z:?} not found"
+        );
     }
     // With R1 free too the linkage moves (Bennett's one degree of freedom): no isolated modes.
     match found(&m, &m.nominal, &["q"]) {
@@ -203,7 +224,9 @@ fn the_papers_fourbar_has_the_assemblies_a_brute_force_count_finds() {
     let normal = (b - a).cross(&(c - a)).normalize();
     // The circumcentre of a, b, c.
     let (ab, ac) = (b - a, c - a);
-    let centre = a + (ab.norm_squared() * ac.cross(&ab.cross(&ac)) + ac.norm_squared() * ab.cross(&ac).cross(&ab)) / (2.0 * ab.cross(&ac).norm_squared());
+    let centre = a
+        + (ab.norm_squared() * ac.cross(&ab.cross(&ac)) + ac.norm_squared() * ab.cross(&ac).cross(&ab))
+            / (2.0 * ab.cross(&ac).norm_squared());
     let radius = (a - centre).norm();
     let off_circle = |u: f64, v: f64| {
         let mut d = m.nominal.clone();
@@ -217,7 +240,12 @@ fn the_papers_fourbar_has_the_assemblies_a_brute_force_count_finds() {
     assert_eq!(out.count, zeros.len() as f64, "modes {:?}, zeros {zeros:?}", out.loops[0].modes);
     assert_eq!(out.count, 4.0, "the count stated in the module's documentation of the tests");
     for z in &zeros {
-        assert!(out.modes.iter().any(|mode| wrap(mode.design.q[0] - z.0).abs() < 1e-6 && wrap(mode.design.q[qu] - z.1).abs() < 1e-6), "{z:?} not found");
+        assert!(
+            out.modes
+                .iter()
+                .any(|mode| wrap(mode.design.q[0] - z.0).abs() < 1e-6 && wrap(mode.design.q[qu] - z.1).abs() < 1e-6),
+            "{z:?} not found"
+        );
     }
     // U12's second angle is idle, and every mode keeps the design's value of it.
     assert_eq!(out.loops[0].idle, vec![qu + 1]);
@@ -264,7 +292,10 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     }
     // The table: a column a coordinate, each value right-aligned under its name however long the
     // name (R41 renamed here), angles in degrees.
-    let long = reassembly::SPATIAL_FOURBAR_YAML.replace("    type: revolute\n    parent: ground\n", "    type: revolute\n    coordinate_names: [left_crank_angle_of_the_linkage]\n    parent: ground\n");
+    let long = reassembly::SPATIAL_FOURBAR_YAML.replace(
+        "    type: revolute\n    parent: ground\n",
+        "    type: revolute\n    coordinate_names: [left_crank_angle_of_the_linkage]\n    parent: ground\n",
+    );
     assert_ne!(long, reassembly::SPATIAL_FOURBAR_YAML);
     let dir = super::common::Scratch::new();
     let path = dir.file("long-names.yaml", &long);
@@ -277,7 +308,10 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     let row = lines[header + 1];
     assert_eq!(row.split_whitespace().count(), 3 + names.len(), "{stdout}");
     for (n, &end) in names.iter().zip(&ends) {
-        assert!(row.len() >= end && row.as_bytes()[end - 1] == b'd' && (end == row.len() || row.as_bytes()[end] == b' '), "{n} column: {stdout}");
+        assert!(
+            row.len() >= end && row.as_bytes()[end - 1] == b'd' && (end == row.len() || row.as_bytes()[end] == b' '),
+            "{n} column: {stdout}"
+        );
     }
     let shown: f64 = row[..ends[0] - 1].rsplit(' ').next().unwrap().parse().unwrap();
     assert!((shown - r41).abs() <= 0.5e-4, "the JSON's nearest mode, to the table's 4 decimals: {shown} {r41}");
@@ -285,11 +319,19 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     let (code, stdout, _) = run(&["modes", "--set", "S23.s_parent=0,-10,0", "--starts", "8", "--limit", "1", "--json"]);
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    assert_eq!((v["loops"][0]["starts"].clone(), v["count"].clone(), v["modes"].as_array().unwrap().len()), (8.into(), 2.0.into(), 1));
+    assert_eq!(
+        (v["loops"][0]["starts"].clone(), v["count"].clone(), v["modes"].as_array().unwrap().len()),
+        (8.into(), 2.0.into(), 1)
+    );
     // A block with no free coordinate (the second of two independent four-bars, all of whose
     // coordinates are held) has its line and no table.
-    let two = dir.file("two-blocks.yaml", &reassembly::model::file::to_yaml(&reassembly::generate::fourbars(2, reassembly::generate::Kind::Independent)).unwrap());
-    let (code, stdout, stderr) = run(&["modes", "--config", two.to_str().unwrap(), "--free", "R41_1.q,U12_1.q,R43_1.q"]);
+    let two = dir.file(
+        "two-blocks.yaml",
+        &reassembly::model::file::to_yaml(&reassembly::generate::fourbars(2, reassembly::generate::Kind::Independent))
+            .unwrap(),
+    );
+    let (code, stdout, stderr) =
+        run(&["modes", "--config", two.to_str().unwrap(), "--free", "R41_1.q,U12_1.q,R43_1.q"]);
     assert_eq!(code, 0, "{stderr}");
     assert_eq!(stdout.lines().filter(|l| l.trim_start().starts_with("mode ")).count(), 1, "one table: {stdout}");
     assert!(stdout.lines().any(|l| l.starts_with("loop(s) closed by S23_2: 1 mode(s)")), "{stdout}");
@@ -301,20 +343,37 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     // Not coordinates, or a loop that still moves: one error line, exit 2.
     let (code, stdout, stderr) = run(&["modes", "--free", "s"]);
     assert_eq!((code, stdout.as_str()), (2, ""));
-    assert!(stderr.lines().last().unwrap().starts_with("error: assembly modes are counted over joint coordinates only"), "{stderr}");
+    assert!(
+        stderr.lines().last().unwrap().starts_with("error: assembly modes are counted over joint coordinates only"),
+        "{stderr}"
+    );
     let (code, _, stderr) = run(&["modes", "--config", "config/bennett.yaml"]);
     assert_eq!(code, 2);
-    assert!(stderr.contains("error: the loop(s) closed by R4 move with these coordinates free (1 degree(s) of freedom"), "{stderr}");
+    assert!(
+        stderr.contains("error: the loop(s) closed by R4 move with these coordinates free (1 degree(s) of freedom"),
+        "{stderr}"
+    );
     // solve from another assembly's estimates: the change is reached in another mode, and says so.
-    let other = reassembly::SPATIAL_FOURBAR_YAML.replace("q_deg: [0]", "q_deg: [-128.73]").replace("q_deg: [180, 227.6]", "q_deg: [-62.37, 227.6]").replace("q_deg: [208.3]", "q_deg: [139.17]");
+    let other = reassembly::SPATIAL_FOURBAR_YAML
+        .replace("q_deg: [0]", "q_deg: [-128.73]")
+        .replace("q_deg: [180, 227.6]", "q_deg: [-62.37, 227.6]")
+        .replace("q_deg: [208.3]", "q_deg: [139.17]");
     assert_ne!(other, reassembly::SPATIAL_FOURBAR_YAML);
     let path = dir.file("other-mode.yaml", &other);
-    let (code, stdout, _) = run(&["solve", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
+    let (code, stdout, _) =
+        run(&["solve", "--config", path.to_str().unwrap(), "--set", "S23.s_parent=0,-10,0", "--json"]);
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["result"]["converged"], true);
     assert_eq!(v["result"]["mode_changed"], true);
-    assert!(v["result"]["mode_note"].as_str().unwrap().starts_with("no assembly in the start's mode: the new design has 2 assembly mode(s)"), "{}", v["result"]);
+    assert!(
+        v["result"]["mode_note"]
+            .as_str()
+            .unwrap()
+            .starts_with("no assembly in the start's mode: the new design has 2 assembly mode(s)"),
+        "{}",
+        v["result"]
+    );
     // --mode K starts from mode K of the assembled design and stays in it: four different
     // results for a small change, each in its own mode, and no fifth mode.
     let mut r41 = Vec::new();
@@ -322,7 +381,10 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
         let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-11.9,0", "--mode", &k.to_string(), "--json"]);
         assert_eq!(code, 0, "mode {k}");
         let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-        assert_eq!((v["result"]["converged"].clone(), v["result"]["mode_changed"].clone(), v["result"]["mode"].clone()), (true.into(), false.into(), k.into()));
+        assert_eq!(
+            (v["result"]["converged"].clone(), v["result"]["mode_changed"].clone(), v["result"]["mode"].clone()),
+            (true.into(), false.into(), k.into())
+        );
         r41.push(v["result"]["joints"]["R41"]["q"][0].as_f64().unwrap());
     }
     assert!(r41.iter().enumerate().all(|(i, a)| r41[..i].iter().all(|b| (a - b).abs() > 0.1)), "{r41:?}");
@@ -334,12 +396,23 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
     let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-10,0", "--mode", "3", "--json"]);
     assert_eq!(code, 1);
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    assert!(v["result"]["message"].as_str().unwrap().starts_with("not assembled: the continuation could not reach"), "{}", v["result"]["message"]);
+    assert!(
+        v["result"]["message"].as_str().unwrap().starts_with("not assembled: the continuation could not reach"),
+        "{}",
+        v["result"]["message"]
+    );
     // The impossible change says that no mode closes it.
     let (code, stdout, _) = run(&["solve", "--set", "S23.s_parent=0,-6,0", "--json"]);
     assert_eq!(code, 1);
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    assert!(v["result"]["message"].as_str().unwrap().ends_with("no assembly mode of the new design closes the loop(s) of S23 (64 starts)"), "{}", v["result"]["message"]);
+    assert!(
+        v["result"]["message"]
+            .as_str()
+            .unwrap()
+            .ends_with("no assembly mode of the new design closes the loop(s) of S23 (64 starts)"),
+        "{}",
+        v["result"]["message"]
+    );
 }
 
 /// The paper's four-bar assembled from the estimates of another of its assemblies, then Table 2's
@@ -347,7 +420,7 @@ fn the_modes_command_lists_them_nearest_first_and_says_when_there_is_none() {
 /// the nearest is returned, and an impossible design is declared so only when no mode closes it.
 #[test]
 fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is_impossible() {
-    use reassembly::modes::{solve_in_any_mode, Reached};
+    use reassembly::modes::{Reached, solve_in_any_mode};
     use reassembly::params::Change;
     use reassembly::solver::{assemble, solve};
     use reassembly::{SolveOptions, SolverWorkspace};
@@ -355,22 +428,41 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     let mut ws = SolverWorkspace::new(&m);
     let opts = SolveOptions::default();
     let mut estimates = m.nominal.clone();
-    estimates.q.copy_from_slice(&[-128.73f64.to_radians(), -62.37f64.to_radians(), 227.6f64.to_radians(), 139.17f64.to_radians()]);
+    estimates.q.copy_from_slice(&[
+        -128.73f64.to_radians(),
+        -62.37f64.to_radians(),
+        227.6f64.to_radians(),
+        139.17f64.to_radians(),
+    ]);
     let start = solve(&m, &mut ws, &estimates, &[], &free_params(&m, &["q".into()], &[]).unwrap(), &opts);
     assert!(start.report.converged);
     let free = free_params(&m, &["q".into()], &[]).unwrap();
     let change = |y: f64| vec![Change::parse(&m, "S23.s_parent", &[0.0, y, 0.0]).unwrap().0];
-    let (out, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &opts, &ModeOptions::default());
-    assert!(!solve(&m, &mut ws, &start.design, &change(-10.0), &free, &opts).report.converged, "the plain solve fails from there");
+    let (out, reached) =
+        solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &opts, &ModeOptions::default());
+    assert!(
+        !solve(&m, &mut ws, &start.design, &change(-10.0), &free, &opts).report.converged,
+        "the plain solve fails from there"
+    );
     assert_eq!(reached, Reached::OtherMode { count: 2.0 });
-    assert!(out.report.converged && out.report.message.starts_with("assembled from the nearest of the new design's 2 assembly mode(s)"), "{}", out.report.message);
+    assert!(
+        out.report.converged
+            && out.report.message.starts_with("assembled from the nearest of the new design's 2 assembly mode(s)"),
+        "{}",
+        out.report.message
+    );
     assert!(independent_violation(&m, &out.design) < 1e-9);
     // It is the mode of the new design nearest the start's configuration.
     let mut changed = start.design.clone();
     changed.joints[m.joint_index("S23").unwrap()].s_parent = Vector3::new(0.0, -10.0, 0.0);
     let all = found(&m, &changed, &["q"]).unwrap();
     let nearest = &all.modes[0].design;
-    assert!((0..4).filter(|&q| q != 2).all(|q| wrap(out.design.q[q] - nearest.q[q]).abs() < 1e-8), "{:?} {:?}", out.design.q, nearest.q);
+    assert!(
+        (0..4).filter(|&q| q != 2).all(|q| wrap(out.design.q[q] - nearest.q[q]).abs() < 1e-8),
+        "{:?} {:?}",
+        out.design.q,
+        nearest.q
+    );
     // Its iterations are those of both solves: the one from the start that failed, and the one
     // from the mode to the solver's tolerances.
     let failed = solve(&m, &mut ws, &start.design, &change(-10.0), &free, &opts).report.iterations;
@@ -379,25 +471,56 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
     assert_eq!(out.report.iterations, failed + from_mode, "{failed} + {from_mode}");
     // Reached from the start in its own mode: no search.
     let assembled = assemble(&m, &mut ws, &opts).design;
-    let (ok, reached) = solve_in_any_mode(&m, &mut ws, &assembled, &change(-10.0), &free, &opts, &ModeOptions::default());
+    let (ok, reached) =
+        solve_in_any_mode(&m, &mut ws, &assembled, &change(-10.0), &free, &opts, &ModeOptions::default());
     assert!(ok.report.converged && reached == Reached::FromStart);
     // Impossible: no mode anywhere, and the solve's own failure is kept.
-    let (bad, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &free, &opts, &ModeOptions::default());
+    let (bad, reached) =
+        solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &free, &opts, &ModeOptions::default());
     assert!(!bad.report.converged);
     assert_eq!(reached, Reached::Nowhere { open: vec!["S23".to_string()], starts: 64 });
     // A frame among the free unknowns (which does not help here): the other modes cannot be
     // searched, and that is said.
     let mixed = free_params(&m, &["q".into(), "R41.frame_child".into()], &[]).unwrap();
-    let (bad, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &mixed, &opts, &ModeOptions::default());
+    let (bad, reached) =
+        solve_in_any_mode(&m, &mut ws, &start.design, &change(-6.0), &mixed, &opts, &ModeOptions::default());
     assert!(!bad.report.converged);
-    assert!(matches!(reached, Reached::NotSearched(ref why) if why.contains("joint coordinates only, and R41.frame_child")), "{reached:?}");
+    assert!(
+        matches!(reached, Reached::NotSearched(ref why) if why.contains("joint coordinates only, and R41.frame_child")),
+        "{reached:?}"
+    );
     // Out of iterations is not a design without an assembly: the modes are searched, and the
     // same mode is returned.
-    let (short, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &SolveOptions { max_iterations: 2, ..opts.clone() }, &ModeOptions::default());
-    assert!(short.report.converged && reached == Reached::OtherMode { count: 2.0 }, "{reached:?} {}", short.report.message);
-    assert!((0..4).filter(|&q| q != 2).all(|q| wrap(short.design.q[q] - nearest.q[q]).abs() < 1e-8), "{:?} {:?}", short.design.q, nearest.q);
+    let (short, reached) = solve_in_any_mode(
+        &m,
+        &mut ws,
+        &start.design,
+        &change(-10.0),
+        &free,
+        &SolveOptions { max_iterations: 2, ..opts.clone() },
+        &ModeOptions::default(),
+    );
+    assert!(
+        short.report.converged && reached == Reached::OtherMode { count: 2.0 },
+        "{reached:?} {}",
+        short.report.message
+    );
+    assert!(
+        (0..4).filter(|&q| q != 2).all(|q| wrap(short.design.q[q] - nearest.q[q]).abs() < 1e-8),
+        "{:?} {:?}",
+        short.design.q,
+        nearest.q
+    );
     // Out of time is the caller's budget: no search.
-    let (late, reached) = solve_in_any_mode(&m, &mut ws, &start.design, &change(-10.0), &free, &SolveOptions { timeout: Some(std::time::Duration::from_nanos(1)), ..opts.clone() }, &ModeOptions::default());
+    let (late, reached) = solve_in_any_mode(
+        &m,
+        &mut ws,
+        &start.design,
+        &change(-10.0),
+        &free,
+        &SolveOptions { timeout: Some(std::time::Duration::from_nanos(1)), ..opts.clone() },
+        &ModeOptions::default(),
+    );
     assert!(!late.report.converged && late.report.timed_out && reached == Reached::FromStart, "{reached:?}");
 }
 
@@ -406,7 +529,7 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
 /// declared impossible nor solved in a mode numbered by a search cut short.
 #[test]
 fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
-    use reassembly::modes::{solve_in_any_mode, solve_in_mode, Reached};
+    use reassembly::modes::{Reached, solve_in_any_mode, solve_in_mode};
     use reassembly::params::Change;
     use reassembly::solver::assemble;
     use reassembly::{SolveOptions, SolverWorkspace};
@@ -417,8 +540,15 @@ fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
     let free = free_params(&m, &["q".into()], &[]).unwrap();
     let past = ModeOptions { deadline: Some(std::time::Instant::now()), ..ModeOptions::default() };
     let cut = modes(&m, &mut ws.kinematics, &start, &free, &past).unwrap();
-    assert_eq!((cut.loops[0].starts, cut.loops[0].timed_out, cut.loops[0].modes.len()), (1, true, 1), "the design itself only");
-    let later = ModeOptions { deadline: std::time::Instant::now().checked_add(std::time::Duration::from_secs(3600)), ..ModeOptions::default() };
+    assert_eq!(
+        (cut.loops[0].starts, cut.loops[0].timed_out, cut.loops[0].modes.len()),
+        (1, true, 1),
+        "the design itself only"
+    );
+    let later = ModeOptions {
+        deadline: std::time::Instant::now().checked_add(std::time::Duration::from_secs(3600)),
+        ..ModeOptions::default()
+    };
     let whole = modes(&m, &mut ws.kinematics, &start, &free, &later).unwrap();
     assert_eq!((whole.loops[0].starts, whole.loops[0].timed_out, whole.loops[0].modes.len()), (64, false, 4));
     // The impossible change of Table 2's kind: out of time is not "no assembly anywhere".
@@ -434,7 +564,8 @@ fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
     assert_eq!(err.to_string(), "mode 1: out of time after 1 of 64 starts of the search for the start's modes");
     assert!(solve_in_mode(&m, &mut ws, &start, 3, &[], &free, &opts, &later).unwrap().0.report.converged);
     // A solve's options give the search their time limit from now, and none without one.
-    let limited = ModeOptions::for_solve(&SolveOptions { timeout: Some(std::time::Duration::from_secs(60)), ..opts.clone() });
+    let limited =
+        ModeOptions::for_solve(&SolveOptions { timeout: Some(std::time::Duration::from_secs(60)), ..opts.clone() });
     let left = limited.deadline.unwrap().duration_since(std::time::Instant::now());
     assert!(left <= std::time::Duration::from_secs(60) && left > std::time::Duration::from_secs(50), "{left:?}");
     assert_eq!(ModeOptions::for_solve(&opts).deadline, None);
@@ -472,10 +603,16 @@ fn changed_loops_tells_every_other_mode_apart_and_a_change_in_the_same_mode_not(
     let change = vec![Change::parse(&m, "S23.s_parent", &[0.0, -10.0, 0.0]).unwrap().0];
     let same = solve(&m, &mut ws, &start, &change, &free, &opts);
     assert!(same.report.converged);
-    assert_eq!(changed_loops(&m, &mut ws, &start, &same.design, &change, &free, &opts).unwrap(), Vec::<Vec<String>>::new());
+    assert_eq!(
+        changed_loops(&m, &mut ws, &start, &same.design, &change, &free, &opts).unwrap(),
+        Vec::<Vec<String>>::new()
+    );
     let other = solve(&m, &mut ws, &all.modes[1].design, &change, &free, &opts);
     assert!(other.report.converged);
-    assert_eq!(changed_loops(&m, &mut ws, &start, &other.design, &change, &free, &opts).unwrap(), vec![vec!["S23".to_string()]]);
+    assert_eq!(
+        changed_loops(&m, &mut ws, &start, &other.design, &change, &free, &opts).unwrap(),
+        vec![vec!["S23".to_string()]]
+    );
 }
 
 /// The plain Newton iteration (no continuation) rises before it converges from many starts: the
@@ -519,8 +656,15 @@ fn the_plain_iteration_is_followed_through_a_rise_and_ends_at_its_smallest_resid
         if !out.report.converged {
             gave_up += 1;
             // What it reports is a residual it reached, no larger than where it started.
-            assert!(out.report.residual_norm <= norms[0] * (1.0 + 1e-12), "{} > {}", out.report.residual_norm, norms[0]);
-            assert!((out.report.residual_norm - independent_violation(&m, &out.design)).abs() < 1e-9 * (1.0 + norms[0]));
+            assert!(
+                out.report.residual_norm <= norms[0] * (1.0 + 1e-12),
+                "{} > {}",
+                out.report.residual_norm,
+                norms[0]
+            );
+            assert!(
+                (out.report.residual_norm - independent_violation(&m, &out.design)).abs() < 1e-9 * (1.0 + norms[0])
+            );
         }
     }
     assert!(through_a_rise >= 5 && gave_up >= 1, "{through_a_rise} {gave_up}");
@@ -535,7 +679,7 @@ fn the_plain_iteration_is_followed_through_a_rise_and_ends_at_its_smallest_resid
 fn the_nearest_feasible_design_is_the_smallest_over_the_modes_and_turns_frames_when_it_must() {
     use reassembly::modes::nearest_feasible_in;
     use reassembly::modes::nearest_feasible_over_modes;
-    use reassembly::params::{set, Change};
+    use reassembly::params::{Change, set};
     use reassembly::solver::{assemble, solve};
     use reassembly::{SolveOptions, SolverWorkspace};
     let opts = SolveOptions::default();
@@ -547,7 +691,9 @@ fn the_nearest_feasible_design_is_the_smallest_over_the_modes_and_turns_frames_w
         let failed = solve(m, &mut ws, &start.design, changes, &free, &opts);
         assert!(!failed.report.converged);
         let held: Vec<_> = changes.iter().map(|c| c.param).collect();
-        let s = nearest_feasible_over_modes(m, &mut ws, &failed.design, &free, &held, &opts, &ModeOptions::default(), 8).expect("a suggestion");
+        let s =
+            nearest_feasible_over_modes(m, &mut ws, &failed.design, &free, &held, &opts, &ModeOptions::default(), 8)
+                .expect("a suggestion");
         assert_eq!(s.groups, expect_groups);
         // The suggestion, set on the changed design with the held change, closes (independently).
         let mut d = s.outcome.design.clone();
@@ -567,7 +713,9 @@ fn the_nearest_feasible_design_is_the_smallest_over_the_modes_and_turns_frames_w
             let size: f64 = moved
                 .iter()
                 .map(|(p, v)| match (reassembly::params::get(m, &failed.design, *p), v) {
-                    (reassembly::params::Value::Vector(a), reassembly::params::Value::Vector(b)) => (b - a).norm_squared(),
+                    (reassembly::params::Value::Vector(a), reassembly::params::Value::Vector(b)) => {
+                        (b - a).norm_squared()
+                    }
                     _ => 0.0,
                 })
                 .sum::<f64>()
@@ -588,7 +736,7 @@ fn the_nearest_feasible_design_is_the_smallest_over_the_modes_and_turns_frames_w
 /// (beyond the default listing limit of 64), and the plain iteration's cap stops a search start.
 #[test]
 fn independent_loops_multiply_their_modes() {
-    use reassembly::generate::{fourbars, Kind};
+    use reassembly::generate::{Kind, fourbars};
     use reassembly::modes::solve_in_mode;
     use reassembly::{SolveOptions, SolverWorkspace};
     let m = Mechanism::from_file(fourbars(4, Kind::Independent)).unwrap();
@@ -596,19 +744,31 @@ fn independent_loops_multiply_their_modes() {
     let start = reassembly::solver::assemble(&m, &mut ws, &SolveOptions::default()).design;
     let out = found(&m, &start, &["q"]).unwrap();
     assert_eq!(out.loops.len(), 4);
-    assert!(out.loops.iter().all(|l| l.modes.len() == 4), "{:?}", out.loops.iter().map(|l| l.modes.len()).collect::<Vec<_>>());
+    assert!(
+        out.loops.iter().all(|l| l.modes.len() == 4),
+        "{:?}",
+        out.loops.iter().map(|l| l.modes.len()).collect::<Vec<_>>()
+    );
     assert_eq!((out.count, out.modes.len()), (256.0, 64));
     assert!(out.modes.windows(2).all(|w| w[0].distance <= w[1].distance + 1e-12));
     assert!(out.modes[0].distance < 1e-9 && out.modes.iter().all(|md| independent_violation(&m, &md.design) < 1e-9));
     let free = free_params(&m, &["q".into()], &[]).unwrap();
-    let (o, from) = solve_in_mode(&m, &mut ws, &start, 100, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap();
+    let (o, from) =
+        solve_in_mode(&m, &mut ws, &start, 100, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap();
     assert!(o.report.converged && independent_violation(&m, &from) < 1e-9);
-    let err = solve_in_mode(&m, &mut ws, &start, 257, &[], &free, &SolveOptions::default(), &ModeOptions::default()).unwrap_err();
+    let err = solve_in_mode(&m, &mut ws, &start, 257, &[], &free, &SolveOptions::default(), &ModeOptions::default())
+        .unwrap_err();
     assert_eq!(err, reassembly::Error::NoSuchMode { mode: 257, count: 256.0 });
     assert!(err.to_string().contains("the start has 256 assembly mode(s)"), "{err}");
     // No Newton step allowed: only the design itself, which is closed, is a mode of each block.
-    let none = modes(&m, &mut Workspace::new(&m), &start, &free, &ModeOptions { max_iterations: 0, ..ModeOptions::default() }).unwrap();
-    assert!(none.loops.iter().all(|l| l.modes.len() == 1 && l.converged_starts == 1), "{:?}", none.loops.iter().map(|l| l.converged_starts).collect::<Vec<_>>());
+    let none =
+        modes(&m, &mut Workspace::new(&m), &start, &free, &ModeOptions { max_iterations: 0, ..ModeOptions::default() })
+            .unwrap();
+    assert!(
+        none.loops.iter().all(|l| l.modes.len() == 1 && l.converged_starts == 1),
+        "{:?}",
+        none.loops.iter().map(|l| l.converged_starts).collect::<Vec<_>>()
+    );
 }
 
 /// The closest configurations of a design with no assembly (link 2 shortened to 6): each is a
@@ -687,7 +847,10 @@ fn a_slider_crank_has_the_two_assemblies_of_the_closed_form_at_their_distances()
     for mode in &out.modes {
         assert!(independent_violation(&m, &mode.design) < 1e-9);
         let slide = mode.design.q[x];
-        let k = [b.x + along, b.x - along].iter().position(|s| (s - slide).abs() < 1e-9).unwrap_or_else(|| panic!("slider at {slide}"));
+        let k = [b.x + along, b.x - along]
+            .iter()
+            .position(|s| (s - slide).abs() < 1e-9)
+            .unwrap_or_else(|| panic!("slider at {slide}"));
         matched[k] = true;
         let rod = wrap((-b.y).atan2(slide - b.x) - 0.7);
         assert!((wrap(mode.design.q[a]) - rod).abs() < 1e-9, "rod at {} against {rod}", mode.design.q[a]);
@@ -707,8 +870,11 @@ fn every_seed_finds_the_assemblies() {
     let found_with = |seed: u64| -> Vec<Vec<f64>> {
         let opts = ModeOptions { seed, ..ModeOptions::default() };
         let out = modes(&m, &mut Workspace::new(&m), &m.nominal, &free, &opts).unwrap();
-        let mut q: Vec<Vec<f64>> = out.modes.iter().map(|mode| mode.design.q.iter().map(|&v| wrap(v)).collect()).collect();
-        q.sort_by(|a, b| a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal));
+        let mut q: Vec<Vec<f64>> =
+            out.modes.iter().map(|mode| mode.design.q.iter().map(|&v| wrap(v)).collect()).collect();
+        q.sort_by(|a, b| {
+            a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)
+        });
         q
     };
     let expected = found_with(ModeOptions::default().seed);
@@ -749,7 +915,9 @@ fn a_mobile_loop_is_refused_with_its_freedom_besides_idle_spins() {
         r43.q = Some(vec![3.6336, 0.0]);
         let m = Mechanism::from_file(f).unwrap();
         match found(&m, &m.nominal, &["q"]) {
-            Err(ModeError::Mobile { dof, cuts }) => assert_eq!((dof, cuts), (1, vec!["S23".to_string()]), "scale {scale}"),
+            Err(ModeError::Mobile { dof, cuts }) => {
+                assert_eq!((dof, cuts), (1, vec!["S23".to_string()]), "scale {scale}")
+            }
             other => panic!("scale {scale}: {:?}", other.map(|o| o.count)),
         }
     }
@@ -770,7 +938,12 @@ fn the_papers_fourbar_has_its_assemblies_in_any_unit() {
     let out = modes(&small, &mut Workspace::new(&small), &small.nominal, &free, &opts).unwrap();
     assert_eq!((out.count, out.loops[0].idle.clone()), (unscaled.count, unscaled.loops[0].idle.clone()));
     for (a, b) in out.modes.iter().zip(&unscaled.modes) {
-        assert!(a.design.q.iter().zip(&b.design.q).all(|(x, y)| wrap(x - y).abs() < 1e-6), "{:?} against {:?}", a.design.q, b.design.q);
+        assert!(
+            a.design.q.iter().zip(&b.design.q).all(|(x, y)| wrap(x - y).abs() < 1e-6),
+            "{:?} against {:?}",
+            a.design.q,
+            b.design.q
+        );
     }
 }
 
@@ -797,8 +970,17 @@ fn the_closest_configurations_end_where_the_normal_equations_overflow() {
     residual(&m, &design, &mut at);
     reassembly::kinematics::jacobian(&m, &mut at, &reassembly::params::unknowns(&m, &free));
     let j = &at.jacobian;
-    assert!(start.is_finite() && !(j.transpose() * j).iter().all(|v| v.is_finite()), "J^T J overflows, the residual does not");
-    let found = closest_configurations(&m, &mut Workspace::new(&m), &design, &free, &ModeOptions { starts: 4, ..ModeOptions::default() });
+    assert!(
+        start.is_finite() && !(j.transpose() * j).iter().all(|v| v.is_finite()),
+        "J^T J overflows, the residual does not"
+    );
+    let found = closest_configurations(
+        &m,
+        &mut Workspace::new(&m),
+        &design,
+        &free,
+        &ModeOptions { starts: 4, ..ModeOptions::default() },
+    );
     assert!(!found.is_empty());
     for (d, r) in &found {
         assert!(*r <= start && norm(d) == *r, "{r:e} from {start:e}");
@@ -824,7 +1006,10 @@ fn the_closest_configurations_come_from_scattered_starts() {
         ws.residual.norm()
     };
     let residuals: Vec<f64> = found.iter().map(|f| f.1).collect();
-    assert!(residuals.len() == 2 && (residuals[0] - 0.571).abs() < 1e-3 && (residuals[1] - 3.760).abs() < 1e-3, "{residuals:?}");
+    assert!(
+        residuals.len() == 2 && (residuals[0] - 0.571).abs() < 1e-3 && (residuals[1] - 3.760).abs() < 1e-3,
+        "{residuals:?}"
+    );
     for (d, r) in &found {
         for q in [0, 1, 3] {
             for h in [1e-4, -1e-4] {
@@ -835,7 +1020,8 @@ fn the_closest_configurations_come_from_scattered_starts() {
         }
     }
     // One start is the design itself: from the lower minimum, the descent stays there.
-    let alone = closest_configurations(&m, &mut ws, &found[0].0, &free, &ModeOptions { starts: 1, ..ModeOptions::default() });
+    let alone =
+        closest_configurations(&m, &mut ws, &found[0].0, &free, &ModeOptions { starts: 1, ..ModeOptions::default() });
     assert!(alone.len() == 1 && (alone[0].1 - residuals[0]).abs() < 1e-12, "{} from {}", alone[0].1, residuals[0]);
 }
 
@@ -849,7 +1035,7 @@ fn the_closest_configurations_come_from_scattered_starts() {
 fn the_nearest_feasible_design_is_the_least_move_over_the_closest_configurations() {
     use reassembly::modes::nearest_feasible_in;
     use reassembly::modes::{closest_configurations, nearest_feasible_over_modes};
-    use reassembly::params::{get, Change, Value};
+    use reassembly::params::{Change, Value, get};
     use reassembly::solver::{assemble, solve};
     use reassembly::{SolveOptions, SolverWorkspace};
     let opts = SolveOptions::default();
@@ -864,10 +1050,17 @@ fn the_nearest_feasible_design_is_the_least_move_over_the_closest_configurations
         let failed = solve(m, &mut ws, &start, std::slice::from_ref(&change), &free, &opts);
         assert!(!failed.report.converged);
         let held = [change.param];
-        let s = nearest_feasible_over_modes(m, &mut ws, &failed.design, &free, &held, &opts, &ModeOptions::default(), 8).expect("a suggestion");
+        let s =
+            nearest_feasible_over_modes(m, &mut ws, &failed.design, &free, &held, &opts, &ModeOptions::default(), 8)
+                .expect("a suggestion");
         assert_eq!(s.groups, groups);
         let mut candidates = vec![failed.design.clone()];
-        candidates.extend(closest_configurations(m, &mut Workspace::new(m), &failed.design, &free, &ModeOptions::default()).into_iter().take(8).map(|c| c.0));
+        candidates.extend(
+            closest_configurations(m, &mut Workspace::new(m), &failed.design, &free, &ModeOptions::default())
+                .into_iter()
+                .take(8)
+                .map(|c| c.0),
+        );
         let group_list: Vec<&str> = groups.split(',').collect();
         let mut sizes = Vec::new();
         for c in &candidates {
@@ -879,7 +1072,9 @@ fn the_nearest_feasible_design_is_the_least_move_over_the_closest_configurations
                 .iter()
                 .map(|(p, v)| match (get(m, &failed.design, *p), v) {
                     (Value::Vector(a), Value::Vector(b)) => (0..3).map(|k| (b[k] - a[k]).powi(2)).sum::<f64>(),
-                    (Value::Frame(a), Value::Frame(b)) => (((a.transpose() * b).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos().powi(2),
+                    (Value::Frame(a), Value::Frame(b)) => {
+                        (((a.transpose() * b).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos().powi(2)
+                    }
                     _ => 0.0,
                 })
                 .sum();

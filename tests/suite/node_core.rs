@@ -1,8 +1,8 @@
 //! The node's behaviour without DDS: NodeCore driven directly, as the node adapter does.
 
-use reassembly::ros::msg::{status, DesignChange, ReassembleRequest, Time};
-use reassembly::ros::{NodeCore, ParamValue, Settings};
 use reassembly::Mechanism;
+use reassembly::ros::msg::{DesignChange, ReassembleRequest, Time, status};
+use reassembly::ros::{NodeCore, ParamValue, Settings};
 
 const T0: Time = Time { sec: 100, nanosec: 5 };
 const T1: Time = Time { sec: 101, nanosec: 0 };
@@ -118,7 +118,9 @@ fn impossible_design_and_timeout_leave_the_design_unchanged() {
     assert_eq!(resp.cut_joints, ["S23"]);
     assert!((resp.cut_residuals[0] - resp.residual_norm).abs() < 1e-12);
     assert!(!resp.nearest_feasible.is_empty() && !resp.mode_changed);
-    assert!(resp.nearest_feasible.iter().all(|d| d.parameter.ends_with(".s_parent") || d.parameter.ends_with(".s_child")));
+    assert!(
+        resp.nearest_feasible.iter().all(|d| d.parameter.ends_with(".s_parent") || d.parameter.ends_with(".s_child"))
+    );
     let mut fix: Vec<(&str, &[f64])> = vec![("S23.s_parent", &[0.0, -6.0, 0.0])];
     fix.extend(resp.nearest_feasible.iter().map(|d| (d.parameter.as_str(), d.value.as_slice())));
     let (fixed, _) = c.reassemble(&req(&fix, &["q"]), T1);
@@ -141,7 +143,11 @@ fn impossible_design_and_timeout_leave_the_design_unchanged() {
     // Two iterations do not reach it from the held design; the search of the new design's modes
     // does, and says so.
     assert_eq!(resp.status, status::CONVERGED, "{}", resp.message);
-    assert!(resp.message.contains("assembled from the nearest") && resp.message.contains("after 2 iterations"), "{}", resp.message);
+    assert!(
+        resp.message.contains("assembled from the nearest") && resp.message.contains("after 2 iterations"),
+        "{}",
+        resp.message
+    );
     assert_eq!(c.design(), &before);
 }
 
@@ -177,7 +183,8 @@ fn tf_is_every_body_in_the_ground_frame_with_the_prefix() {
 
 #[test]
 fn joint_state_names_can_be_set_in_the_file() {
-    let yaml = reassembly::SPATIAL_FOURBAR_YAML.replace("q_deg: [180, 227.6]}", "q_deg: [180, 227.6], coordinate_names: [u_a, u_b]}");
+    let yaml = reassembly::SPATIAL_FOURBAR_YAML
+        .replace("q_deg: [180, 227.6]}", "q_deg: [180, 227.6], coordinate_names: [u_a, u_b]}");
     let c = NodeCore::new(Mechanism::from_yaml(&yaml).unwrap(), Settings::default(), T0).unwrap();
     assert_eq!(c.joint_state(T0).name, ["R41", "u_a", "u_b", "R43"]);
 }
@@ -333,7 +340,8 @@ fn markers_show_the_held_design() {
     for e in &lines.points {
         assert!(pts.iter().any(|p| (e.x - p.x).abs() + (e.y - p.y).abs() + (e.z - p.z).abs() < 1e-9));
     }
-    let labels: Vec<&str> = m.markers.iter().filter(|k| k.kind == marker::TEXT_VIEW_FACING).map(|k| k.text.as_str()).collect();
+    let labels: Vec<&str> =
+        m.markers.iter().filter(|k| k.kind == marker::TEXT_VIEW_FACING).map(|k| k.text.as_str()).collect();
     assert_eq!(labels, ["R41", "U12", "R43", "S23"]);
     // RViz keeps one marker per (namespace, id): every marker has its own pair.
     let mut keys: Vec<(&str, i32)> = m.markers.iter().map(|k| (k.ns.as_str(), k.id)).collect();
@@ -365,7 +373,8 @@ fn analyze_reports_another_assembly_mode() {
     let q = c.model().nominal.q.clone();
     let u12 = [300f64.to_radians(), q[2]];
     let r43 = [250f64.to_radians()];
-    let (resp, _) = c.reassemble(&req(&[("R41.q", &q[..1]), ("U12.q", &u12), ("R43.q", &r43)], &["R41.q", "U12.q", "R43.q"]), T1);
+    let (resp, _) =
+        c.reassemble(&req(&[("R41.q", &q[..1]), ("U12.q", &u12), ("R43.q", &r43)], &["R41.q", "U12.q", "R43.q"]), T1);
     assert!(resp.success, "{}", resp.message);
     assert!(resp.mode_changed && resp.mode_note.contains("S23"), "{}", resp.mode_note);
     // Against the design now held, the same small change stays on its (new) branch.
@@ -419,7 +428,11 @@ fn a_change_a_urdf_cannot_state_is_refused() {
     let before = c.design().clone();
     // The child-side attachment moved, or the child-side frame turned (0.1 rad about x).
     let turned = [(0.05_f64).cos(), (0.05_f64).sin(), 0.0, 0.0];
-    for (dry_run, change) in [(false, ("hinge.s_child", &[0.1, 0.0, 0.0][..])), (true, ("hinge.s_child", &[0.1, 0.0, 0.0])), (false, ("hinge.frame_child", &turned))] {
+    for (dry_run, change) in [
+        (false, ("hinge.s_child", &[0.1, 0.0, 0.0][..])),
+        (true, ("hinge.s_child", &[0.1, 0.0, 0.0])),
+        (false, ("hinge.frame_child", &turned)),
+    ] {
         let mut r = req(&[change], &["q"]);
         r.dry_run = dry_run;
         let (resp, out) = c.reassemble(&r, T1);
@@ -488,7 +501,7 @@ fn parameter_ranges_are_closed_or_open_as_documented() {
 /// dry runs, analyses and reads served.
 #[test]
 fn a_read_only_node_refuses_changes_and_serves_reads() {
-    use reassembly::ros::msg::{status, AnalyzeRequest, DesignChange, JointState, ReassembleRequest};
+    use reassembly::ros::msg::{AnalyzeRequest, DesignChange, JointState, ReassembleRequest, status};
     let mut s = Settings::default();
     s.set("read_only", &ParamValue::Bool(true)).unwrap();
     assert!(s.set("read_only", &ParamValue::Integer(1)).is_err(), "a boolean");
@@ -520,12 +533,22 @@ fn a_read_only_node_refuses_changes_and_serves_reads() {
 #[test]
 fn the_discovery_range_is_read_as_ros_2_reads_it() {
     use reassembly::ros::args::localhost_only;
-    let env = |pairs: &'static [(&'static str, &'static str)]| move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string());
+    let env = |pairs: &'static [(&'static str, &'static str)]| {
+        move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
+    };
     assert_eq!(localhost_only(env(&[])), Ok(false));
     assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")])), Ok(true));
-    assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"), ("ROS_LOCALHOST_ONLY", "1")])), Ok(false), "the newer variable wins");
+    assert_eq!(
+        localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"), ("ROS_LOCALHOST_ONLY", "1")])),
+        Ok(false),
+        "the newer variable wins"
+    );
     assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT")])), Ok(false));
-    assert_eq!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", ""), ("ROS_LOCALHOST_ONLY", "1")])), Ok(true), "empty is unset");
+    assert_eq!(
+        localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", ""), ("ROS_LOCALHOST_ONLY", "1")])),
+        Ok(true),
+        "empty is unset"
+    );
     assert_eq!(localhost_only(env(&[("ROS_LOCALHOST_ONLY", "1")])), Ok(true));
     assert_eq!(localhost_only(env(&[("ROS_LOCALHOST_ONLY", "0")])), Ok(false));
     assert!(localhost_only(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")])).unwrap_err().contains("OFF"));
@@ -536,10 +559,13 @@ fn the_discovery_range_is_read_as_ros_2_reads_it() {
 /// joint designs, and no iteration.
 #[test]
 fn a_refusal_carries_the_held_design() {
-    use reassembly::ros::msg::{status, DesignChange, ReassembleRequest};
+    use reassembly::ros::msg::{DesignChange, ReassembleRequest, status};
     let mut c = core();
     let held = c.get_design(T1);
-    let bad = ReassembleRequest { changes: vec![DesignChange { parameter: "S99.s_parent".into(), value: vec![0.0, -10.0, 0.0] }], ..Default::default() };
+    let bad = ReassembleRequest {
+        changes: vec![DesignChange { parameter: "S99.s_parent".into(), value: vec![0.0, -10.0, 0.0] }],
+        ..Default::default()
+    };
     let (r, _) = c.reassemble(&bad, T1);
     assert!(!r.success && r.status == status::INVALID_REQUEST, "{}", r.message);
     assert_eq!(r.iterations, 0);
@@ -597,7 +623,8 @@ fn completing_joint_states_closes_the_loops_and_keeps_the_held_design() {
         let b = c.model().bodies.iter().position(|n| *n == t.child_frame_id).unwrap();
         let w = world[b].unwrap();
         let v = t.transform.translation;
-        let err = (nalgebra::Vector3::new(v.x, v.y, v.z) - nalgebra::Vector3::new(w[(0, 3)], w[(1, 3)], w[(2, 3)])).norm();
+        let err =
+            (nalgebra::Vector3::new(v.x, v.y, v.z) - nalgebra::Vector3::new(w[(0, 3)], w[(1, 3)], w[(2, 3)])).norm();
         assert!(err < 1e-9, "{}: /tf at the completed configuration ({err:e})", t.child_frame_id);
     }
     // Velocities: the measured one as given, the passive ones by central differences.
@@ -697,7 +724,10 @@ fn diagnostics_report_completions_and_the_held_mobility() {
     let d = c.diagnostics(T1, 0.5);
     assert_eq!(d.status[0].level, level::WARN);
     assert_eq!(d.status[0].message, "1 of 1 inputs not completed");
-    assert_eq!((value(&d, "failed per second").as_str(), value(&d, "completed").as_str(), value(&d, "failed").as_str()), ("2.0", "3", "1"));
+    assert_eq!(
+        (value(&d, "failed per second").as_str(), value(&d, "completed").as_str(), value(&d, "failed").as_str()),
+        ("2.0", "3", "1")
+    );
     assert!(value(&d, "last failure").contains("not assembled"));
     let d = c.diagnostics(T1, 1.0);
     assert_eq!((d.status[0].level, value(&d, "completed per second").as_str()), (level::OK, "0.0"));
@@ -764,7 +794,8 @@ fn rssr() -> Mechanism {
     ];
     j[1].s_parent = Some(vec![1.0, 0.0, 0.0]);
     j[2].s_parent = Some(vec![3.0, 0.5, 0.2]);
-    j[2].frame_parent = Some(euler(&nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.4).into_inner()));
+    j[2].frame_parent =
+        Some(euler(&nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.4).into_inner()));
     j[3].s_parent = Some(vec![2.5, 0.3, 0.1]);
     j[3].cut = true;
     let file = reassembly::model::MechanismFile {
@@ -795,7 +826,11 @@ fn velocities_of_joints_of_several_coordinates_keep_the_loop_closed() {
     let js = c.complete(&measured(&["R1"], &[held.q[0]], &[0.7], T1)).unwrap();
     assert_eq!(js.name, ["R1", "S2_1", "S2_2", "S2_3", "R4"]);
     assert_eq!(js.velocity[0], 0.7);
-    assert!(js.velocity[1..].iter().filter(|v| v.abs() > 1e-3).count() >= 3, "the passive joints move: {:?}", js.velocity);
+    assert!(
+        js.velocity[1..].iter().filter(|v| v.abs() > 1e-3).count() >= 3,
+        "the passive joints move: {:?}",
+        js.velocity
+    );
     let h = 1e-5;
     assert!(moved(&js, h) < 1e-8, "first-order closure: {:e}", moved(&js, h));
     let mut wrong = js.clone();
@@ -823,8 +858,20 @@ fn a_request_can_ask_for_an_assembly_mode() {
     }
     assert!(results.iter().enumerate().all(|(i, a)| results[..i].iter().all(|b| (a - b).abs() > 1.0)), "{results:?}");
     // Mode 1 is the held design's own: the same as no mode asked for.
-    let (plain, _) = c.reassemble(&{ let mut r = req(&[("S23.s_parent", &[0.0, -11.9, 0.0])], &["q"]); r.dry_run = true; r }, T1);
-    assert!((deg(&plain.joint_state, "R41") - results[0]).abs() < 1e-6, "{} {}", deg(&plain.joint_state, "R41"), results[0]);
+    let (plain, _) = c.reassemble(
+        &{
+            let mut r = req(&[("S23.s_parent", &[0.0, -11.9, 0.0])], &["q"]);
+            r.dry_run = true;
+            r
+        },
+        T1,
+    );
+    assert!(
+        (deg(&plain.joint_state, "R41") - results[0]).abs() < 1e-6,
+        "{} {}",
+        deg(&plain.joint_state, "R41"),
+        results[0]
+    );
     let mut r = req(&[("S23.s_parent", &[0.0, -11.9, 0.0])], &["q"]);
     r.mode = 5;
     let (resp, out) = c.reassemble(&r, T1);

@@ -1,9 +1,9 @@
 //! The paper's worked example: Table 2 values, Table 3 convergence, the impossible design.
 
-use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE3_MATRIX};
 use reassembly::kinematics::residual;
+use reassembly::paper::{self, TABLE2, TABLE2_CHANGE, TABLE3, TABLE3_EULER, TABLE3_MATRIX};
 use reassembly::params::{self as params, Change};
-use reassembly::solver::{newton_step, solve_in_place, SolveOptions};
+use reassembly::solver::{SolveOptions, newton_step, solve_in_place};
 use reassembly::{SolverWorkspace, Workspace};
 
 use super::common::{assembled, fourbar, independent_violation};
@@ -12,7 +12,6 @@ use super::common::{assembled, fourbar, independent_violation};
 fn paper_tolerance() -> SolveOptions {
     SolveOptions { tolerance: 1e-4, step_tolerance: 1e-4, ..Default::default() }
 }
-
 
 #[test]
 fn initial_assembly_matches_table2_column3() {
@@ -141,7 +140,13 @@ fn table2_iteration_counts_at_the_papers_tolerance() {
     for c in &TABLE2 {
         let o = paper::run(&m, &mut ws, &d, (TABLE2_CHANGE.0, &TABLE2_CHANGE.1), c, &opts);
         assert!(o.report.converged);
-        assert!(o.report.iterations <= c.iterations, "free {}: {} iterations, paper {}", c.title, o.report.iterations, c.iterations);
+        assert!(
+            o.report.iterations <= c.iterations,
+            "free {}: {} iterations, paper {}",
+            c.title,
+            o.report.iterations,
+            c.iterations
+        );
     }
 }
 
@@ -199,10 +204,16 @@ fn assembly_from_far_estimates_goes_by_the_newton_homotopy() {
             *q = f64::to_radians(d);
         }
         let mut ws = SolverWorkspace::new(&m);
-        let o = reassembly::solver::solve(&m, &mut ws, &start, &[], &reassembly::params::group(&m, "q").unwrap(), &opts);
+        let o =
+            reassembly::solver::solve(&m, &mut ws, &start, &[], &reassembly::params::group(&m, "q").unwrap(), &opts);
         assert!(o.report.converged, "{q_deg:?}: {}", o.report.message);
         assert!(independent_violation(&m, &o.design) < 1e-9, "{q_deg:?}");
-        assert!(o.report.iterations <= most && o.report.stages >= stages, "{q_deg:?}: {} iterations, {} stages", o.report.iterations, o.report.stages);
+        assert!(
+            o.report.iterations <= most && o.report.stages >= stages,
+            "{q_deg:?}: {} iterations, {} stages",
+            o.report.iterations,
+            o.report.stages
+        );
     }
 }
 
@@ -214,7 +225,12 @@ fn table3_plain_newton_reaches_the_q_only_case_through_a_rise() {
     let opts = SolveOptions { continuation: false, ..Default::default() };
     let (m, mut ws, d) = assembled(&opts);
     let o = paper::run(&m, &mut ws, &d, ("R43.frame_parent", &TABLE3_MATRIX), &TABLE3[0], &opts);
-    assert!(o.report.converged && o.report.iterations <= 19 && 19 <= TABLE3[0].iterations, "{} iterations (README 19): {}", o.report.iterations, o.report.message);
+    assert!(
+        o.report.converged && o.report.iterations <= 19 && 19 <= TABLE3[0].iterations,
+        "{} iterations (README 19): {}",
+        o.report.iterations,
+        o.report.message
+    );
     assert!(independent_violation(&m, &o.design) < 1e-9);
 }
 

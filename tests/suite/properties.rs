@@ -3,10 +3,10 @@
 
 use nalgebra::Vector3;
 use proptest::prelude::*;
+use reassembly::kinematics::{SMALL_TURN, turned};
 use reassembly::model::{JointKind, MechanismFile};
 use reassembly::params::Request;
-use reassembly::kinematics::{turned, SMALL_TURN};
-use reassembly::solver::{solve, SolveOptions, MAX_ROTATIONS};
+use reassembly::solver::{MAX_ROTATIONS, SolveOptions, solve};
 use reassembly::{Mechanism, SolverWorkspace};
 
 use super::common::{close_at, euler, independent_violation, joint};
@@ -21,7 +21,8 @@ struct Spec {
 
 fn spec() -> impl Strategy<Value = Spec> {
     let lp = (prop::collection::vec(0usize..6, 1..5), 0usize..6, 0usize..100);
-    (prop::collection::vec(lp, 1..4), prop::collection::vec(-1.0f64..1.0, 200)).prop_map(|(loops, numbers)| Spec { loops, numbers })
+    (prop::collection::vec(lp, 1..4), prop::collection::vec(-1.0f64..1.0, 200))
+        .prop_map(|(loops, numbers)| Spec { loops, numbers })
 }
 
 fn build(s: &Spec) -> MechanismFile {
@@ -111,10 +112,8 @@ fn hostile_value() -> impl Strategy<Value = f64> {
 fn hostile_change() -> impl Strategy<Value = reassembly::ros::msg::DesignChange> {
     let joint = prop::sample::select(vec!["R41", "U12", "R43", "S23", "S99", "", "R41.x", "ü"]);
     let field = prop::sample::select(vec!["q", "s_parent", "s_child", "frame_parent", "frame_child", "bogus", ""]);
-    (joint, field, prop::collection::vec(hostile_value(), 0..11)).prop_map(|(j, f, value)| reassembly::ros::msg::DesignChange {
-        parameter: format!("{j}.{f}"),
-        value,
-    })
+    (joint, field, prop::collection::vec(hostile_value(), 0..11))
+        .prop_map(|(j, f, value)| reassembly::ros::msg::DesignChange { parameter: format!("{j}.{f}"), value })
 }
 
 proptest! {
@@ -231,7 +230,7 @@ proptest! {
 /// pipeline), assemble, checked by the independent closure check, with the change kept.
 #[test]
 fn every_nearest_feasible_design_assembles_when_taken() {
-    use reassembly::reassemble::{reassemble, ModeChoice};
+    use reassembly::reassemble::{ModeChoice, reassemble};
     let mechanisms: [(Mechanism, &str); 2] = [
         (super::common::fourbar(), "S23.s_parent"),
         (Mechanism::from_file(super::common::two_loop()).unwrap(), "Sf.s_parent"),
@@ -248,7 +247,12 @@ fn every_nearest_feasible_design_assembles_when_taken() {
         for _ in 0..12 {
             // A move of the attachment of 1 to 8 times its length, in a random direction.
             let scale = Vector3::from_column_slice(&was).norm().max(1.0) * random.random_range(1.0..8.0);
-            let dir = Vector3::new(random.random_range(-1.0..1.0), random.random_range(-1.0..1.0), random.random_range(-1.0..1.0)).normalize();
+            let dir = Vector3::new(
+                random.random_range(-1.0..1.0),
+                random.random_range(-1.0..1.0),
+                random.random_range(-1.0..1.0),
+            )
+            .normalize();
             let value: Vec<f64> = (0..3).map(|k| was[k] + scale * dir[k]).collect();
             let request = Request::parse(model, &[(parameter.to_string(), value.clone())], &["q".into()]).unwrap();
             let answer = reassemble(model, &mut ws, &start.design, &request, ModeChoice::Any, &opts).unwrap();
@@ -260,7 +264,11 @@ fn every_nearest_feasible_design_assembles_when_taken() {
             sets.extend(s.moved.iter().map(|(p, v)| (p.display(model).to_string(), v.numbers())));
             let again = Request::parse(model, &sets, &["q".into()]).unwrap();
             let taken = reassemble(model, &mut ws, &start.design, &again, ModeChoice::Any, &opts).unwrap();
-            assert!(taken.outcome.report.converged, "{parameter}={value:?} with {sets:?}: {}", taken.outcome.report.message);
+            assert!(
+                taken.outcome.report.converged,
+                "{parameter}={value:?} with {sets:?}: {}",
+                taken.outcome.report.message
+            );
             assert!(independent_violation(model, &taken.outcome.design) < 1e-9, "{parameter}={value:?}");
             assert_eq!(reassembly::params::get(model, &taken.outcome.design, param).numbers(), value);
             checked += 1;

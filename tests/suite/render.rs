@@ -5,10 +5,10 @@
 use std::collections::HashMap;
 use std::process::Command;
 
-use reassembly::solver::{assemble, solve, SolveOptions};
 use reassembly::SolverWorkspace;
+use reassembly::solver::{SolveOptions, assemble, solve};
 
-use super::common::{fourbar, independent_joint_points, Scratch};
+use super::common::{Scratch, fourbar, independent_joint_points};
 
 /// (view, layer, joint, side) -> (cx, cy), read back from the SVG.
 fn circles(svg: &str) -> HashMap<(String, String, String, String), (f64, f64)> {
@@ -24,7 +24,8 @@ fn circles(svg: &str) -> HashMap<(String, String, String, String), (f64, f64)> {
             layer = attr(line, "data-layer").unwrap();
         } else if line.starts_with("<circle") {
             let num = |n| attr(line, n).unwrap().parse::<f64>().unwrap();
-            let key = (view.clone(), layer.clone(), attr(line, "data-joint").unwrap(), attr(line, "data-side").unwrap());
+            let key =
+                (view.clone(), layer.clone(), attr(line, "data-joint").unwrap(), attr(line, "data-side").unwrap());
             out.insert(key, (num("cx"), num("cy")));
         }
     }
@@ -40,8 +41,11 @@ fn assert_centred_in_panels(svg: &str, rows: usize) {
         let start = line.find(&format!(" {name}=\"")).unwrap() + name.len() + 3;
         line[start..start + line[start..].find('"').unwrap()].parse().unwrap()
     };
-    let panels: Vec<(f64, f64, f64, f64)> =
-        svg.lines().filter(|l| l.starts_with("<rect x=") && l.contains("#ccc")).map(|l| (attr(l, "x"), attr(l, "y"), attr(l, "width"), attr(l, "height"))).collect();
+    let panels: Vec<(f64, f64, f64, f64)> = svg
+        .lines()
+        .filter(|l| l.starts_with("<rect x=") && l.contains("#ccc"))
+        .map(|l| (attr(l, "x"), attr(l, "y"), attr(l, "width"), attr(l, "height")))
+        .collect();
     assert_eq!(panels.len(), 3 * rows);
     let height = attr(svg.lines().next().unwrap(), "height");
     // Below the title (its baseline at y = 18), rows one under the other with room for the
@@ -79,7 +83,11 @@ fn assert_centred_in_panels(svg: &str, rows: usize) {
 
 fn render(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).arg("render").args(args).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
 }
 
 #[test]
@@ -93,7 +101,8 @@ fn render_projects_the_joints_of_both_designs_in_three_views() {
     let opts = SolveOptions::default();
     let mut ws = SolverWorkspace::new(&m);
     let before = assemble(&m, &mut ws, &opts).design;
-    let r = reassembly::params::Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &["q".into()]).unwrap();
+    let r = reassembly::params::Request::parse(&m, &[("S23.s_parent".into(), vec![0.0, -10.0, 0.0])], &["q".into()])
+        .unwrap();
     let after = solve(&m, &mut ws, &before, &r.changes, &r.free, &opts).design;
     let layers = [("spatial_fourbar as assembled", &before), ("after S23.s_parent=0,-10,0", &after)];
     assert_eq!(c.len(), 3 * 2 * NAMES.len(), "one circle a joint, view and design (all joints closed)");
@@ -108,7 +117,12 @@ fn render_projects_the_joints_of_both_designs_in_three_views() {
     assert_eq!(names.len(), 3 * NAMES.len(), "{names:?}");
     for view in ["front", "side", "top"] {
         for joint in NAMES {
-            let (x, y) = c[&(view.to_string(), "after S23.s_parent=0,-10,0".to_string(), joint.to_string(), "parent".to_string())];
+            let (x, y) = c[&(
+                view.to_string(),
+                "after S23.s_parent=0,-10,0".to_string(),
+                joint.to_string(),
+                "parent".to_string(),
+            )];
             let label = format!(r##"<text x="{:.2}" y="{:.2}" fill="#333">{joint}</text>"##, x + 6.0, y - 6.0);
             assert!(names.iter().any(|l| (**l).eq(&label)), "{label} in {names:?}");
         }
@@ -120,7 +134,13 @@ const NAMES: [&str; 4] = ["R41", "U12", "R43", "S23"];
 /// Every pair of the four-bar's joint circles of layer `label`, in every view, is the
 /// orthographic projection of the pair of joint points of `design` (computed independently) at
 /// one scale: the first that can be measured, kept in `scale` for the next layers.
-fn assert_projected(c: &HashMap<(String, String, String, String), (f64, f64)>, m: &reassembly::Mechanism, label: &str, design: &reassembly::Design, scale: &mut Option<f64>) {
+fn assert_projected(
+    c: &HashMap<(String, String, String, String), (f64, f64)>,
+    m: &reassembly::Mechanism,
+    label: &str,
+    design: &reassembly::Design,
+    scale: &mut Option<f64>,
+) {
     let pts = independent_joint_points(m, design);
     let views = [("front", 0, 2), ("side", 1, 2), ("top", 0, 1)];
     for (view, a, b) in views {
@@ -166,7 +186,11 @@ fn render_draws_every_assembly_mode_in_a_row_of_its_own() {
         // down by one row's height from a mode to the next, and not across.
         tops.push(c[&("front".to_string(), label, "R41".to_string(), "parent".to_string())]);
         let row = format!(r#"data-row="{k}""#);
-        assert_eq!(svg.lines().filter(|l| l.starts_with("<g ") && l.contains(&row)).count(), 3, "three views in row {k}");
+        assert_eq!(
+            svg.lines().filter(|l| l.starts_with("<g ") && l.contains(&row)).count(),
+            3,
+            "three views in row {k}"
+        );
     }
     assert_centred_in_panels(&svg, 4);
     let step = tops[1].1 - tops[0].1;

@@ -54,7 +54,10 @@ fn modules_import_without_a_circle() {
         let used: Vec<String> = used_modules(&text).into_iter().filter(|u| *u != m).collect();
         uses.entry(m).or_default().extend(used);
     }
-    assert!(uses.contains_key("solver") && uses["solver"].contains("kinematics"), "the scan sees the modules: {uses:?}");
+    assert!(
+        uses.contains_key("solver") && uses["solver"].contains("kinematics"),
+        "the scan sees the modules: {uses:?}"
+    );
     // Depth-first search for a path back to where it started.
     fn reaches(uses: &BTreeMap<String, BTreeSet<String>>, from: &str, to: &str, seen: &mut BTreeSet<String>) -> bool {
         for next in uses.get(from).into_iter().flatten() {

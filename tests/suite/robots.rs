@@ -12,7 +12,8 @@ use nalgebra::{Matrix3, Matrix4, Rotation3, Unit, Vector3, Vector4};
 
 fn robots() -> PathBuf {
     let dir = std::env::var_os("REASSEMBLY_ROBOTS").map(PathBuf::from).unwrap_or_else(|| {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/robots/example-robot-data-6.0.0/cmeel.prefix/share/example-robot-data/robots")
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("target/robots/example-robot-data-6.0.0/cmeel.prefix/share/example-robot-data/robots")
     });
     assert!(
         dir.join("cassie_description").is_dir(),
@@ -28,7 +29,11 @@ fn cassie(file: &str) -> PathBuf {
 
 fn run(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_reassembly")).args(args).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
 }
 
 fn nums(s: &str) -> Vec<f64> {
@@ -86,7 +91,9 @@ fn read_sdf(path: &PathBuf) -> Sdf {
     let text = std::fs::read_to_string(path).unwrap();
     let doc = roxmltree::Document::parse(&text).unwrap();
     let model = doc.descendants().find(|n| n.has_tag_name("model")).unwrap();
-    let child_text = |n: roxmltree::Node, tag: &str| n.children().find(|c| c.has_tag_name(tag)).and_then(|c| c.text()).map(str::to_string);
+    let child_text = |n: roxmltree::Node, tag: &str| {
+        n.children().find(|c| c.has_tag_name(tag)).and_then(|c| c.text()).map(str::to_string)
+    };
     let mut links = HashMap::new();
     links.insert("world".to_string(), Matrix4::identity());
     for l in model.children().filter(|c| c.has_tag_name("link")) {
@@ -99,14 +106,28 @@ fn read_sdf(path: &PathBuf) -> Sdf {
         let in_model = links[&child] * in_child;
         let in_parent = links[&parent].try_inverse().unwrap() * in_model;
         let axis_node = j.children().find(|c| c.has_tag_name("axis"));
-        let mut axis = axis_node.and_then(|a| child_text(a, "xyz")).map(|t| {
-            let v = nums(&t);
-            Vector3::new(v[0], v[1], v[2]).normalize()
-        }).unwrap_or(Vector3::z());
-        if axis_node.and_then(|a| child_text(a, "use_parent_model_frame")).is_some_and(|u| u.trim() == "1" || u.trim() == "true") {
+        let mut axis = axis_node
+            .and_then(|a| child_text(a, "xyz"))
+            .map(|t| {
+                let v = nums(&t);
+                Vector3::new(v[0], v[1], v[2]).normalize()
+            })
+            .unwrap_or(Vector3::z());
+        if axis_node
+            .and_then(|a| child_text(a, "use_parent_model_frame"))
+            .is_some_and(|u| u.trim() == "1" || u.trim() == "true")
+        {
             axis = rotation(&in_model).transpose() * axis;
         }
-        joints.push(SdfJoint { name: j.attribute("name").unwrap().into(), kind: j.attribute("type").unwrap().into(), parent, child, in_parent, in_child, axis });
+        joints.push(SdfJoint {
+            name: j.attribute("name").unwrap().into(),
+            kind: j.attribute("type").unwrap().into(),
+            parent,
+            child,
+            in_parent,
+            in_child,
+            axis,
+        });
     }
     Sdf { links, joints }
 }
@@ -123,7 +144,10 @@ fn motion(j: &SdfJoint, q: &[f64]) -> Matrix4<f64> {
     match j.kind.as_str() {
         "revolute" | "continuous" => transform(about(&j.axis, q[0]), Vector3::zeros()),
         "prismatic" => transform(Matrix3::identity(), j.axis * q[0]),
-        "ball" => transform(about(&Vector3::z(), q[0]) * about(&Vector3::y(), q[1]) * about(&Vector3::x(), q[2]), Vector3::zeros()),
+        "ball" => transform(
+            about(&Vector3::z(), q[0]) * about(&Vector3::y(), q[1]) * about(&Vector3::x(), q[2]),
+            Vector3::zeros(),
+        ),
         "fixed" => Matrix4::identity(),
         k => panic!("joint kind {k}"),
     }
@@ -185,7 +209,8 @@ fn solve_json(args: &[&str]) -> serde_json::Value {
     serde_json::from_str(&out).unwrap()
 }
 
-const KINEMATIC: [&str; 4] = ["cassie_simple.sdf", "cassie_reduced.sdf", "cassie_v2.sdf", "cassie_wo_gearbox_spring.sdf"];
+const KINEMATIC: [&str; 4] =
+    ["cassie_simple.sdf", "cassie_reduced.sdf", "cassie_v2.sdf", "cassie_wo_gearbox_spring.sdf"];
 
 #[test]
 fn cassie_with_gearboxes_is_refused_in_one_line() {
@@ -282,11 +307,22 @@ fn cassie_rod_length_changes_reassemble() {
             ] {
                 let old = origin.fixed_view::<3, 1>(0, 3).into_owned();
                 let new = old + Vector3::new(by, 0.0, 0.0);
-                let v = solve_json(&["solve", "--config", path.to_str().unwrap(), "--set", &set(joint, field, &new), "--json"]);
+                let v = solve_json(&[
+                    "solve",
+                    "--config",
+                    path.to_str().unwrap(),
+                    "--set",
+                    &set(joint, field, &new),
+                    "--json",
+                ]);
                 let result = &v["result"];
                 assert_eq!(result["converged"], true, "{f} {joint}");
-                let reported: Vec<f64> = result["joints"][joint][field].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
-                assert!((Vector3::from_column_slice(&reported) - new).norm() < 1e-15, "{f} {joint}: the change is the design");
+                let reported: Vec<f64> =
+                    result["joints"][joint][field].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+                assert!(
+                    (Vector3::from_column_slice(&reported) - new).norm() < 1e-15,
+                    "{f} {joint}: the change is the design"
+                );
                 let joints = changed(&sdf, joint, field, new);
                 let at = world(&sdf, &joints, result);
                 let (worst, _) = worst_cut(&joints, &at, result);
@@ -327,7 +363,8 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     assert!(std::fs::read_to_string(&same).unwrap() == original, "unchanged, the file comes out byte for byte");
     let a = solve_json(&["solve", "--config", path.to_str().unwrap(), "--json"]);
     let b = solve_json(&["solve", "--config", same.to_str().unwrap(), "--json"]);
-    let vals = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+    let vals =
+        |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
     for (name, j) in a["initial_assembly"]["joints"].as_object().unwrap() {
         for f in ["s_parent", "s_child", "frame_parent", "frame_child", "q"] {
             let (x, y) = (vals(&j[f]), vals(&b["initial_assembly"]["joints"][name][f]));
@@ -341,7 +378,8 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     assert!(spring.child.ends_with("achilles-rod"));
     let new = spring.in_child.fixed_view::<3, 1>(0, 3).into_owned() + Vector3::new(0.01, 0.0, 0.0);
     let change = set(&spring.name, "s_child", &new);
-    let (code, _, err) = run(&["export", "--config", path.to_str().unwrap(), "--set", &change, "-o", changed_file.to_str().unwrap()]);
+    let (code, _, err) =
+        run(&["export", "--config", path.to_str().unwrap(), "--set", &change, "-o", changed_file.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     let text = std::fs::read_to_string(&changed_file).unwrap();
     // Only the left leg's links and joints moved: every line of the right leg is the file's.
@@ -349,9 +387,10 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
     assert_eq!(text.lines().count(), original.lines().count());
     for (was, now) in original.lines().zip(text.lines()) {
         if let Some(at) = was.find(" name=\"")
-            && (was.contains("<link") || was.contains("<joint")) {
-                element = was[at..].to_string();
-            }
+            && (was.contains("<link") || was.contains("<joint"))
+        {
+            element = was[at..].to_string();
+        }
         assert!(was == now || element.contains("left-"), "{element}: {was} -> {now}");
     }
     for element in ["<inertial>", "<visual", "<collision", "<limit>", "<mesh>"] {
@@ -378,13 +417,24 @@ fn cassie_export_keeps_the_file_and_carries_a_change_into_it() {
 /// independent kinematics), each moving the coordinates little, ends next to the answer.
 #[test]
 fn cassie_small_changes_are_in_the_start_mode() {
-    use reassembly::{params, solver, Change, SolveOptions, SolverWorkspace};
+    use reassembly::{Change, SolveOptions, SolverWorkspace, params, solver};
     let path = cassie("cassie_simple.sdf");
     let text = std::fs::read_to_string(&path).unwrap();
-    let model = reassembly::Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap();
-    for (joint, field, value) in [("left-achilles-spring-joint", "s_child", vec![0.511187, 0.00132298, 0.00170128]), ("left-knee-op", "q", vec![0.3])] {
+    let model =
+        reassembly::Mechanism::from_file(reassembly::import::import(Some(&path), &text, None).unwrap().file).unwrap();
+    for (joint, field, value) in [
+        ("left-achilles-spring-joint", "s_child", vec![0.511187, 0.00132298, 0.00170128]),
+        ("left-knee-op", "q", vec![0.3]),
+    ] {
         let list = value.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
-        let v = solve_json(&["solve", "--config", path.to_str().unwrap(), "--set", &format!("{joint}.{field}={list}"), "--json"]);
+        let v = solve_json(&[
+            "solve",
+            "--config",
+            path.to_str().unwrap(),
+            "--set",
+            &format!("{joint}.{field}={list}"),
+            "--json",
+        ]);
         let result = &v["result"];
         assert_eq!(result["converged"], true, "{joint}");
         assert_eq!(result["mode_changed"], false, "{joint}: {}", result["mode_note"]);

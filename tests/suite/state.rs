@@ -1,11 +1,11 @@
 //! The state file: exact round trip, refusal of damaged or foreign files, the node core writing
 //! it before applying a change, and the CLI reading and writing the same file.
 
-use reassembly::ros::msg::{status, DesignChange, ReassembleRequest, Time};
+use reassembly::ros::msg::{DesignChange, ReassembleRequest, Time, status};
 use reassembly::ros::{NodeCore, Settings};
-use reassembly::{state, Error};
+use reassembly::{Error, state};
 
-use super::common::{fourbar, Scratch};
+use super::common::{Scratch, fourbar};
 
 fn change(y: f64) -> ReassembleRequest {
     ReassembleRequest {
@@ -38,7 +38,8 @@ fn damaged_or_foreign_files_are_refused() {
     assert!(io(state::from_text(&m, &tampered)).contains("checksum"));
     let other = reassembly::Mechanism::from_file(super::common::two_loop()).unwrap();
     assert!(io(state::from_text(&other, &text)).contains("another mechanism"));
-    let renamed = reassembly::Mechanism::from_yaml(&reassembly::SPATIAL_FOURBAR_YAML.replace("name: U12", "name: U99")).unwrap();
+    let renamed =
+        reassembly::Mechanism::from_yaml(&reassembly::SPATIAL_FOURBAR_YAML.replace("name: U12", "name: U99")).unwrap();
     assert!(io(state::from_text(&renamed, &text)).contains("another mechanism"));
     // Written with a frame that is no rotation (the checksum matches): refused, however close.
     for scale in [1.01, 1.0 + 1e-6] {
@@ -123,7 +124,8 @@ fn cli_reads_and_writes_the_node_format() {
     // A bad argument refuses the whole command before anything is solved or written: the file
     // keeps the design above although the change alone would have been saved.
     let before = std::fs::read(&path).unwrap();
-    let o = run(&["solve", "--set", "S23.s_parent=0,-11,0", "--state-file", p, "--sensitivity", "S23.nothing", "--json"]);
+    let o =
+        run(&["solve", "--set", "S23.s_parent=0,-11,0", "--state-file", p, "--sensitivity", "S23.nothing", "--json"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("nothing"), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read(&path).unwrap(), before);
@@ -149,7 +151,8 @@ fn a_save_leaves_only_the_state_file_and_stale_temporaries_are_removed() {
     let m = fourbar();
     state::save(&m, &m.nominal, &path).unwrap();
     let names = |d: &std::path::Path| {
-        let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        let mut v: Vec<String> =
+            std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
         v.sort();
         v
     };

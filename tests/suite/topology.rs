@@ -77,7 +77,13 @@ fn validation_errors() {
     let ok = || vec![joint("R1", "revolute", "ground", "a")];
     let cases: Vec<(MechanismFile, &str)> = vec![
         (file(ok(), &["ground", "a", "a"]), "duplicate body"),
-        (file(vec![joint("R1", "revolute", "ground", "a"), joint("R1", "revolute", "a", "b")], &["ground", "a", "b"]), "duplicate joint"),
+        (
+            file(
+                vec![joint("R1", "revolute", "ground", "a"), joint("R1", "revolute", "a", "b")],
+                &["ground", "a", "b"],
+            ),
+            "duplicate joint",
+        ),
         (file(vec![joint("R1", "revolute", "ground", "zz")], &["ground", "a"]), "unknown body"),
         (file(vec![joint("R1", "hinge", "ground", "a")], &["ground", "a"]), "unknown type"),
         (file(ok(), &["ground", "a", "lonely"]), "not connected"),
@@ -109,12 +115,16 @@ fn validation_errors() {
     assert_eq!(Mechanism::from_file(file(bad, &["ground", "a"])).unwrap_err(), Error::Model(values));
     let mut bad = vec![joint("U1", "universal", "ground", "a")];
     bad[0].q = Some(vec![0.0]);
-    let coordinates = ModelError::Coordinates { joint: "U1".into(), kind: reassembly::model::JointKind::Universal, given: 1 };
+    let coordinates =
+        ModelError::Coordinates { joint: "U1".into(), kind: reassembly::model::JointKind::Universal, given: 1 };
     assert_eq!(Mechanism::from_file(file(bad, &["ground", "a"])).unwrap_err(), Error::Model(coordinates));
     let mut bad = ok();
-    bad[0].frame_child = Some(reassembly::model::Frame::Matrix(vec![vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0], vec![0.0, 0.0, -1.0]]));
+    bad[0].frame_child =
+        Some(reassembly::model::Frame::Matrix(vec![vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0], vec![0.0, 0.0, -1.0]]));
     match Mechanism::from_file(file(bad, &["ground", "a"])).unwrap_err() {
-        Error::Model(ModelError::Rotation { joint, field: "frame_child", error }) => assert_eq!((joint.as_str(), error.to_string().contains("determinant")), ("R1", true)),
+        Error::Model(ModelError::Rotation { joint, field: "frame_child", error }) => {
+            assert_eq!((joint.as_str(), error.to_string().contains("determinant")), ("R1", true))
+        }
         other => panic!("{other:?}"),
     }
     let mut bad = ok();
@@ -124,7 +134,8 @@ fn validation_errors() {
     bad[0].q = Some(vec![0.0, 1.0]);
     assert!(model_error(file(bad, &["ground", "a"])).contains("1 coordinates"));
     let mut bad = ok();
-    bad[0].frame_parent = Some(reassembly::model::Frame::Matrix(vec![vec![1.0, 0.0, 0.0], vec![0.0, 2.0, 0.0], vec![0.0, 0.0, 1.0]]));
+    bad[0].frame_parent =
+        Some(reassembly::model::Frame::Matrix(vec![vec![1.0, 0.0, 0.0], vec![0.0, 2.0, 0.0], vec![0.0, 0.0, 1.0]]));
     assert!(model_error(file(bad, &["ground", "a"])).contains("nearest rotation"));
     let mut bad = ok();
     bad[0].frame_parent = Some(reassembly::model::Frame::Euler(vec![0.5, 0.0, 0.0, 0.0]));
@@ -133,7 +144,8 @@ fn validation_errors() {
 
 #[test]
 fn yaml_errors_are_one_line_and_unknown_keys_are_refused() {
-    for text in ["bodies: [", "name: x\n", "{}", "- 1\n- 2", "name: x\nground: g\nbodies: [g]\njoints: []\nextra: 1\n"] {
+    for text in ["bodies: [", "name: x\n", "{}", "- 1\n- 2", "name: x\nground: g\nbodies: [g]\njoints: []\nextra: 1\n"]
+    {
         match Mechanism::from_yaml(text) {
             Err(Error::Parse(m)) => assert!(!m.contains('\n'), "{m}"),
             other => panic!("{text:?}: {other:?}"),
@@ -163,7 +175,7 @@ fn file_round_trip_keeps_the_design() {
 /// refused as too large before anything else is read.
 #[test]
 fn files_beyond_the_size_limits_are_refused_at_one_past_each() {
-    use reassembly::model::{ModelError, MAX_BODIES, MAX_JOINTS};
+    use reassembly::model::{MAX_BODIES, MAX_JOINTS, ModelError};
     let build = |bodies: usize, joints: usize| {
         let bodies: Vec<String> = (0..bodies).map(|k| format!("b{k}")).collect();
         let joints = (0..joints).map(|k| joint(&format!("j{k}"), "revolute", "nowhere", "b1")).collect();
@@ -183,7 +195,10 @@ fn files_beyond_the_size_limits_are_refused_at_one_past_each() {
 #[test]
 fn a_frame_matrix_of_ragged_rows_is_refused() {
     use reassembly::model::Frame;
-    for rows in [vec![vec![1.0, 0.0, 0.0, 0.0], vec![1.0, 0.0], vec![0.0, 0.0, 1.0]], vec![vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0]]] {
+    for rows in [
+        vec![vec![1.0, 0.0, 0.0, 0.0], vec![1.0, 0.0], vec![0.0, 0.0, 1.0]],
+        vec![vec![1.0, 0.0, 0.0], vec![0.0, 1.0, 0.0]],
+    ] {
         let mut j = joint("R1", "revolute", "ground", "a");
         j.frame_parent = Some(Frame::Matrix(rows.clone()));
         let e = model_error(file(vec![j], &["ground", "a"]));
