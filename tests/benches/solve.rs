@@ -18,6 +18,27 @@ fn request(m: &Mechanism, sets: &[(String, Vec<f64>)], free: &[&str]) -> Request
     Request::parse(m, sets, &free).expect("valid request")
 }
 
+/// The allocation-free solve of request `r` from `start`, timed from the same start every time
+/// (checked first to converge).
+fn bench_change(
+    c: &mut Criterion,
+    name: &str,
+    m: &Mechanism,
+    ws: &mut SolverWorkspace,
+    start: &reassembly::Design,
+    r: &Request,
+    opts: &SolveOptions,
+) {
+    assert!(solve(m, ws, start, &r.changes, &r.free, opts).report.converged, "{name}");
+    let mut design = start.clone();
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            design.clone_from(start);
+            solve_in_place(m, ws, &mut design, &r.changes, &r.free, opts)
+        })
+    });
+}
+
 fn paper(c: &mut Criterion) {
     let m = Mechanism::from_yaml(reassembly::SPATIAL_FOURBAR_YAML).unwrap();
     let opts = SolveOptions::default();
@@ -33,15 +54,7 @@ fn paper(c: &mut Criterion) {
         ("table3/q,s", &t3, &["q", "s"]),
         ("table3/q,s,p", &t3, &["q", "s", "p"]),
     ] {
-        let r = request(&m, sets, free);
-        assert!(solve(&m, &mut ws, &start, &r.changes, &r.free, &opts).report.converged);
-        let mut design = start.clone();
-        c.bench_function(name, |b| {
-            b.iter(|| {
-                design.clone_from(&start);
-                solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts)
-            })
-        });
+        bench_change(c, name, &m, &mut ws, &start, &request(&m, sets, free), &opts);
     }
     let r = request(&m, &t2, &["q"]);
     // The yardstick (see handwritten.rs): the same change written by hand for this four-bar,
@@ -168,15 +181,7 @@ fn cassie(c: &mut Criterion) {
     let rod = vec![("left-achilles-spring-joint.s_child".to_string(), vec![s.x, s.y, s.z])];
     let knee = vec![("left-knee-op.q".to_string(), vec![0.3])];
     for (name, sets) in [("cassie/achilles rod +1 cm, q", &rod), ("cassie/knee 0.3 rad, q", &knee)] {
-        let r = request(&m, sets, &["q"]);
-        assert!(solve(&m, &mut ws, &start, &r.changes, &r.free, &opts).report.converged);
-        let mut design = start.clone();
-        c.bench_function(name, |b| {
-            b.iter(|| {
-                design.clone_from(&start);
-                solve_in_place(&m, &mut ws, &mut design, &r.changes, &r.free, &opts)
-            })
-        });
+        bench_change(c, name, &m, &mut ws, &start, &request(&m, sets, &["q"]), &opts);
     }
 }
 

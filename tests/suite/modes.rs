@@ -529,14 +529,11 @@ fn a_change_the_start_cannot_reach_is_assembled_in_another_mode_and_only_none_is
 /// declared impossible nor solved in a mode numbered by a search cut short.
 #[test]
 fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
+    use reassembly::SolveOptions;
     use reassembly::modes::{Reached, solve_in_any_mode, solve_in_mode};
     use reassembly::params::Change;
-    use reassembly::solver::assemble;
-    use reassembly::{SolveOptions, SolverWorkspace};
-    let m = fourbar();
-    let mut ws = SolverWorkspace::new(&m);
     let opts = SolveOptions::default();
-    let start = assemble(&m, &mut ws, &opts).design;
+    let (m, mut ws, start) = super::common::assembled(&opts);
     let free = free_params(&m, &["q".into()], &[]).unwrap();
     let past = ModeOptions { deadline: Some(std::time::Instant::now()), ..ModeOptions::default() };
     let cut = modes(&m, &mut ws.kinematics, &start, &free, &past).unwrap();
@@ -581,14 +578,12 @@ fn the_search_for_modes_stops_at_its_deadline_and_says_so() {
 /// change carried out in the start's mode is not either.
 #[test]
 fn changed_loops_tells_every_other_mode_apart_and_a_change_in_the_same_mode_not() {
+    use reassembly::SolveOptions;
     use reassembly::modes::changed_loops;
     use reassembly::params::Change;
-    use reassembly::solver::{assemble, solve};
-    use reassembly::{SolveOptions, SolverWorkspace};
-    let m = fourbar();
-    let mut ws = SolverWorkspace::new(&m);
+    use reassembly::solver::solve;
     let opts = SolveOptions::default();
-    let start = assemble(&m, &mut ws, &opts).design;
+    let (m, mut ws, start) = super::common::assembled(&opts);
     let free = free_params(&m, &["q".into()], &[]).unwrap();
     let all = found(&m, &start, &["q"]).unwrap();
     assert_eq!(all.modes.len(), 4);
