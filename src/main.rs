@@ -1,4 +1,4 @@
-//! The `reassembly` command (src/command.rs), built with the `cli` feature (a default one).
+//! The `reassembly` command (src/command/), built with the `cli` feature (a default one).
 //! Without it the binary still builds, so that tools which install every binary of a package
 //! (cargo-ament-build skips one whose required features were not asked for by name) find it,
 //! and it says what it lacks.

@@ -3,93 +3,16 @@
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::Parser;
 
 use reassembly::params::Request;
+
+mod args;
+
+#[cfg(feature = "ros")]
+use args::NodeArgs;
+use args::{Cli, Command, ExportArgs, GenerateArgs, ModelArgs, ModesArgs, RenderArgs, SolveArgs, SweepArgs};
 use reassembly::{Mechanism, SolveOptions, SolverWorkspace, report, solver};
-
-#[derive(Parser)]
-#[command(name = "reassembly", version, about = "Re-assembles closed-loop mechanisms after a design change")]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Assemble the mechanism, apply design changes and re-assemble it.
-    Solve(SolveArgs),
-    /// Print the paper's Tables 2 and 3 beside this solver's values.
-    Paper,
-    /// Run the ROS 2 node (ROS arguments after --ros-args).
-    #[cfg(feature = "ros")]
-    Node(NodeArgs),
-    /// Write the YAML of N spatial four-bars (the scale benchmarks' mechanisms).
-    Generate(GenerateArgs),
-    /// Drive one joint through a range and solve the passive joints at each step (CSV out).
-    Sweep(SweepArgs),
-    /// Draw the mechanism before and after a design change in three views (SVG).
-    Render(RenderArgs),
-    /// Write the re-assembled design back in the mechanism file's format (SDF, URDF) or YAML.
-    Export(ExportArgs),
-    /// Every assembly mode of the design (after the --set changes), loop by loop, nearest first.
-    Modes(ModesArgs),
-}
-
-#[derive(clap::Args)]
-struct ModesArgs {
-    /// The changes apply before the search; the free unknowns are the joint coordinates the
-    /// modes differ in (the others held; a loop that still moves with them free has no isolated
-    /// modes: hold more).
-    #[command(flatten)]
-    change: ChangeArgs,
-    /// Starts of the search per loop block (the design itself and pseudo-random ones).
-    #[arg(long, default_value_t = 64)]
-    starts: usize,
-    /// Most assemblies of the whole mechanism listed (the count is always complete).
-    #[arg(long, default_value_t = 64)]
-    limit: usize,
-    /// One JSON object on stdout instead of the table.
-    #[arg(long)]
-    json: bool,
-}
-
-/// The mechanism of a command: `--config` in any format, with a URDF's `--loops`.
-#[derive(clap::Args)]
-struct ModelArgs {
-    /// Mechanism file: SDFormat (.sdf), URDF (.urdf) or YAML; default: the paper's spatial
-    /// four-bar.
-    #[arg(long)]
-    config: Option<std::path::PathBuf>,
-    /// A URDF's loop-closure file: joints in the YAML joint syntax between its links (and
-    /// `initial:`, starting values of the tree joints).
-    #[arg(long)]
-    loops: Option<std::path::PathBuf>,
-    /// Where the initial assembly starts: JOINT.q=v1,... for a tree joint (radians, lengths),
-    /// instead of the file's configuration.
-    #[arg(long = "initial", value_name = "JOINT.q=V,..", allow_hyphen_values = true)]
-    initial: Vec<String>,
-}
-
-/// The mechanism, design changes and free unknowns of render, export and modes.
-#[derive(clap::Args)]
-struct ChangeArgs {
-    #[command(flatten)]
-    model: ModelArgs,
-    /// A design change JOINT.FIELD=v1,v2,... as for solve (none: the file's design).
-    #[arg(long = "set", value_name = "JOINT.FIELD=V,..", allow_hyphen_values = true)]
-    set: Vec<String>,
-    /// Free unknowns (groups q, s, p and parameter names), as for solve.
-    #[arg(long, default_value = "q")]
-    free: String,
-}
-
-impl ChangeArgs {
-    /// The changes and the free list, checked against `model`.
-    fn request(&self, model: &Mechanism) -> Result<Request, String> {
-        request(model, &self.set, &self.free)
-    }
-}
 
 /// The request of `--set` arguments and a `--free` list, checked against `model`: the one
 /// reading of both for every subcommand.
@@ -101,116 +24,6 @@ fn request(model: &Mechanism, sets: &[String], free: &str) -> Result<Request, St
 /// A `--free` list's entries.
 fn free_list(free: &str) -> Vec<String> {
     free.split(',').map(|s| s.trim().to_string()).collect()
-}
-
-#[derive(clap::Args)]
-struct ExportArgs {
-    #[command(flatten)]
-    change: ChangeArgs,
-    /// sdf, urdf or yaml (default: the format of --config).
-    #[arg(long)]
-    format: Option<String>,
-    /// The file to write (default: standard output). A URDF's loop-closure file goes beside it,
-    /// as FILE.loops.yaml.
-    #[arg(long, short)]
-    output: Option<std::path::PathBuf>,
-}
-
-#[derive(clap::Args)]
-struct RenderArgs {
-    #[command(flatten)]
-    change: ChangeArgs,
-    /// The SVG file to write (default: standard output).
-    #[arg(long, short)]
-    output: Option<std::path::PathBuf>,
-    /// Draw every assembly mode of the design after the changes side by side, a row of views
-    /// each, nearest first (as `reassembly modes` lists them, at most 64), instead of the design
-    /// before and after.
-    #[arg(long)]
-    modes: bool,
-}
-
-#[derive(clap::Args)]
-struct GenerateArgs {
-    /// Number of loops.
-    #[arg(long)]
-    loops: usize,
-    /// chain: each loop hangs from the previous loop's rocker; independent: all on the ground.
-    #[arg(long, value_parser = ["chain", "independent"], default_value = "chain")]
-    kind: String,
-}
-
-#[derive(clap::Args)]
-struct SweepArgs {
-    #[command(flatten)]
-    model: ModelArgs,
-    /// The driven joint (one coordinate).
-    #[arg(long)]
-    drive: String,
-    /// First value (radians or length).
-    #[arg(long, allow_hyphen_values = true)]
-    from: f64,
-    /// Last value (radians or length).
-    #[arg(long, allow_hyphen_values = true)]
-    to: f64,
-    /// Number of steps (values: steps + 1).
-    #[arg(long, default_value_t = 10)]
-    steps: usize,
-    /// Free unknowns besides the driven one (default q).
-    #[arg(long, default_value = "q")]
-    free: String,
-}
-
-#[cfg(feature = "ros")]
-#[derive(clap::Args)]
-struct NodeArgs {
-    #[command(flatten)]
-    model: ModelArgs,
-    /// Resume from this design file and write every accepted design to it (atomically).
-    #[arg(long)]
-    state_file: Option<std::path::PathBuf>,
-}
-
-#[derive(clap::Args)]
-struct SolveArgs {
-    #[command(flatten)]
-    model: ModelArgs,
-    /// A design change JOINT.FIELD=v1,v2,... (FIELD: q, s_parent, s_child, frame_parent,
-    /// frame_child; q in radians, frames as 4 Euler parameters or 9 row-major entries).
-    #[arg(long = "set", value_name = "JOINT.FIELD=V,..")]
-    set: Vec<String>,
-    /// Free unknowns: comma-separated groups (q, s, p) and parameter names (default q).
-    #[arg(long, default_value = "q")]
-    free: String,
-    /// epsilon_e: residual norm counted as assembled.
-    #[arg(long)]
-    tolerance: Option<f64>,
-    /// epsilon_s: largest last step counted as converged.
-    #[arg(long)]
-    step_tolerance: Option<f64>,
-    /// Newton steps allowed in all.
-    #[arg(long)]
-    max_iterations: Option<usize>,
-    /// Only the plain Newton iteration, no continuation.
-    #[arg(long)]
-    no_continuation: bool,
-    /// One JSON object on stdout.
-    #[arg(long)]
-    json: bool,
-    /// Re-run the final solve N times from the same start and add its timing to the JSON.
-    #[arg(long)]
-    repeat: Option<usize>,
-    /// Sensitivities to report at the result: comma-separated parameters (JOINT.FIELD).
-    #[arg(long)]
-    sensitivity: Option<String>,
-    /// Start from the design in this file if it exists (instead of assembling the mechanism
-    /// file's estimates), and write the result to it when it converged (the node's format).
-    #[arg(long)]
-    state_file: Option<std::path::PathBuf>,
-    /// Start from assembly mode K of the assembled design (1: the nearest, as `modes` lists
-    /// them) and keep the solve in it: no other mode is tried.
-    #[arg(long, value_name = "K")]
-    mode: Option<usize>,
 }
 
 pub fn main() -> ExitCode {
