@@ -511,11 +511,22 @@ fn generate(args: GenerateArgs) -> Result<u8, Stop> {
         if args.kind == "chain" { reassembly::generate::Kind::Chain } else { reassembly::generate::Kind::Independent };
     let file = reassembly::generate::fourbars(args.loops, kind);
     let yaml = reassembly::model::file::to_yaml(&file).map_err(|e| e.to_string())?;
-    outln!(
-        "# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.",
-        args.loops,
-        args.kind
+    let header = format!(
+        "# {} spatial four-bars ({}). The benchmarks apply S23_k.s_parent = [0, -10, 0] to every loop, free q.\n",
+        args.loops, args.kind
     );
+    // What `solve --config` takes, and nothing else: the file within the size cap, the model
+    // within the model's limits.
+    let limit = reassembly::model::file::MAX_FILE_BYTES;
+    if header.len() + yaml.len() > limit {
+        return Err(Stop::Error(format!(
+            "--loops {}: the file would be {} bytes, over the {limit} bytes a mechanism file may have",
+            args.loops,
+            header.len() + yaml.len()
+        )));
+    }
+    Mechanism::from_file(file).map_err(|e| format!("--loops {}: {e}", args.loops))?;
+    out!("{header}");
     out!("{yaml}");
     Ok(0)
 }

@@ -556,3 +556,19 @@ fn files_over_the_size_cap_are_refused_before_they_are_read() {
         assert!(last.starts_with("error: ") && last.contains("file is larger than 67108864 bytes"), "{args:?}: {err}");
     }
 }
+
+/// `generate` writes what `solve` reads and nothing else: a chain of four-bars has three bodies
+/// a loop besides the ground, so 66 666 loops (199 999 bodies) are the most the model's limit of
+/// 200 000 bodies takes; one loop more is refused in one line, before anything is written.
+#[test]
+fn generate_accepts_what_solve_accepts() {
+    let (code, out, err) = run(&["generate", "--loops", "66667"]);
+    assert_eq!((code, out.as_str(), err.lines().count()), (2, "", 1), "{err}");
+    assert!(err.starts_with("error: --loops 66667: mechanism: 200002 bodies"), "{err}");
+    let (code, out, err) = run(&["generate", "--loops", "66666"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.len() <= reassembly::model::file::MAX_FILE_BYTES, "{}", out.len());
+    // Its bodies, counted in the text: the ground and three a loop.
+    let bodies = out.split("\njoints:").next().unwrap().lines().filter(|l| l.starts_with("- ")).count();
+    assert_eq!(bodies, 199_999);
+}
