@@ -17,9 +17,16 @@ cargo test --locked --no-default-features
 RUSTDOCFLAGS="-D warnings" cargo doc --locked --no-deps
 # The patched RustDDS (vendor/README.md): its own unit tests, the fix's among them.
 CARGO_TARGET_DIR=target/rustdds cargo test --locked --manifest-path vendor/rustdds/Cargo.toml --lib
-# The patched ros2-client likewise (built against crates.io's RustDDS: its manifest and lock
-# file are kept as published).
-CARGO_TARGET_DIR=target/ros2-client cargo test --locked --manifest-path vendor/ros2-client/Cargo.toml --lib
+# The vendored crates are crates.io's plus vendor/patches/, exactly (downloads the published
+# crates once).
+bash vendor/check.sh
+# The patched ros2-client likewise, against the patched RustDDS as the node builds it: on a copy
+# (its manifest and lock file stay as published; the copy's lock takes the path of vendor/rustdds).
+rm -rf target/ros2-client-src && mkdir -p target/ros2-client-src
+tar -C vendor/ros2-client --exclude=./target -cf - . | tar -C target/ros2-client-src -xf -
+printf '\n[workspace]\n' >> target/ros2-client-src/Cargo.toml  # a workspace of its own, not ours
+CARGO_TARGET_DIR=target/ros2-client cargo test --manifest-path target/ros2-client-src/Cargo.toml --lib \
+  --config "patch.crates-io.rustdds.path='$PWD/vendor/rustdds'"
 # The benchmarks are not run here (they are measurements, not tests), but they must build.
 cargo build --locked --benches
 bash tests/ros/run.sh
